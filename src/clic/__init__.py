@@ -1,0 +1,39 @@
+"""clic: composite-learning impedance control of robots on top of Pinocchio."""
+
+from .errors import (
+    AssemblyError,
+    ClicError,
+    ClosureError,
+    FactorisationError,
+    FrameNotFoundError,
+    InvalidGainError,
+    NonFiniteError,
+    OptionalDependencyError,
+    ShapeError,
+    UrdfError,
+    UrdfNotFoundError,
+)
+from .model import Robot, load_robot
+from .regressor import BaseParameters, Parametrisation
+from .urdf import known_robots
+
+__all__ = [
+    "AssemblyError",
+    "BaseParameters",
+    "ClicError",
+    "ClosureError",
+    "FactorisationError",
+    "FrameNotFoundError",
+    "InvalidGainError",
+    "NonFiniteError",
+    "OptionalDependencyError",
+    "Parametrisation",
+    "Robot",
+    "ShapeError",
+    "UrdfError",
+    "UrdfNotFoundError",
+    "known_robots",
+    "load_robot",
+]
+
+__version__ = "0.1.0"

@@ -1,0 +1,230 @@
+"""Loop-closure constraints on an open Pinocchio tree, and the passive-joint solver.
+
+A closure makes frames on two links coincide. Every supported type is written as coincident
+point pairs (a revolute cut: two points on its axis; spherical: one point; fixed: three
+non-collinear points), so the residual, its Jacobian and the acceleration bias are all those of
+points: ``c(x) = p_parent(x) - p_child(x)``, ``Jc = J_parent - J_child`` and
+``gamma = a_parent - a_child`` (classical accelerations at zero joint acceleration).
+
+With tree coordinates ``x`` split into independent ``x_a = q`` and passive ``x_p``::
+
+    dx  = S(x) dq,        S_a = I,  S_p = -Jp^+ Jq
+    ddx = S ddq + b,      b_a = 0,  b_p = -Jp^+ gamma(x, S dq)
+
+At a singular configuration of the closure (the five-bar's flat parallelogram, q1 = q2) Jp loses
+rank. There the pseudo-inverse is truncated and the missing direction of S_p is taken from the
+previous tangent map, which keeps the solver on its assembly branch and never yields NaN.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from .errors import AssemblyError, ClosureError
+from .urdf import ConstraintSpec
+
+__all__ = ["Assembly", "ClosureSet"]
+
+# [m] lever between the points that pin a revolute or fixed cut's orientation
+_LEVER = 0.1
+# relative singular-value cut-off of Jp: below it a direction counts as singular
+SINGULAR_RTOL = 1e-9
+# relative singular value s_c of the tangent-map filter (see ClosureSet.tangent)
+TANGENT_FILTER_RTOL = 1e-2
+# [m] closure residual accepted by Newton; far below any physical tolerance
+RESIDUAL_TOL = 1e-13
+# [m] residual beyond which the mechanism is declared impossible to assemble
+ASSEMBLY_FAIL_TOL = 1e-9
+
+
+@dataclass
+class Assembly:
+    """A solved configuration of the tree for independent coordinates ``q``.
+
+    Attributes:
+        q: independent coordinates.
+        x: full tree configuration.
+        S: (nv, n) tangent map, dx = S dq.
+        Jp_pinv: (np, 3m) filtered pseudo-inverse of the passive closure Jacobian (for the
+            acceleration bias, see :meth:`ClosureSet.tangent`).
+        residual: [m] max |c(x)| of the closure residual.
+        rank: numerical rank of the passive closure Jacobian.
+    """
+
+    q: NDArray[np.float64]
+    x: NDArray[np.float64]
+    S: NDArray[np.float64]
+    Jp_pinv: NDArray[np.float64]
+    residual: float
+    rank: int
+
+
+class ClosureSet:
+    """The loop closures of a robot, attached to its Pinocchio model as point frames.
+
+    Args:
+        model: the tree; frames for the constraint points are added to it (so build
+            ``pin.Data`` after this constructor).
+        specs: the parsed ``<constraint>`` elements.
+        independent: tree velocity indices of the independent coordinates.
+        passive: tree velocity indices of the passive joints.
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        specs: list[ConstraintSpec],
+        independent: NDArray[np.intp],
+        passive: NDArray[np.intp],
+    ) -> None:
+        self.specs = list(specs)
+        self.independent = np.asarray(independent, dtype=np.intp)
+        self.passive = np.asarray(passive, dtype=np.intp)
+        self.pairs: list[tuple[int, int]] = []
+        for spec in self.specs:
+            for k, (off_p, off_c) in enumerate(self._offsets(spec)):
+                fp = self._add_point(model, f"{spec.name}_parent_{k}", spec.parent,
+                                     spec.parent_xyz, spec.parent_rpy, off_p)
+                fc = self._add_point(model, f"{spec.name}_child_{k}", spec.child,
+                                     spec.child_xyz, spec.child_rpy, off_c)
+                self.pairs.append((fp, fc))
+        self.m = 3 * len(self.pairs)
+
+    @staticmethod
+    def _offsets(spec: ConstraintSpec) -> list[tuple[NDArray, NDArray]]:
+        zero = np.zeros(3)
+        if spec.type == "spherical":
+            return [(zero, zero)]
+        if spec.type == "revolute":
+            # offsets along each side's axis, in the cut frame (rpy applied afterwards)
+            rp = pin.rpy.rpyToMatrix(*spec.parent_rpy).T @ spec.parent_axis
+            rc = pin.rpy.rpyToMatrix(*spec.child_rpy).T @ spec.child_axis
+            return [(zero, zero), (_LEVER * rp, _LEVER * rc)]
+        ex, ey = np.array([_LEVER, 0, 0]), np.array([0, _LEVER, 0])
+        return [(zero, zero), (ex, ex), (ey, ey)]
+
+    @staticmethod
+    def _add_point(model: pin.Model, name: str, link: str, xyz: NDArray, rpy: NDArray,
+                   offset: NDArray) -> int:
+        if not model.existFrame(link):
+            known = sorted({f.name for f in model.frames if f.type == pin.FrameType.BODY})
+            raise ClosureError(f"constraint link {link!r} is not in the model; links: {known}")
+        body = model.frames[model.getFrameId(link)]
+        cut = pin.SE3(pin.rpy.rpyToMatrix(*rpy), np.asarray(xyz, dtype=float))
+        placement = body.placement * cut * pin.SE3(np.eye(3), np.asarray(offset, dtype=float))
+        frame = pin.Frame(name, body.parentJoint, model.getFrameId(link), placement,
+                          pin.FrameType.OP_FRAME)
+        return int(model.addFrame(frame, False))
+
+    # -- quantities read from a pin.Data on which kinematics were computed ---------------------
+
+    def residual(self, data: pin.Data) -> NDArray[np.float64]:
+        """Closure residual c(x) [m]; needs ``forwardKinematics`` + ``updateFramePlacements``."""
+        out = np.empty(self.m)
+        for k, (fp, fc) in enumerate(self.pairs):
+            out[3 * k: 3 * k + 3] = data.oMf[fp].translation - data.oMf[fc].translation
+        return out
+
+    def jacobian(self, model: pin.Model, data: pin.Data) -> NDArray[np.float64]:
+        """Closure Jacobian dc/dx (m, nv); needs ``computeJointJacobians``."""
+        out = np.empty((self.m, model.nv))
+        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        for k, (fp, fc) in enumerate(self.pairs):
+            jp = pin.getFrameJacobian(model, data, fp, lwa)
+            jc = pin.getFrameJacobian(model, data, fc, lwa)
+            out[3 * k: 3 * k + 3] = jp[:3] - jc[:3]
+        return out
+
+    def gamma(self, model: pin.Model, data: pin.Data) -> NDArray[np.float64]:
+        """Acceleration bias dJc dx; needs ``forwardKinematics(x, v, 0)``."""
+        out = np.empty(self.m)
+        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        for k, (fp, fc) in enumerate(self.pairs):
+            ap = pin.getFrameClassicalAcceleration(model, data, fp, lwa).linear
+            ac = pin.getFrameClassicalAcceleration(model, data, fc, lwa).linear
+            out[3 * k: 3 * k + 3] = ap - ac
+        return out
+
+    # -- solving -------------------------------------------------------------------------------
+
+    def tangent(
+        self, Jc: NDArray[np.float64], S_prev: NDArray[np.float64] | None
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], int]:
+        """Tangent map S, filtered and truncated pseudo-inverses of Jp, and Jp's rank.
+
+        Along a singular direction v_i of Jp (singular value sigma_i) the solved S_p is
+        blended with ``S_prev`` by the spectral filter f_i = sigma_i^4 / (sigma_i^4 + s_c^4),
+        s_c = TANGENT_FILTER_RTOL * sigma_max. Near a singularity the positions are only known
+        to rounding / sigma_i along v_i, so the solved S is unreliable there while the previous
+        tangent map is exact on the five-bar's parallelogram (S constant). Away from
+        singularities (sigma_i > 0.3 sigma_max) 1 - f_i < 2e-6 and S is the exact -Jp^+ Jq.
+        """
+        n = self.independent.size
+        Jp = Jc[:, self.passive]
+        Jq = Jc[:, self.independent]
+        U, s, Vt = np.linalg.svd(Jp, full_matrices=False)
+        smax = max(float(s[0]), 1e-300) if s.size else 1.0
+        r = int(np.sum(s > SINGULAR_RTOL * smax))
+        s_c = TANGENT_FILTER_RTOL * smax
+        f = s**4 / (s**4 + s_c**4)
+        inv = np.divide(1.0, s, out=np.zeros_like(s), where=s > SINGULAR_RTOL * smax)
+        V = Vt.T
+        Jp_filt = (V * (f * inv)) @ U.T
+        Jp_trunc = (V * inv) @ U.T
+        S = np.zeros((Jc.shape[1], n))
+        S[self.independent] = np.eye(n)
+        if S_prev is None:  # no history: the plain truncated solution
+            Sp = -Jp_trunc @ Jq
+        else:
+            Sp = -Jp_filt @ Jq + S_prev[self.passive] - (V * f) @ (Vt @ S_prev[self.passive])
+        S[self.passive] = Sp
+        return S, Jp_filt, Jp_trunc, r
+
+    def solve(
+        self,
+        model: pin.Model,
+        data: pin.Data,
+        q: NDArray[np.float64],
+        x_guess: NDArray[np.float64],
+        S_prev: NDArray[np.float64] | None,
+        max_iter: int = 30,
+    ) -> Assembly:
+        """Newton on the passive joints from ``x_guess`` with the independent ones set to q.
+
+        Raises:
+            AssemblyError: if the closure residual cannot be brought below 1e-9 m.
+        """
+        x = x_guess.copy()
+        x[self.independent] = q
+        res, prev_step = np.inf, np.inf
+        for _ in range(max_iter):
+            pin.forwardKinematics(model, data, x)
+            pin.updateFramePlacements(model, data)
+            c = self.residual(data)
+            res = float(np.max(np.abs(c))) if c.size else 0.0
+            pin.computeJointJacobians(model, data, x)
+            S, Jp_pinv, Jp_trunc, r = self.tangent(self.jacobian(model, data), S_prev)
+            # Far from the solution take full (truncated) Newton steps. Close to it keep
+            # polishing with the filtered pseudo-inverse, which corrects the well-conditioned
+            # directions down to rounding level but leaves the weak direction of a singularity
+            # alone (there a step would only amplify rounding noise and push x off its branch).
+            step = (Jp_trunc if res >= RESIDUAL_TOL else Jp_pinv) @ c
+            size = float(np.max(np.abs(step))) if step.size else 0.0
+            if res < RESIDUAL_TOL and (size < 1e-15 or size > 0.5 * prev_step):
+                return Assembly(q.copy(), x, S, Jp_pinv, res, r)
+            x[self.passive] -= step
+            prev_step = size
+            if not np.all(np.isfinite(x)):
+                break
+        if res < ASSEMBLY_FAIL_TOL:
+            return Assembly(q.copy(), x, S, Jp_pinv, res, r)
+        names = ", ".join(s.name for s in self.specs)
+        raise AssemblyError(
+            f"closure {names} cannot be assembled at q={np.array2string(q, precision=4)}: "
+            f"residual {res:.3g} m after Newton; the configuration is outside the mechanism's "
+            "workspace (or the constraint's two points can never coincide)"
+        )

@@ -1,0 +1,456 @@
+"""The robot model: a Pinocchio tree, its loop closures, and dynamics in independent coordinates.
+
+Independent coordinates ``q`` are the actuated joints (the ``<transmission>`` joints, or every
+movable joint when the URDF has none). Passive joints are solved from ``q`` by the closures
+(:mod:`clic.closure`), and every quantity below is reduced to ``q``::
+
+    M_r = S^T M S,   tau_r = S^T tau_tree(x, S dq, S ddq + b)
+
+The reduced Coriolis matrix is the Christoffel one (M_r' - 2 C_r skew), obtained by polarising
+the quadratic velocity term, and the Slotine-Li regressor is built the same way from Pinocchio's
+joint-torque regressor (DESIGN.md section 3)::
+
+    M phi1 + C(q, dq) phi2 + g = 1/4 [Y_t(dq + phi2, 2 phi1) - Y_t(dq - phi2, -2 phi1)] + Y_t(0, 0)
+
+Friction is viscous, ``F = S^T D S dq`` with D the URDF ``<dynamics damping>``; Pinocchio's RNEA
+and regressor ignore it, so clic adds it (and its regressor columns) itself.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+
+from .closure import Assembly, ClosureSet
+from .errors import AssemblyError, FrameNotFoundError, UrdfError
+from .regressor import BaseParameters, Parametrisation, compute_base_parameters
+from .urdf import RobotSource, UrdfDocument, parse_urdf, resolve_robot
+from .validation import as_vector
+
+__all__ = ["Robot", "load_robot"]
+
+_PARAM_SUFFIXES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
+# [rad or m] largest step of the continuation that keeps the closure solver on its branch
+CONTINUATION_STEP = 0.1
+_SEED = 20260101
+
+
+def load_robot(
+    name_or_path: str | os.PathLike[str],
+    *,
+    locked_joints: list[str] | None = None,
+) -> Robot:
+    """Load a robot by name (``"five_bar"``, ``"panda"``, ``"ur5"``, ...) or URDF path.
+
+    Args:
+        name_or_path: a name of :func:`clic.urdf.known_robots` or a path to a URDF file.
+        locked_joints: joints to lock at zero (added to the robot's default, e.g. Panda's
+            fingers).
+    """
+    return Robot(resolve_robot(name_or_path), locked_joints=locked_joints)
+
+
+class Robot:
+    """A fixed-base robot, with or without loop closures, in independent coordinates.
+
+    Args:
+        source: a :class:`~clic.urdf.RobotSource`, a robot name or a URDF path.
+        locked_joints: joints locked at their zero position (removed from the model).
+
+    Attributes:
+        n: number of independent coordinates.
+        joint_names: names of the independent joints.
+        theta: the true base-parameter vector (inertial combinations, then friction).
+        base: the :class:`~clic.regressor.BaseParameters` (``theta = base.B @ pi``).
+    """
+
+    def __init__(
+        self,
+        source: RobotSource | str | os.PathLike[str],
+        *,
+        locked_joints: list[str] | None = None,
+    ) -> None:
+        if not isinstance(source, RobotSource):
+            source = resolve_robot(source)
+        self.source = source
+        self.doc: UrdfDocument = parse_urdf(source.path)
+        self.name = source.name
+        model = self._build_tree(self.doc, [*source.locked_joints, *(locked_joints or [])])
+        movable = list(model.names)[1:]
+        actuated = [j for j in self.doc.actuated if j in movable] or movable
+        idx = {name: model.joints[model.getJointId(name)].idx_v for name in movable}
+        self.joint_names: list[str] = actuated
+        self.passive_names: list[str] = [j for j in movable if j not in actuated]
+        independent = np.array([idx[j] for j in actuated], dtype=np.intp)
+        passive = np.array([idx[j] for j in self.passive_names], dtype=np.intp)
+        if passive.size and not self.doc.constraints:
+            raise UrdfError(
+                f"{self.name}: joints {self.passive_names} have no <transmission> and no "
+                "<constraint> determines them; add transmissions for every joint, or lock them"
+            )
+        self.closures = (
+            ClosureSet(model, self.doc.constraints, independent, passive)
+            if self.doc.constraints else None
+        )
+        self.model = model
+        self.data = model.createData()
+        self.n = len(actuated)
+        self.nv = model.nv
+        self._ind, self._pas = independent, passive
+        self.damping = np.array(model.damping, dtype=float)
+        self.model.armature[:] = 0.0  # the regressor has no armature term (DESIGN.md 3)
+        self.lower = np.array(model.lowerPositionLimit[independent], dtype=float)
+        self.upper = np.array(model.upperPositionLimit[independent], dtype=float)
+        self._friction_joints = [
+            j for j in range(self.nv) if j in set(independent.tolist()) or self.damping[j] != 0
+        ]
+        self._zeros_v = np.zeros(self.nv)
+        x0 = pin.neutral(model)
+        if self.closures is None:
+            S = np.eye(self.nv)[:, independent]
+            self._asm = Assembly(x0[independent].copy(), x0, S, np.zeros((0, 0)), 0.0, 0)
+        else:
+            self._asm = self._seed_assembly(x0)
+        self.q_ref = self._asm.q.copy()
+        self._ref_asm = self._asm
+        self.pi = self._full_parameters()
+        self.full_parameter_names = self._full_parameter_names()
+        self.base: BaseParameters = self._identify_base()
+        self.theta: NDArray[np.float64] = self.base.B @ self.pi
+        self._asm = self._ref_asm
+
+    # -- construction ----------------------------------------------------------------------
+
+    @staticmethod
+    def _build_tree(doc: UrdfDocument, locked: list[str]) -> pin.Model:
+        try:
+            model = pin.buildModelFromXML(doc.xml)
+        except Exception as exc:  # urdfdom reports through RuntimeError/ValueError
+            raise UrdfError(f"{doc.path}: Pinocchio could not read the URDF ({exc})") from None
+        for j in range(1, model.njoints):
+            jm = model.joints[j]
+            if jm.nq != 1 or jm.nv != 1:
+                raise UrdfError(
+                    f"{doc.path}: joint {model.names[j]!r} ({jm.shortname()}) has "
+                    f"nq={jm.nq}, nv={jm.nv}; clic handles fixed-base robots with revolute and "
+                    "prismatic joints"
+                )
+        unknown = [j for j in locked if not model.existJointName(j)]
+        if unknown:
+            raise UrdfError(
+                f"cannot lock unknown joints {unknown}; joints: {list(model.names)[1:]}"
+            )
+        if locked:
+            ids = [model.getJointId(j) for j in locked]
+            model = pin.buildReducedModel(model, ids, pin.neutral(model))
+        if model.nv == 0:
+            raise UrdfError(f"{doc.path}: the robot has no movable joint; nothing to control")
+        return model
+
+    def _seed_assembly(self, x0: NDArray[np.float64]) -> Assembly:
+        """Assemble at the neutral posture, choosing the branch from a perturbed posture.
+
+        The neutral posture can be a singular one (the five-bar is flat at q = 0), where the
+        branches meet. The branch is the one Newton reaches from the neutral passive joints at
+        a slightly perturbed q; the tangent map found there seeds the continuation back.
+        """
+        assert self.closures is not None
+        q_ref = x0[self._ind].copy()
+        rng = np.random.default_rng(_SEED)
+        delta = 0.05 * rng.uniform(0.5, 1.0, self.n) * rng.choice([-1.0, 1.0], self.n)
+        asm = self.closures.solve(self.model, self.data, q_ref + delta, x0, None)
+        if asm.rank < self._pas.size:
+            raise UrdfError(
+                f"{self.name}: the closures do not determine the passive joints "
+                f"{self.passive_names} (closure Jacobian rank {asm.rank} < {self._pas.size}); "
+                "add a transmission or a constraint"
+            )
+        self._asm = asm
+        return self._assemble(q_ref)
+
+    def _full_parameters(self) -> NDArray[np.float64]:
+        inertial = [self.model.inertias[j].toDynamicParameters() for j in range(1, self.model.njoints)]
+        friction = self.damping[self._friction_joints]
+        return np.concatenate([*inertial, friction])
+
+    def _body_names(self) -> list[str]:
+        names = []
+        for j in range(1, self.model.njoints):
+            bodies = [f.name for f in self.model.frames
+                      if f.type == pin.FrameType.BODY and f.parentJoint == j]
+            names.append(bodies[0] if bodies else self.model.names[j])
+        return names
+
+    def _full_parameter_names(self) -> list[str]:
+        names = [f"{s}_{b}" for b in self._body_names() for s in _PARAM_SUFFIXES]
+        joint_of_v = {self.model.joints[j].idx_v: self.model.names[j]
+                      for j in range(1, self.model.njoints)}
+        names += [f"kv_{joint_of_v[j]}" for j in self._friction_joints]
+        return names
+
+    def _identify_base(self) -> BaseParameters:
+        rng = np.random.default_rng(_SEED)
+        p = self.pi.size
+        rows = []
+        states = int(np.ceil(3 * p / self.n)) + 10
+        span = np.where(self.upper > self.lower, np.minimum(self.upper - self.lower, 2.0), 2.0)
+        for _ in range(states):
+            q = self.q_ref + span * rng.uniform(-0.5, 0.5, self.n)
+            q = np.where(self.upper > self.lower, np.clip(q, self.lower, self.upper), q)
+            try:
+                self._at(q)
+            except AssemblyError:
+                continue
+            dq, phi1, phi2 = rng.standard_normal((3, self.n))
+            rows.append(self._regressor_full(q, dq, phi1, phi2))
+        return compute_base_parameters(np.vstack(rows), self.full_parameter_names)
+
+    # -- kinematics of the closed chain ------------------------------------------------------
+
+    def _assemble(self, q: NDArray[np.float64]) -> Assembly:
+        """Solve the passive joints at q by continuation from the current assembly."""
+        asm = self._asm
+        assert self.closures is not None
+        delta = q - asm.q
+        steps = max(1, int(np.ceil(np.max(np.abs(delta)) / CONTINUATION_STEP)))
+        q_start = asm.q
+        for k in range(1, steps + 1):
+            qk = q if k == steps else q_start + delta * (k / steps)
+            guess = asm.x + asm.S @ (qk - asm.q)
+            asm = self.closures.solve(self.model, self.data, qk, guess, asm.S)
+        self._asm = asm
+        return asm
+
+    def _at(self, q: NDArray[np.float64]) -> Assembly:
+        asm = self._asm
+        if np.array_equal(q, asm.q):
+            return asm
+        if self.closures is None:
+            x = asm.x.copy()
+            x[self._ind] = q
+            self._asm = Assembly(q.copy(), x, asm.S, asm.Jp_pinv, 0.0, 0)
+            return self._asm
+        return self._assemble(q)
+
+    def _bias(self, asm: Assembly, v: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Tree acceleration b with Jc (S ddq + b) + dJc v = 0 at tree velocity v."""
+        b = np.zeros(self.nv)
+        if self.closures is not None:
+            pin.forwardKinematics(self.model, self.data, asm.x, v, self._zeros_v)
+            b[self._pas] = -asm.Jp_pinv @ self.closures.gamma(self.model, self.data)
+        return b
+
+    def _check(self, name: str, value: ArrayLike) -> NDArray[np.float64]:
+        return as_vector(name, value, self.n)
+
+    def _frame_id(self, frame: str) -> int:
+        if not isinstance(frame, str) or not self.model.existFrame(frame):
+            known = sorted({f.name for f in self.model.frames} - {"universe"})
+            raise FrameNotFoundError(
+                f"frame {frame!r} is not in robot {self.name!r}; known frames: {', '.join(known)}"
+            )
+        return int(self.model.getFrameId(frame))
+
+    @property
+    def frame_names(self) -> list[str]:
+        """Names of the model's frames (links, joints, tool frames, closure points)."""
+        return [f.name for f in self.model.frames]
+
+    def full_configuration(self, q: ArrayLike) -> NDArray[np.float64]:
+        """Tree configuration x (all joints, passive ones solved) for independent q."""
+        return self._at(self._check("q", q)).x.copy()
+
+    def tangent_map(self, q: ArrayLike) -> NDArray[np.float64]:
+        """(nv, n) tangent map S with dx = S dq."""
+        return self._at(self._check("q", q)).S.copy()
+
+    def closure_residual(self, q: ArrayLike) -> float:
+        """[m] max |c(x)| of the loop-closure residual at q (0 for a tree)."""
+        return self._at(self._check("q", q)).residual
+
+    def acceleration_bias(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
+        """Tree acceleration bias b(x, S dq) with ddx = S ddq + b."""
+        asm = self._at(self._check("q", q))
+        return self._bias(asm, asm.S @ self._check("dq", dq))
+
+    def frame_position(self, q: ArrayLike, frame: str) -> NDArray[np.float64]:
+        """[m] position of ``frame`` in the world."""
+        fid = self._frame_id(frame)
+        asm = self._at(self._check("q", q))
+        pin.forwardKinematics(self.model, self.data, asm.x)
+        return pin.updateFramePlacement(self.model, self.data, fid).translation.copy()
+
+    def frame_placement(self, q: ArrayLike, frame: str) -> pin.SE3:
+        """Pose of ``frame`` in the world."""
+        fid = self._frame_id(frame)
+        asm = self._at(self._check("q", q))
+        pin.forwardKinematics(self.model, self.data, asm.x)
+        return pin.updateFramePlacement(self.model, self.data, fid).copy()
+
+    def frame_jacobian(self, q: ArrayLike, frame: str) -> NDArray[np.float64]:
+        """(6, n) Jacobian of ``frame``, rows [linear; angular], world-aligned at the frame.
+
+        The interaction torque of a force f [N] at the frame origin is ``J[:3].T @ f``.
+        """
+        fid = self._frame_id(frame)
+        asm = self._at(self._check("q", q))
+        J = pin.computeFrameJacobian(
+            self.model, self.data, asm.x, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        )
+        return J @ asm.S
+
+    # -- dynamics ----------------------------------------------------------------------------
+
+    def mass_matrix(self, q: ArrayLike) -> NDArray[np.float64]:
+        """Reduced inertia matrix M(q) = S^T M_tree S."""
+        asm = self._at(self._check("q", q))
+        M = pin.crba(self.model, self.data, asm.x)
+        M = np.triu(M) + np.triu(M, 1).T
+        return asm.S.T @ M @ asm.S
+
+    def _rnea(self, asm: Assembly, dq: NDArray, ddq: NDArray) -> NDArray[np.float64]:
+        v = asm.S @ dq
+        a = asm.S @ ddq + self._bias(asm, v)
+        return asm.S.T @ pin.rnea(self.model, self.data, asm.x, v, a)
+
+    def coriolis_matrix(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
+        """Christoffel-form Coriolis matrix C(q, dq) (so M' - 2C is skew-symmetric).
+
+        Column i is C(q, dq) e_i = 1/4 [h(dq + e_i) - h(dq - e_i)], with h the quadratic
+        velocity term: exact by polarisation, no finite differences.
+        """
+        asm = self._at(self._check("q", q))
+        dq = self._check("dq", dq)
+        C = np.empty((self.n, self.n))
+        zero = np.zeros(self.n)
+        for i in range(self.n):
+            e = np.zeros(self.n)
+            e[i] = 1.0
+            C[:, i] = 0.25 * (self._rnea(asm, dq + e, zero) - self._rnea(asm, dq - e, zero))
+        return C
+
+    def gravity(self, q: ArrayLike) -> NDArray[np.float64]:
+        """Reduced gravity torque g(q) = S^T g_tree."""
+        asm = self._at(self._check("q", q))
+        return asm.S.T @ pin.computeGeneralizedGravity(self.model, self.data, asm.x)
+
+    def _friction(self, asm: Assembly, dq: NDArray) -> NDArray[np.float64]:
+        return asm.S.T @ (self.damping * (asm.S @ dq))
+
+    def friction(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
+        """Viscous friction F = S^T D S dq (D from the URDF ``<dynamics damping>``)."""
+        asm = self._at(self._check("q", q))
+        return self._friction(asm, self._check("dq", dq))
+
+    def nonlinear_effects(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
+        """C(q, dq) dq + g(q) + F(dq)."""
+        asm = self._at(self._check("q", q))
+        dq = self._check("dq", dq)
+        return self._rnea(asm, dq, np.zeros(self.n)) + self._friction(asm, dq)
+
+    def inverse_dynamics(self, q: ArrayLike, dq: ArrayLike, ddq: ArrayLike) -> NDArray[np.float64]:
+        """Torque M ddq + C dq + g + F of the independent joints."""
+        asm = self._at(self._check("q", q))
+        dq, ddq = self._check("dq", dq), self._check("ddq", ddq)
+        return self._rnea(asm, dq, ddq) + self._friction(asm, dq)
+
+    def forward_dynamics(self, q: ArrayLike, dq: ArrayLike, tau: ArrayLike) -> NDArray[np.float64]:
+        """Acceleration ddq solving M ddq + C dq + g + F = tau (tau: [N m] on each joint)."""
+        asm = self._at(self._check("q", q))
+        dq, tau = self._check("dq", dq), self._check("tau", tau)
+        M = pin.crba(self.model, self.data, asm.x)
+        M = np.triu(M) + np.triu(M, 1).T
+        Mr = asm.S.T @ M @ asm.S
+        rhs = tau - self._rnea(asm, dq, np.zeros(self.n)) - self._friction(asm, dq)
+        return np.linalg.solve(Mr, rhs)
+
+    # -- regressors --------------------------------------------------------------------------
+
+    def _tree_regressor(self, asm: Assembly, v: NDArray, a: NDArray) -> NDArray[np.float64]:
+        """S^T Y_t(x, S v, S a + b(S v)): reduced torque regressor, inertial columns only."""
+        vt = asm.S @ v
+        at = asm.S @ a + self._bias(asm, vt)
+        return asm.S.T @ pin.computeJointTorqueRegressor(self.model, self.data, asm.x, vt, at)
+
+    def _friction_columns(self, asm: Assembly, dq: NDArray) -> NDArray[np.float64]:
+        rows = asm.S[self._friction_joints]  # (nf, n)
+        return rows.T * (rows @ dq)
+
+    def _regressor_full(self, q: NDArray, dq: NDArray, phi1: NDArray, phi2: NDArray) -> NDArray:
+        asm = self._at(q)
+        Yi = 0.25 * (
+            self._tree_regressor(asm, dq + phi2, 2.0 * phi1)
+            - self._tree_regressor(asm, dq - phi2, -2.0 * phi1)
+        ) + self._tree_regressor(asm, np.zeros(self.n), np.zeros(self.n))
+        return np.hstack([Yi, self._friction_columns(asm, dq)])
+
+    def regressor_full(self, q: ArrayLike, dq: ArrayLike, phi1: ArrayLike, phi2: ArrayLike) -> NDArray:
+        """Regressor on the full parameters ``pi`` (10 per body, then friction)."""
+        q, dq = self._check("q", q), self._check("dq", dq)
+        return self._regressor_full(q, dq, self._check("phi1", phi1), self._check("phi2", phi2))
+
+    def regressor(self, q: ArrayLike, dq: ArrayLike, phi1: ArrayLike, phi2: ArrayLike) -> NDArray:
+        """Slotine-Li regressor on the base parameters, Eq. (2).
+
+        ``Y @ robot.theta == M(q) phi1 + C(q, dq) phi2 + g(q) + F(dq)``.
+        """
+        return self.regressor_full(q, dq, phi1, phi2)[:, self.base.independent]
+
+    def momentum_regressor(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
+        """Y_p with ``Y_p @ theta == M(q) dq`` (the momentum; no friction part)."""
+        q, dq = self._check("q", q), self._check("dq", dq)
+        asm = self._at(q)
+        zero = np.zeros(self.n)
+        Yp = self._tree_regressor(asm, zero, dq) - self._tree_regressor(asm, zero, zero)
+        full = np.hstack([Yp, np.zeros((self.n, len(self._friction_joints)))])
+        return full[:, self.base.independent]
+
+    def remaining_regressor(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
+        """Y_o with ``Y_o @ theta == -C(q, dq)^T dq + g(q) + F(dq)``.
+
+        With Y_p this gives the dynamics without accelerations:
+        ``M ddq + C dq + g + F = d/dt(Y_p theta) + Y_o theta`` (since M' = C + C^T).
+        Row i of the C^T dq part is dq^T C(q, e_i) dq, by polarisation.
+        """
+        q, dq = self._check("q", q), self._check("dq", dq)
+        asm = self._at(q)
+        zero = np.zeros(self.n)
+        Yg = self._tree_regressor(asm, zero, zero)
+        YCt = np.empty_like(Yg)
+        for i in range(self.n):
+            e = np.zeros(self.n)
+            e[i] = 1.0
+            Ce = 0.25 * (self._tree_regressor(asm, dq + e, zero) - self._tree_regressor(asm, dq - e, zero))
+            YCt[i] = dq @ Ce
+        full = np.hstack([Yg - YCt, self._friction_columns(asm, dq)])
+        return full[:, self.base.independent]
+
+    def parametrisation(self, T: ArrayLike | None = None, names: list[str] | None = None) -> Parametrisation:
+        """A parametrisation ``theta = T theta'`` of the base parameters (identity by default).
+
+        Raises:
+            ValueError: if the robot's true base parameters are not in the range of T (then
+                the prior knowledge encoded by T is wrong for this robot).
+        """
+        r = self.base.rank
+        if T is None:
+            return Parametrisation.identity(self.base.names, self.theta)
+        T = np.asarray(T, dtype=float)
+        if T.ndim != 2 or T.shape[0] != r:
+            raise UrdfError(f"T.shape={T.shape} but the robot has {r} base parameters")
+        sol, *_ = np.linalg.lstsq(T, self.theta, rcond=None)
+        if np.max(np.abs(T @ sol - self.theta)) > 1e-9 * max(1.0, np.max(np.abs(self.theta))):
+            raise UrdfError("the robot's base parameters are not of the form T theta'")
+        labels = tuple(names) if names else tuple(f"theta'_{k + 1}" for k in range(T.shape[1]))
+        return Parametrisation(T, labels, sol)
+
+    def __repr__(self) -> str:
+        closures = [c.name for c in self.doc.constraints]
+        return (
+            f"Robot({self.name!r}, n={self.n}, joints={self.joint_names}, "
+            f"passive={self.passive_names}, closures={closures}, base_parameters={self.base.rank})"
+        )

@@ -1,0 +1,46 @@
+"""Checks applied at the library's boundary (shapes, finiteness, positivity)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import InvalidGainError, NonFiniteError, ShapeError
+
+__all__ = ["as_matrix", "as_vector", "positive"]
+
+
+def as_vector(name: str, value: ArrayLike, n: int) -> NDArray[np.float64]:
+    """Return ``value`` as a finite float vector of length ``n``.
+
+    Raises:
+        ShapeError: if the size is not ``n``.
+        NonFiniteError: if an entry is NaN or infinite.
+    """
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0 or arr.reshape(-1).size != n or arr.ndim > 1 and arr.squeeze().ndim > 1:
+        raise ShapeError(f"{name} has shape {arr.shape} but the robot has n={n}: pass {n} values")
+    arr = arr.reshape(n)
+    if not np.all(np.isfinite(arr)):
+        raise NonFiniteError(f"{name} holds non-finite values {arr}: check its source")
+    return arr
+
+
+def as_matrix(name: str, value: ArrayLike, shape: tuple[int, int]) -> NDArray[np.float64]:
+    """Return ``value`` as a finite float matrix of the given shape."""
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != shape:
+        raise ShapeError(f"{name}.shape={arr.shape} but {shape} is required")
+    if not np.all(np.isfinite(arr)):
+        raise NonFiniteError(f"{name} holds non-finite values: check its source")
+    return arr
+
+
+def positive(name: str, value: float, *, allow_zero: bool = False) -> float:
+    """Return ``value`` as a float after checking it is (strictly) positive and finite."""
+    v = float(value)
+    ok = np.isfinite(v) and (v >= 0.0 if allow_zero else v > 0.0)
+    if not ok:
+        bound = ">= 0" if allow_zero else "> 0"
+        raise InvalidGainError(f"{name}={value!r} must be finite and {bound}")
+    return v
