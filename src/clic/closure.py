@@ -53,6 +53,7 @@ class Assembly:
             acceleration bias, see :meth:`ClosureSet.tangent`).
         residual: [m] max |c(x)| of the closure residual.
         rank: numerical rank of the passive closure Jacobian.
+
     """
 
     q: NDArray[np.float64]
@@ -72,6 +73,7 @@ class ClosureSet:
         specs: the parsed ``<constraint>`` elements.
         independent: tree velocity indices of the independent coordinates.
         passive: tree velocity indices of the passive joints.
+
     """
 
     def __init__(
@@ -197,6 +199,7 @@ class ClosureSet:
 
         Raises:
             AssemblyError: if the closure residual cannot be brought below 1e-9 m.
+
         """
         x = x_guess.copy()
         x[self.independent] = q

@@ -19,7 +19,6 @@ and regressor ignore it, so clic adds it (and its regressor columns) itself.
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -50,6 +49,7 @@ def load_robot(
         name_or_path: a name of :func:`clic.urdf.known_robots` or a path to a URDF file.
         locked_joints: joints to lock at zero (added to the robot's default, e.g. Panda's
             fingers).
+
     """
     return Robot(resolve_robot(name_or_path), locked_joints=locked_joints)
 
@@ -66,6 +66,7 @@ class Robot:
         joint_names: names of the independent joints.
         theta: the true base-parameter vector (inertial combinations, then friction).
         base: the :class:`~clic.regressor.BaseParameters` (``theta = base.B @ pi``).
+
     """
 
     def __init__(
@@ -435,6 +436,7 @@ class Robot:
         Raises:
             ValueError: if the robot's true base parameters are not in the range of T (then
                 the prior knowledge encoded by T is wrong for this robot).
+
         """
         r = self.base.rank
         if T is None:

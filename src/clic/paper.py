@@ -53,7 +53,7 @@ class PaperFiveBar:
 
     @property
     def theta(self) -> NDArray[np.float64]:
-        """theta of Eq. (34), computed from the link table."""
+        """Theta of Eq. (34), computed from the link table."""
         p = self.p
         return np.array([
             p.m1 * p.lc1**2 + p.m3 * p.lc3**2 + p.m4 * p.l1**2 + p.I1 + p.I3,
@@ -116,7 +116,7 @@ class PaperFiveBar:
         return np.array([[0.0, -w, 0.0, dq[0], 0.0], [0.0, w, 0.0, 0.0, dq[1]]])
 
     def forward_dynamics(self, q: ArrayLike, dq: ArrayLike, tau: ArrayLike) -> NDArray:
-        """ddq from M ddq + C dq + F = tau."""
+        """Ddq from M ddq + C dq + F = tau."""
         rhs = np.asarray(tau) - self.coriolis_matrix(q, dq) @ dq - self.friction(dq)
         return np.linalg.solve(self.mass_matrix(q), rhs)
 
@@ -130,6 +130,7 @@ def paper_parametrisation(robot):  # type: ignore[no-untyped-def]
     Raises:
         ValueError: if the robot's regressor is not a linear map of the paper's (not the
             paper's five-bar).
+
     """
     from .errors import UrdfError
     from .regressor import Parametrisation

@@ -37,6 +37,7 @@ class BaseParameters:
         B: (r, p) map from full to base parameters, ``theta_b = B @ pi``.
         names: one readable expression per base parameter.
         sample_error: max |Y_full - Y_b B| on the samples used (should be ~1e-13).
+
     """
 
     independent: NDArray[np.intp]
@@ -58,6 +59,7 @@ def compute_base_parameters(
     Args:
         Y_stack: (rows, p) full regressor stacked over states.
         full_names: the p full parameter names.
+
     """
     p = Y_stack.shape[1]
     if len(full_names) != p:
@@ -97,6 +99,7 @@ class Parametrisation:
         T: (r, p') matrix.
         names: the p' parameter names.
         theta_true: the true theta' (from the robot's base parameters), if consistent.
+
     """
 
     T: NDArray[np.float64]

@@ -54,6 +54,7 @@ class ConstraintSpec:
         parent_rpy: [rad] orientation of the parent cut frame.
         parent_axis: unit axis of a revolute cut, in the parent link frame.
         child: child link name; ``child_*`` as for the parent.
+
     """
 
     name: str
@@ -146,6 +147,7 @@ def resolve_robot(name_or_path: str | os.PathLike[str]) -> RobotSource:
 
     Raises:
         UrdfNotFoundError: for an unknown name or a missing file (lists the known names).
+
     """
     text = os.fspath(name_or_path)
     if text in _BUNDLED:
@@ -231,6 +233,7 @@ def parse_urdf(source: str | os.PathLike[str], *, is_xml: bool = False) -> UrdfD
         UrdfNotFoundError: if the file does not exist.
         UrdfError: if the XML is malformed, declares a DTD or entity, or is not a URDF robot.
         ClosureError: if a ``<constraint>`` is ill-formed or names an unknown link.
+
     """
     path: Path | None = None
     if is_xml:

@@ -16,6 +16,7 @@ def as_vector(name: str, value: ArrayLike, n: int) -> NDArray[np.float64]:
     Raises:
         ShapeError: if the size is not ``n``.
         NonFiniteError: if an entry is NaN or infinite.
+
     """
     arr = np.asarray(value, dtype=float)
     if arr.ndim == 0 or arr.reshape(-1).size != n or arr.ndim > 1 and arr.squeeze().ndim > 1:
