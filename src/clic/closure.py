@@ -18,7 +18,7 @@ previous tangent map, which keeps the solver on its assembly branch and never yi
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
@@ -62,6 +62,7 @@ class Assembly:
     Jp_pinv: NDArray[np.float64]
     residual: float
     rank: int
+    cache: dict = field(default_factory=dict)  # per-configuration results (gravity regressor)
 
 
 class ClosureSet:
@@ -95,6 +96,8 @@ class ClosureSet:
                                      spec.child_xyz, spec.child_rpy, off_c)
                 self.pairs.append((fp, fc))
         self.m = 3 * len(self.pairs)
+        self._S_template = np.zeros((model.nv, self.independent.size))
+        self._S_template[self.independent] = np.eye(self.independent.size)
 
     @staticmethod
     def _offsets(spec: ConstraintSpec) -> list[tuple[NDArray, NDArray]]:
@@ -126,30 +129,20 @@ class ClosureSet:
 
     def residual(self, data: pin.Data) -> NDArray[np.float64]:
         """Closure residual c(x) [m]; needs ``forwardKinematics`` + ``updateFramePlacements``."""
-        out = np.empty(self.m)
-        for k, (fp, fc) in enumerate(self.pairs):
-            out[3 * k: 3 * k + 3] = data.oMf[fp].translation - data.oMf[fc].translation
-        return out
+        oMf = data.oMf
+        return np.concatenate([oMf[fp].translation - oMf[fc].translation for fp, fc in self.pairs])
 
     def jacobian(self, model: pin.Model, data: pin.Data) -> NDArray[np.float64]:
         """Closure Jacobian dc/dx (m, nv); needs ``computeJointJacobians``."""
-        out = np.empty((self.m, model.nv))
-        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        for k, (fp, fc) in enumerate(self.pairs):
-            jp = pin.getFrameJacobian(model, data, fp, lwa)
-            jc = pin.getFrameJacobian(model, data, fc, lwa)
-            out[3 * k: 3 * k + 3] = jp[:3] - jc[:3]
-        return out
+        lwa, get = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED, pin.getFrameJacobian
+        return np.concatenate([get(model, data, fp, lwa)[:3] - get(model, data, fc, lwa)[:3]
+                               for fp, fc in self.pairs])
 
     def gamma(self, model: pin.Model, data: pin.Data) -> NDArray[np.float64]:
         """Acceleration bias dJc dx; needs ``forwardKinematics(x, v, 0)``."""
-        out = np.empty(self.m)
-        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        for k, (fp, fc) in enumerate(self.pairs):
-            ap = pin.getFrameClassicalAcceleration(model, data, fp, lwa).linear
-            ac = pin.getFrameClassicalAcceleration(model, data, fc, lwa).linear
-            out[3 * k: 3 * k + 3] = ap - ac
-        return out
+        lwa, acc = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED, pin.getFrameClassicalAcceleration
+        return np.concatenate([acc(model, data, fp, lwa).linear - acc(model, data, fc, lwa).linear
+                               for fp, fc in self.pairs])
 
     # -- solving -------------------------------------------------------------------------------
 
@@ -165,25 +158,24 @@ class ClosureSet:
         tangent map is exact on the five-bar's parallelogram (S constant). Away from
         singularities (sigma_i > 0.3 sigma_max) 1 - f_i < 2e-6 and S is the exact -Jp^+ Jq.
         """
-        n = self.independent.size
         Jp = Jc[:, self.passive]
-        Jq = Jc[:, self.independent]
         U, s, Vt = np.linalg.svd(Jp, full_matrices=False)
-        smax = max(float(s[0]), 1e-300) if s.size else 1.0
-        r = int(np.sum(s > SINGULAR_RTOL * smax))
-        s_c = TANGENT_FILTER_RTOL * smax
-        f = s**4 / (s**4 + s_c**4)
-        inv = np.divide(1.0, s, out=np.zeros_like(s), where=s > SINGULAR_RTOL * smax)
-        V = Vt.T
-        Jp_filt = (V * (f * inv)) @ U.T
-        Jp_trunc = (V * inv) @ U.T
-        S = np.zeros((Jc.shape[1], n))
-        S[self.independent] = np.eye(n)
+        smax = float(s[0]) if s.size and s[0] > 0 else 1.0
+        keep = s > SINGULAR_RTOL * smax
+        r = int(np.count_nonzero(keep))
+        s4 = s**4
+        f = s4 / (s4 + (TANGENT_FILTER_RTOL * smax) ** 4)
+        inv = np.where(keep, 1.0 / np.where(keep, s, 1.0), 0.0)
+        UT = U.T
+        Jp_trunc = (Vt.T * inv) @ UT
+        Jp_filt = (Vt.T * (f * inv)) @ UT
+        S = self._S_template.copy()
+        JqS = Jc[:, self.independent]
         if S_prev is None:  # no history: the plain truncated solution
-            Sp = -Jp_trunc @ Jq
+            S[self.passive] = -Jp_trunc @ JqS
         else:
-            Sp = -Jp_filt @ Jq + S_prev[self.passive] - (V * f) @ (Vt @ S_prev[self.passive])
-        S[self.passive] = Sp
+            Sp_prev = S_prev[self.passive]
+            S[self.passive] = -Jp_filt @ JqS + Sp_prev - (Vt.T * f) @ (Vt @ Sp_prev)
         return S, Jp_filt, Jp_trunc, r
 
     def solve(
@@ -208,21 +200,24 @@ class ClosureSet:
             pin.forwardKinematics(model, data, x)
             pin.updateFramePlacements(model, data)
             c = self.residual(data)
-            res = float(np.max(np.abs(c))) if c.size else 0.0
+            res = float(np.abs(c).max())
             pin.computeJointJacobians(model, data, x)
             S, Jp_pinv, Jp_trunc, r = self.tangent(self.jacobian(model, data), S_prev)
-            # Far from the solution take full (truncated) Newton steps. Close to it keep
-            # polishing with the filtered pseudo-inverse, which corrects the well-conditioned
-            # directions down to rounding level but leaves the weak direction of a singularity
-            # alone (there a step would only amplify rounding noise and push x off its branch).
-            step = (Jp_trunc if res >= RESIDUAL_TOL else Jp_pinv) @ c
-            size = float(np.max(np.abs(step))) if step.size else 0.0
-            if res < RESIDUAL_TOL and (size < 1e-15 or size > 0.5 * prev_step):
+            if res < RESIDUAL_TOL:
+                # Converged: one last polishing step with the filtered pseudo-inverse corrects
+                # the well-conditioned directions to rounding level but leaves the weak
+                # direction of a singularity alone (a step there only amplifies rounding
+                # noise and pushes x off its branch). S changes by O(step) < 1e-12: kept.
+                x[self.passive] -= Jp_pinv @ c
                 return Assembly(q.copy(), x, S, Jp_pinv, res, r)
+            step = Jp_trunc @ c
             x[self.passive] -= step
-            prev_step = size
             if not np.all(np.isfinite(x)):
                 break
+            size = float(np.max(np.abs(step)))
+            if size < 1e-15 or size > 0.9 * prev_step:
+                break  # Newton stalled: the residual cannot be reduced further
+            prev_step = size
         if res < ASSEMBLY_FAIL_TOL:
             return Assembly(q.copy(), x, S, Jp_pinv, res, r)
         names = ", ".join(s.name for s in self.specs)

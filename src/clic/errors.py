@@ -17,6 +17,7 @@ __all__ = [
     "NonFiniteError",
     "OptionalDependencyError",
     "ShapeError",
+    "SimulationError",
     "UrdfError",
     "UrdfNotFoundError",
 ]
@@ -63,6 +64,10 @@ class InvalidGainError(ClicError, ValueError):
 
 class FactorisationError(ClicError, ValueError):
     """An impedance profile has no real factorisation (s + l1)(s + l2)."""
+
+
+class SimulationError(ClicError, RuntimeError):
+    """A closed-loop simulation diverged (non-finite state) or left the workspace."""
 
 
 class OptionalDependencyError(ClicError, ImportError):

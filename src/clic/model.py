@@ -110,6 +110,8 @@ class Robot:
             j for j in range(self.nv) if j in set(independent.tolist()) or self.damping[j] != 0
         ]
         self._zeros_v = np.zeros(self.nv)
+        self._zeros_n = np.zeros(self.n)
+        self._tril = np.tril_indices(self.nv, -1)
         x0 = pin.neutral(model)
         if self.closures is None:
             S = np.eye(self.nv)[:, independent]
@@ -240,7 +242,7 @@ class Robot:
     def _bias(self, asm: Assembly, v: NDArray[np.float64]) -> NDArray[np.float64]:
         """Tree acceleration b with Jc (S ddq + b) + dJc v = 0 at tree velocity v."""
         b = np.zeros(self.nv)
-        if self.closures is not None:
+        if self.closures is not None and v.any():  # b is quadratic in v
             pin.forwardKinematics(self.model, self.data, asm.x, v, self._zeros_v)
             b[self._pas] = -asm.Jp_pinv @ self.closures.gamma(self.model, self.data)
         return b
@@ -309,9 +311,14 @@ class Robot:
     def mass_matrix(self, q: ArrayLike) -> NDArray[np.float64]:
         """Reduced inertia matrix M(q) = S^T M_tree S."""
         asm = self._at(self._check("q", q))
-        M = pin.crba(self.model, self.data, asm.x)
-        M = np.triu(M) + np.triu(M, 1).T
-        return asm.S.T @ M @ asm.S
+        S = asm.S
+        return S.T @ self._crba(asm.x) @ S
+
+    def _crba(self, x: NDArray) -> NDArray[np.float64]:
+        """Full symmetric tree inertia (Pinocchio fills the upper triangle only)."""
+        M = pin.crba(self.model, self.data, x)
+        M[self._tril] = M.T[self._tril]
+        return M
 
     def _rnea(self, asm: Assembly, dq: NDArray, ddq: NDArray) -> NDArray[np.float64]:
         v = asm.S @ dq
@@ -363,9 +370,7 @@ class Robot:
         """Acceleration ddq solving M ddq + C dq + g + F = tau (tau: [N m] on each joint)."""
         asm = self._at(self._check("q", q))
         dq, tau = self._check("dq", dq), self._check("tau", tau)
-        M = pin.crba(self.model, self.data, asm.x)
-        M = np.triu(M) + np.triu(M, 1).T
-        Mr = asm.S.T @ M @ asm.S
+        Mr = asm.S.T @ self._crba(asm.x) @ asm.S
         rhs = tau - self._rnea(asm, dq, np.zeros(self.n)) - self._friction(asm, dq)
         return np.linalg.solve(Mr, rhs)
 
@@ -377,6 +382,13 @@ class Robot:
         at = asm.S @ a + self._bias(asm, vt)
         return asm.S.T @ pin.computeJointTorqueRegressor(self.model, self.data, asm.x, vt, at)
 
+    def _gravity_regressor(self, asm: Assembly) -> NDArray[np.float64]:
+        """S^T Y_t(x, 0, 0), cached per configuration."""
+        Yg = asm.cache.get("Yg")
+        if Yg is None:
+            Yg = asm.cache["Yg"] = self._tree_regressor(asm, self._zeros_n, self._zeros_n)
+        return Yg
+
     def _friction_columns(self, asm: Assembly, dq: NDArray) -> NDArray[np.float64]:
         rows = asm.S[self._friction_joints]  # (nf, n)
         return rows.T * (rows @ dq)
@@ -386,7 +398,7 @@ class Robot:
         Yi = 0.25 * (
             self._tree_regressor(asm, dq + phi2, 2.0 * phi1)
             - self._tree_regressor(asm, dq - phi2, -2.0 * phi1)
-        ) + self._tree_regressor(asm, np.zeros(self.n), np.zeros(self.n))
+        ) + self._gravity_regressor(asm)
         return np.hstack([Yi, self._friction_columns(asm, dq)])
 
     def regressor_full(self, q: ArrayLike, dq: ArrayLike, phi1: ArrayLike, phi2: ArrayLike) -> NDArray:
@@ -405,8 +417,7 @@ class Robot:
         """Y_p with ``Y_p @ theta == M(q) dq`` (the momentum; no friction part)."""
         q, dq = self._check("q", q), self._check("dq", dq)
         asm = self._at(q)
-        zero = np.zeros(self.n)
-        Yp = self._tree_regressor(asm, zero, dq) - self._tree_regressor(asm, zero, zero)
+        Yp = self._tree_regressor(asm, self._zeros_n, dq) - self._gravity_regressor(asm)
         full = np.hstack([Yp, np.zeros((self.n, len(self._friction_joints)))])
         return full[:, self.base.independent]
 
@@ -419,8 +430,8 @@ class Robot:
         """
         q, dq = self._check("q", q), self._check("dq", dq)
         asm = self._at(q)
-        zero = np.zeros(self.n)
-        Yg = self._tree_regressor(asm, zero, zero)
+        zero = self._zeros_n
+        Yg = self._gravity_regressor(asm)
         YCt = np.empty_like(Yg)
         for i in range(self.n):
             e = np.zeros(self.n)

@@ -18,6 +18,11 @@ def as_vector(name: str, value: ArrayLike, n: int) -> NDArray[np.float64]:
         NonFiniteError: if an entry is NaN or infinite.
 
     """
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (n,):
+        # fast path (the control loop): a NaN or inf anywhere makes the dot product non-finite
+        dot = float(value @ value)
+        if dot == dot and dot != np.inf:
+            return value
     arr = np.asarray(value, dtype=float)
     if arr.ndim == 0 or arr.reshape(-1).size != n or arr.ndim > 1 and arr.squeeze().ndim > 1:
         raise ShapeError(f"{name} has shape {arr.shape} but the robot has n={n}: pass {n} values")

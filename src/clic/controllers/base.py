@@ -1,0 +1,96 @@
+"""The controller protocol and the machinery every impedance controller shares.
+
+A controller has ``reset(t, q, dq, tau_e)`` and ``step(t, q, dq, tau_e) -> u``; it is called
+once per control period with the measured state and interaction torque, and returns the torque
+held until the next call. It sees the robot's *structure* (its regressor) and never the true
+parameters, except the computed-torque oracle, which is given them explicitly.
+
+``telemetry`` holds what the controller chooses to log (reference, errors, estimates, ...).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..impedance import ImpedanceModel, ReferenceGenerator
+from ..model import Robot
+from ..regressor import Parametrisation
+from ..trajectory import Desired, Trajectory
+from ..validation import as_vector, positive
+
+__all__ = ["Controller", "ImpedanceController"]
+
+
+class Controller(ABC):
+    """The protocol of a sampled-data controller."""
+
+    name: str = "controller"
+    telemetry: dict[str, NDArray[np.float64] | float]
+
+    @abstractmethod
+    def reset(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> None:
+        """Initialise at time t [s] from the measured state."""
+
+    @abstractmethod
+    def step(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> NDArray[np.float64]:
+        """Control torque u [N m] for the period starting at t."""
+
+
+class ImpedanceController(Controller):
+    """Shared parts: desired trajectory, reference generator (6), parametrised regressor.
+
+    Args:
+        robot: the controller's model (structure only; a separate instance from the plant's).
+        impedance: target impedance.
+        trajectory: desired motion q_d(t).
+        dt: [s] control period.
+        parametrisation: theta_b = T theta' (default: the robot's base parameters).
+        theta_hat0: initial estimate theta'(0) (default: zeros).
+    """
+
+    def __init__(self, robot: Robot, impedance: ImpedanceModel, trajectory: Trajectory, dt: float,
+                 parametrisation: Parametrisation | None = None,
+                 theta_hat0: ArrayLike | None = None) -> None:
+        if impedance.n != robot.n or trajectory.n != robot.n:
+            from ..errors import ShapeError
+
+            raise ShapeError(
+                f"impedance.n={impedance.n}, trajectory.n={trajectory.n} but robot.n={robot.n}")
+        self.robot = robot
+        self.impedance = impedance
+        self.trajectory = trajectory
+        self.dt = positive("dt", dt)
+        self.par = parametrisation or robot.parametrisation()
+        self.p = self.par.size
+        self.theta_hat0 = (np.zeros(self.p) if theta_hat0 is None
+                           else as_vector("theta_hat0", theta_hat0, self.p).copy())
+        self.theta_hat = self.theta_hat0.copy()
+        self.reference = ReferenceGenerator(impedance, dt)
+        self.desired: Desired = trajectory(0.0)
+        self.telemetry = {}
+
+    def Y(self, q: NDArray, dq: NDArray, phi1: NDArray, phi2: NDArray) -> NDArray[np.float64]:
+        """Regressor in the controller's parametrisation, Y_b T."""
+        return self.robot.regressor(q, dq, phi1, phi2) @ self.par.T
+
+    def _reference(self, t: float, tau_e: NDArray, first: bool, q: NDArray, dq: NDArray) -> None:
+        """Advance (or, at reset, initialise) q_r to time t with the measured tau_e."""
+        self.desired = d = self.trajectory(t)
+        xi = self.impedance.xi(d.q, d.dq, d.ddq, tau_e)
+        if first:
+            self.reference.reset(q, dq, xi)  # q_r(0) = q(0), dq_r(0) = dq(0)
+        else:
+            self.reference.advance(xi)
+
+    def _log(self, q: NDArray, dq: NDArray, **values: NDArray | float) -> None:
+        """Record this tick's internals; e2 defaults to (dq_r - dq) + (q_r - q) (k1 = 1)."""
+        ref = self.reference
+        values.setdefault("e2", (ref.dq_r - dq) + (ref.q_r - q))
+        self.telemetry = {"q_r": ref.q_r.copy(), "dq_r": ref.dq_r.copy(),
+                          "theta_hat": self.theta_hat.copy(), **values}
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(robot={self.robot.name!r}, {self.impedance}, dt={self.dt})"

@@ -1,0 +1,137 @@
+"""The composite-learning impedance controller (CLIC) of the seed paper.
+
+Control law, Eq. (12) with the errata of DESIGN.md section 4::
+
+    u = k2 e2 + Y(ddq_r + k1 de1, dq_r + k1 e1, q, dq) theta_hat - beta(e2, tau_e)
+
+with e1 = q_r - q, e2 = de1 + k1 e1 (10); the interaction term, Eq. (13)::
+
+    beta = [1 - tanh(e2^T tau_e / eps)] tau_e   if e2^T tau_e >= 0,   tau_e otherwise
+
+and the composite-learning law, Eq. (21)::
+
+    theta_hat' = gamma (Y^T e2 + k_p e_p),   e_p = N_e - Q_e theta_hat   (0 before T_e)
+
+The filtered regressor W = phi * Y(ddq, dq, q, dq) of Eq. (17) is built without accelerations
+for any robot: W = alpha s/(s+alpha)[Y_p] + alpha/(s+alpha)[Y_o] = alpha Y_p + LP[Y_o - alpha Y_p],
+with Y_p the momentum regressor and Y_o the remaining one (DESIGN.md section 3). y = LP[u + tau_e]
+uses the held torque exactly (ZOH) and the sampled tau_e with a first-order hold.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..excitation import Excitation
+from ..filters import FirstOrder
+from ..impedance import ImpedanceModel
+from ..model import Robot
+from ..regressor import Parametrisation
+from ..trajectory import Trajectory
+from ..validation import positive
+from .base import ImpedanceController
+
+__all__ = ["CLIC", "beta"]
+
+
+def beta(e2: NDArray[np.float64], tau_e: NDArray[np.float64], eps: float) -> NDArray[np.float64]:
+    """Interaction term of Eq. (13): encourages (-> 0) or suppresses (= tau_e) the motion.
+
+    Continuous at e2^T tau_e = 0, where both branches give tau_e.
+    """
+    s = float(e2 @ tau_e)
+    return (1.0 - np.tanh(s / eps)) * tau_e if s >= 0.0 else tau_e.copy()
+
+
+class CLIC(ImpedanceController):
+    """Composite-learning impedance control, Eqs. (12), (13), (21).
+
+    Args:
+        robot, impedance, trajectory, dt, parametrisation, theta_hat0: see
+            :class:`~clic.controllers.base.ImpedanceController`.
+        k1: [1/s] gain of e2 = de1 + k1 e1.
+        k2: [N m s/rad] feedback gain.
+        gamma: learning rate.
+        k_p: weight of the prediction error (0: composite-free adaptation).
+        eps: [N m rad/s] width of the transition zone of beta.
+        alpha: [1/s] bandwidth of the filter (15).
+        tau_d: [s] excitation window.
+        rho: interval-excitation threshold on lambda_min(Q) (Definition 1). Not given by the
+            paper: it is the guaranteed rate gamma k_p rho of the parameter convergence.
+        encourage: use beta of (13); False gives beta = tau_e (the paper's Figs 3, 6).
+        te_rule: ``"first"`` (paper) or ``"max"``, see :mod:`clic.excitation`.
+    """
+
+    name = "clic"
+
+    def __init__(self, robot: Robot, impedance: ImpedanceModel, trajectory: Trajectory, dt: float,
+                 parametrisation: Parametrisation | None = None,
+                 theta_hat0: ArrayLike | None = None, *, k1: float = 1.0, k2: float = 2.0,
+                 gamma: float = 2.0, k_p: float = 4.0, eps: float = 0.01, alpha: float = 1.0,
+                 tau_d: float = 4.0, rho: float = 0.01, encourage: bool = True,
+                 te_rule: str = "first") -> None:
+        super().__init__(robot, impedance, trajectory, dt, parametrisation, theta_hat0)
+        self.k1, self.k2 = positive("k1", k1), positive("k2", k2)
+        self.gamma = positive("gamma", gamma)
+        self.k_p = positive("k_p", k_p, allow_zero=True)
+        self.eps, self.alpha = positive("eps", eps), positive("alpha", alpha)
+        self.tau_d, self.rho = positive("tau_d", tau_d), positive("rho", rho)
+        self.encourage, self.te_rule = bool(encourage), te_rule
+        n, p = robot.n, self.p
+        self._lp_Z = FirstOrder(self.alpha, dt, (n, p))
+        self._lp_y = FirstOrder(self.alpha, dt, (n,))
+        self.excitation = Excitation(n, p, dt, self.tau_d, self.rho, te_rule)
+        if not encourage:
+            self.name = "clic_no_beta"
+        elif self.k_p == 0.0:
+            self.name = "clic_kp0"
+
+    @property
+    def T_e(self) -> float | None:
+        """[s] the excitation instant found so far (None before it)."""
+        return self.excitation.T_e
+
+    def _regressors_for_W(self, q: NDArray, dq: NDArray) -> tuple[NDArray, NDArray]:
+        T = self.par.T
+        Yp = self.robot.momentum_regressor(q, dq) @ T
+        Yo = self.robot.remaining_regressor(q, dq) @ T
+        return Yp, Yo - self.alpha * Yp
+
+    def reset(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> None:
+        """Start at t with q_r = q, dq_r = dq and all filters at rest (W(t) = 0, y(t) = 0)."""
+        self.theta_hat = self.theta_hat0.copy()
+        self._reference(t, tau_e, True, q, dq)
+        self.excitation = Excitation(self.robot.n, self.p, self.dt, self.tau_d, self.rho, self.te_rule)
+        Yp, Z = self._regressors_for_W(q, dq)
+        self._lp_Z.x = -self.alpha * Yp  # phi * d/dt(Y_p) starts from zero with Y_p(0) != 0
+        self._lp_y.x = np.zeros(self.robot.n)
+        self._Z, self._tau_e, self._u = Z, tau_e.copy(), None
+
+    def _filters(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> None:
+        Yp, Z = self._regressors_for_W(q, dq)
+        if self._u is not None:  # advance from the previous tick to this one
+            self._lp_Z.foh(self._Z, Z)
+            self._lp_y.zoh(self._u)
+            self._lp_y.x += self._lp_y.b0 * self._tau_e + self._lp_y.b1 * tau_e
+        self._Z, self._tau_e = Z, tau_e.copy()
+        W = self.alpha * Yp + self._lp_Z.x
+        self.excitation.push(t, W, self._lp_y.x)
+
+    def step(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> NDArray[np.float64]:
+        """Torque for the period starting at t, then the parameter update, Eqs. (12), (21)."""
+        if self._u is not None:
+            self._reference(t, tau_e, False, q, dq)
+        ref = self.reference
+        e1, de1 = ref.q_r - q, ref.dq_r - dq
+        e2 = de1 + self.k1 * e1
+        Y = self.Y(q, dq, ref.ddq_r + self.k1 * de1, dq + e2)
+        b = beta(e2, tau_e, self.eps) if self.encourage else tau_e
+        u = self.k2 * e2 + Y @ self.theta_hat - b
+        self._filters(t, q, dq, tau_e)
+        ex = self.excitation
+        e_p = ex.prediction_error(self.theta_hat)
+        self._log(q, dq, e2=e2, beta=b.copy(), e_p=e_p, lambda_min=ex.lambda_min)
+        self.theta_hat = self.theta_hat + self.dt * self.gamma * (Y.T @ e2 + self.k_p * e_p)
+        self._u = u
+        return u

@@ -1,0 +1,134 @@
+"""Interval excitation: the sliding-window integrals Q(t), N(t) and the choice of T_e.
+
+Eqs. (19)-(20), (31)::
+
+    Q(t) = int_{t - tau_d}^{t} W^T W,     N(t) = int_{t - tau_d}^{t} W^T y
+
+Both are trapezoidal sums over the window, kept as running sums with a ring buffer of the last
+samples of W and y, so one tick costs O(n p^2) whatever the window length; the running sums are
+recomputed from the buffer once per window to stop rounding drift.
+
+T_e (not given by the paper, DESIGN.md section 4):
+
+* ``rule="first"`` (default): the first instant at which the window is full and
+  lambda_min(Q) >= rho; Q_e, N_e are frozen there;
+* ``rule="max"``: the most exciting full window seen so far (largest lambda_min >= rho),
+  re-checked every ``stride`` ticks.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import InvalidGainError
+from .validation import positive
+
+__all__ = ["Excitation", "SlidingWindow"]
+
+
+class SlidingWindow:
+    """Trapezoidal integrals of W^T W and W^T y over the last ``tau_d`` seconds.
+
+    Args:
+        n: rows of W.
+        p: columns of W (parameters).
+        dt: [s] sample period.
+        tau_d: [s] window length (a whole number of periods after rounding).
+    """
+
+    def __init__(self, n: int, p: int, dt: float, tau_d: float) -> None:
+        self.dt = positive("dt", dt)
+        self.m = max(1, int(round(positive("tau_d", tau_d) / dt)))  # periods in the window
+        self.W = np.zeros((self.m + 1, n, p))
+        self.y = np.zeros((self.m + 1, n))
+        self.count = 0  # samples pushed
+        self._SQ = np.zeros((p, p))  # sum of W_j^T W_j over the samples in the window
+        self._SN = np.zeros(p)
+        self.Q = np.zeros((p, p))
+        self.N = np.zeros(p)
+
+    @property
+    def full(self) -> bool:
+        """Whether the window [t - tau_d, t] lies inside the recorded history."""
+        return self.count > self.m
+
+    def push(self, W: NDArray[np.float64], y: NDArray[np.float64]) -> None:
+        """Add the sample at the current tick and update Q, N."""
+        slot = self.count % (self.m + 1)
+        if self.count > self.m:  # the oldest sample leaves the window
+            old_W, old_y = self.W[slot], self.y[slot]
+            self._SQ -= old_W.T @ old_W
+            self._SN -= old_W.T @ old_y
+        self.W[slot] = W
+        self.y[slot] = y
+        self._SQ += W.T @ W
+        self._SN += W.T @ y
+        self.count += 1
+        if self.count % (self.m + 1) == 0:  # once per window (buffer full): exact sums
+            self._SQ = np.einsum("kij,kil->jl", self.W, self.W)
+            self._SN = np.einsum("kij,ki->j", self.W, self.y)
+        first = self.W[self.count % (self.m + 1)] if self.full else self.W[0]
+        first_y = self.y[self.count % (self.m + 1)] if self.full else self.y[0]
+        ends_Q = first.T @ first + W.T @ W
+        ends_N = first.T @ first_y + W.T @ y
+        if self.count == 1:
+            self.Q[:] = 0.0
+            self.N[:] = 0.0
+        else:
+            self.Q = self.dt * (self._SQ - 0.5 * ends_Q)
+            self.N = self.dt * (self._SN - 0.5 * ends_N)
+
+
+class Excitation:
+    """The window integrals plus the interval-excitation test that fixes T_e.
+
+    Args:
+        n: rows of W; p: number of parameters.
+        dt: [s] control period; tau_d: [s] window length.
+        rho: IE threshold on lambda_min(Q), Definition 1.
+        rule: ``"first"`` (the paper's reading) or ``"max"`` (most exciting window so far).
+        stride: ticks between lambda_min evaluations once they only serve the log (and, for
+            ``"max"``, between re-checks).
+    """
+
+    def __init__(self, n: int, p: int, dt: float, tau_d: float, rho: float,
+                 rule: str = "first", stride: int = 10) -> None:
+        if rule not in ("first", "max"):
+            raise InvalidGainError(f"rule={rule!r}: use 'first' or 'max'")
+        if stride < 1:
+            raise InvalidGainError(f"stride={stride} must be >= 1")
+        self.window = SlidingWindow(n, p, dt, tau_d)
+        self.rho = positive("rho", rho)
+        self.rule = rule
+        self.stride = stride
+        self.dt = dt
+        self.T_e: float | None = None
+        self.Q_e = np.zeros((p, p))
+        self.N_e = np.zeros(p)
+        self.lambda_min = 0.0
+        self.lambda_e = 0.0
+        self._ticks = 0
+
+    def push(self, t: float, W: NDArray[np.float64], y: NDArray[np.float64]) -> None:
+        """Add the sample of time t [s]; update lambda_min and, if the rule says so, T_e."""
+        win = self.window
+        win.push(W, y)
+        self._ticks += 1
+        searching = self.T_e is None or self.rule == "max"
+        if not (searching and win.full) and self._ticks % self.stride:
+            return  # lambda_min is only logged here: every stride ticks is enough
+        self.lambda_min = float(np.linalg.eigvalsh(win.Q)[0])
+        if win.full and self.lambda_min >= self.rho and (
+            self.T_e is None or (self.rule == "max" and self.lambda_min > self.lambda_e)
+        ):
+            self.T_e = t
+            self.Q_e = win.Q.copy()
+            self.N_e = win.N.copy()
+            self.lambda_e = self.lambda_min
+
+    def prediction_error(self, theta_hat: NDArray[np.float64]) -> NDArray[np.float64]:
+        """e_p = N_e - Q_e theta_hat (= Q_e theta_tilde), zero before T_e, Eq. (19), (31)."""
+        if self.T_e is None:
+            return np.zeros_like(theta_hat)
+        return self.N_e - self.Q_e @ theta_hat

@@ -1,0 +1,57 @@
+"""Interaction-force profiles f_e(t): world-frame forces [N] applied at a robot frame."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["ForceProfile", "PaperForce", "ScaledPaperForce"]
+
+
+class ForceProfile(Protocol):
+    """A force [N] in world coordinates, as a function of time [s]."""
+
+    def __call__(self, t: float) -> NDArray[np.float64]:
+        """The (3,) force at time t."""
+        ...
+
+
+def paper_magnitude(t: float) -> float:
+    """f_e1 = f_e2 of Eq. (38) [N]; held at its final value 6 N after 18 s."""
+    if t <= 3.0:
+        return 5.0
+    if t <= 5.0:
+        return 5.0 + 2.5 * (t - 3.0)
+    if t <= 10.0:
+        return 10.0
+    if t <= 14.0:
+        return 10.0 + 2.0 * (t - 10.0)
+    return 18.0 - 3.0 * (min(t, 18.0) - 14.0)
+
+
+@dataclass(frozen=True)
+class PaperForce:
+    """The paper's interaction force (38): f_e = [f, f, 0] in the robot's plane."""
+
+    def __call__(self, t: float) -> NDArray[np.float64]:
+        f = paper_magnitude(t)
+        return np.array([f, f, 0.0])
+
+
+@dataclass(frozen=True)
+class ScaledPaperForce:
+    """The shape of (38), scaled: f_e(t) = scale * (f(t) / 18 N) * direction.
+
+    Attributes:
+        direction: (3,) unit direction in the world.
+        scale: [N] peak force (reached at t = 14 s).
+    """
+
+    direction: NDArray[np.float64]
+    scale: float
+
+    def __call__(self, t: float) -> NDArray[np.float64]:
+        return self.scale * paper_magnitude(t) / 18.0 * self.direction

@@ -1,0 +1,150 @@
+"""Scenarios: the paper's Case 1 and Case 2 (section 4), and the controller factory.
+
+Defaults of DESIGN.md section 4: q(0) = dq(0) = 0, q_r(0) = q(0), 18 s, the force (38) at P,
+theta_hat(0) = [0.6, 0.8, 1.0, 0.4, 0.4] for every model-based controller (in the paper's
+5-parameter model), CLIC gains k1 = 1, k2 = 2, gamma = 2, k_p = 4, eps = 0.01, tau_d = 4 s,
+alpha = 1; adaptive gain 2 and rate 4; sliding-mode gain 5, bound 1.08, boundary 0.01.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .controllers import (
+    CLIC,
+    AdaptiveImpedance,
+    ComputedTorqueImpedance,
+    Controller,
+    RobustImpedance,
+    SlidingModeImpedance,
+)
+from .errors import InvalidGainError
+from .forces import ForceProfile, PaperForce
+from .impedance import ImpedanceModel
+from .model import Robot, load_robot
+from .regressor import Parametrisation
+from .sim import Result, Simulator
+from .trajectory import PaperTrajectory, Trajectory
+
+__all__ = ["CONTROLLERS", "Scenario", "make_controller", "paper_case", "run"]
+
+#: controller names accepted everywhere (scripts, factory), with a one-line description
+CONTROLLERS: dict[str, str] = {
+    "clic": "CLIC, Eqs. (12), (13), (21)",
+    "clic_no_beta": "CLIC without the encouragement term (beta = tau_e), Figs 3, 6",
+    "clic_kp0": "CLIC with k_p = 0 (no composite learning: plain adaptation)",
+    "adaptive": "adaptive impedance control [24, 25] (needs a real factorisation)",
+    "smc": "sliding-mode impedance control [19], Eq. (39)",
+    "robust": "robust impedance control [20] with the boundary layer, Eq. (42)",
+    "robust_pure": "robust impedance control [20] without boundary layer, Eq. (41)",
+    "ct": "computed-torque impedance control with the exact model (the ideal)",
+}
+
+PAPER_THETA_HAT0 = np.array([0.6, 0.8, 1.0, 0.4, 0.4])
+
+
+@dataclass
+class Scenario:
+    """Everything that defines a run, except the controller and the rate.
+
+    Attributes:
+        name: short name (``case1``, ``case2``, ...).
+        robot: robot name or URDF path.
+        impedance: target impedance.
+        trajectory: desired motion.
+        force: interaction force profile, applied at ``frame``.
+        frame: frame of the interaction point.
+        q0, dq0: initial state.
+        duration: [s] simulated time.
+        theta_hat0: initial estimate in the parametrisation (None: zeros).
+        parametrisation: ``"paper"`` (the five-bar's 5 parameters) or ``"base"``.
+        gains: per-controller keyword overrides, e.g. ``{"clic": {"rho": 0.02}}``.
+        robot_kwargs: extra arguments of :func:`clic.load_robot` (locked joints).
+    """
+
+    name: str
+    robot: str
+    impedance: ImpedanceModel
+    trajectory: Trajectory
+    force: ForceProfile | None
+    frame: str | None
+    q0: NDArray[np.float64]
+    dq0: NDArray[np.float64]
+    duration: float
+    theta_hat0: NDArray[np.float64] | None = None
+    parametrisation: str = "base"
+    gains: dict[str, dict[str, Any]] = field(default_factory=dict)
+    robot_kwargs: dict[str, Any] = field(default_factory=dict)
+
+    def load_robot(self) -> Robot:
+        """A fresh robot instance (plant and controller each get their own)."""
+        return load_robot(self.robot, **self.robot_kwargs)
+
+    def make_parametrisation(self, robot: Robot) -> Parametrisation:
+        """The controller's parametrisation on ``robot``."""
+        if self.parametrisation == "paper":
+            from .paper import paper_parametrisation
+
+            return paper_parametrisation(robot)
+        return robot.parametrisation()
+
+
+def paper_case(case: int) -> Scenario:
+    """The paper's Case 1 (Md = I, Bd = 10 I, Kd = 21 I) or Case 2 (Kd = 30 I)."""
+    if case not in (1, 2):
+        raise InvalidGainError(f"case={case!r}: the paper has Case 1 and Case 2")
+    kd = 21.0 if case == 1 else 30.0
+    return Scenario(
+        name=f"case{case}", robot="five_bar", impedance=ImpedanceModel(1.0, 10.0, kd, n=2),
+        trajectory=PaperTrajectory(), force=PaperForce(), frame="P",
+        q0=np.zeros(2), dq0=np.zeros(2), duration=18.0, theta_hat0=PAPER_THETA_HAT0.copy(),
+        parametrisation="paper",
+    )
+
+
+def make_controller(name: str, scenario: Scenario, robot: Robot, dt: float,
+                    **overrides: Any) -> Controller:
+    """Build controller ``name`` of :data:`CONTROLLERS` for ``scenario`` on ``robot``.
+
+    Raises:
+        InvalidGainError: for an unknown name (lists the known ones).
+        FactorisationError: for ``adaptive`` on an impedance without real factorisation.
+    """
+    if name not in CONTROLLERS:
+        raise InvalidGainError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}")
+    par = scenario.make_parametrisation(robot)
+    args = (robot, scenario.impedance, scenario.trajectory, dt, par)
+    kw: dict[str, Any] = {**scenario.gains.get(name, {}), **overrides}
+    th0 = scenario.theta_hat0
+    factories: dict[str, Callable[[], Controller]] = {
+        "clic": lambda: CLIC(*args, th0, **kw),
+        "clic_no_beta": lambda: CLIC(*args, th0, encourage=False, **kw),
+        "clic_kp0": lambda: CLIC(*args, th0, k_p=0.0, **kw),
+        "adaptive": lambda: AdaptiveImpedance(*args, th0, **kw),
+        "smc": lambda: SlidingModeImpedance(*args, th0, **kw),
+        "robust": lambda: RobustImpedance(*args, th0, **kw),
+        "robust_pure": lambda: RobustImpedance(*args, th0, boundary=0.0, **kw),
+        "ct": lambda: ComputedTorqueImpedance(*args, **kw),
+    }
+    return factories[name]()
+
+
+def run(scenario: Scenario, controller: str, rate_hz: float = 1000.0,
+        duration: float | None = None, substeps: int = 1,
+        progress: Callable[[float], None] | None = None, **overrides: Any) -> Result:
+    """Simulate ``scenario`` with ``controller`` at ``rate_hz``; returns the :class:`Result`."""
+    if not rate_hz > 0:
+        raise InvalidGainError(f"rate_hz={rate_hz!r} must be > 0")
+    dt = 1.0 / rate_hz
+    plant, model = scenario.load_robot(), scenario.load_robot()
+    ctrl = make_controller(controller, scenario, model, dt, **overrides)
+    sim = Simulator(plant, ctrl, scenario.impedance, scenario.force, scenario.frame, dt, substeps)
+    result = sim.run(scenario.q0, scenario.dq0, duration or scenario.duration, progress)
+    result.params["scenario"] = scenario.name
+    result.params["overrides"] = {k: v for k, v in overrides.items() if np.isscalar(v)}
+    return result

@@ -1,0 +1,75 @@
+"""Desired joint trajectories q_d(t) with exact derivatives."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["Desired", "PaperTrajectory", "SumOfSines", "Trajectory"]
+
+
+class Desired(NamedTuple):
+    """q_d, dq_d, ddq_d at one instant."""
+
+    q: NDArray[np.float64]
+    dq: NDArray[np.float64]
+    ddq: NDArray[np.float64]
+
+
+class Trajectory(Protocol):
+    """Anything that gives the desired motion at time t [s]."""
+
+    n: int
+
+    def __call__(self, t: float) -> Desired:
+        """Desired position, velocity and acceleration at t."""
+        ...
+
+
+@dataclass(frozen=True)
+class SumOfSines:
+    """q_d(t) = center + sum_k amp_k sin(2 pi t / period_k + phase_k), per joint.
+
+    Attributes:
+        center: (n,) [rad] posture the motion is centred on.
+        amplitude: (n, K) [rad].
+        period: (n, K) [s].
+        phase: (n, K) [rad].
+    """
+
+    center: NDArray[np.float64]
+    amplitude: NDArray[np.float64]
+    period: NDArray[np.float64]
+    phase: NDArray[np.float64]
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return int(self.center.size)
+
+    def __call__(self, t: float) -> Desired:
+        w = 2 * np.pi / self.period
+        arg = w * t + self.phase
+        s, c = np.sin(arg), np.cos(arg)
+        return Desired(self.center + np.sum(self.amplitude * s, axis=1),
+                       np.sum(self.amplitude * w * c, axis=1),
+                       -np.sum(self.amplitude * w**2 * s, axis=1))
+
+
+class PaperTrajectory:
+    """The paper's desired trajectory, Eq. (37): q_d1 = 0.2 + 0.5 cos(pi t/5), q_d2 = 0.2 + 0.5 sin."""
+
+    n = 2
+
+    def __call__(self, t: float) -> Desired:
+        w = np.pi / 5
+        c, s = np.cos(w * t), np.sin(w * t)
+        return Desired(np.array([0.2 + 0.5 * c, 0.2 + 0.5 * s]),
+                       np.array([-0.5 * w * s, 0.5 * w * c]),
+                       np.array([-0.5 * w**2 * c, -0.5 * w**2 * s]))
+
+    def __repr__(self) -> str:
+        return "PaperTrajectory(Eq. 37)"
