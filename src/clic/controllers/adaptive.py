@@ -33,6 +33,9 @@ class AdaptiveImpedance(ImpedanceController):
     Args:
         K: feedback gain on z (the paper: 2).
         Gamma: learning rate (the paper: 4).
+        lambda2: which root of the factorisation multiplies e~ in z: ``"slow"`` (default,
+            Case 1: z = de~ + 3 e~ - psi, psi' = -7 psi + Md^-1 tau_e) or ``"fast"``. The
+            references leave it open; the slow root keeps z(0) small when q(0) != q_d(0).
         (others as :class:`~clic.controllers.base.ImpedanceController`)
 
     Raises:
@@ -43,8 +46,12 @@ class AdaptiveImpedance(ImpedanceController):
 
     def __init__(self, robot: Robot, impedance: ImpedanceModel, trajectory: Trajectory, dt: float,
                  parametrisation: Parametrisation | None = None,
-                 theta_hat0: ArrayLike | None = None, *, K: float = 2.0, Gamma: float = 4.0) -> None:
-        self.l1, self.l2 = impedance.factorisation()  # refuses Case 2 before anything else
+                 theta_hat0: ArrayLike | None = None, *, K: float = 2.0, Gamma: float = 4.0,
+                 lambda2: str = "slow") -> None:
+        slow, fast = impedance.factorisation()  # refuses Case 2 before anything else
+        if lambda2 not in ("slow", "fast"):
+            raise ValueError(f"lambda2={lambda2!r}: use 'slow' or 'fast'")
+        self.l1, self.l2 = (fast, slow) if lambda2 == "slow" else (slow, fast)
         super().__init__(robot, impedance, trajectory, dt, parametrisation, theta_hat0)
         self.K, self.Gamma = positive("K", K), positive("Gamma", Gamma)
         # psi' = -l1 psi + Md^-1 tau_e, per joint; l1 > 0 since Md, Bd, Kd > 0

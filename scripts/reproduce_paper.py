@@ -1,0 +1,75 @@
+#!/usr/bin/env python
+"""Reproduce the paper's simulations (Figs 2-8) and check its claims.
+
+By default every run behind Figs 2-8 (Case 1: CLIC, CLIC without encouragement, adaptive
+[24, 25]; Case 2: CLIC, CLIC without encouragement, sliding-mode [19], robust [20] with the
+boundary layer), plus the exact-model computed-torque ideal, at 1 kHz and 10 kHz. Writes into
+--out: one .npz per run (case1_clic_1000.npz, ...), metrics.json, fig2.png ... fig8.png (from
+the highest rate run) and report.md (paper claim -> our number -> holds or not).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from clic.errors import ClicError
+from clic.reproduction import FIGURES, default_specs, run_batch
+from clic.report import run_key
+from clic.scenarios import CONTROLLERS
+from clic.sim import Result
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter,
+                                epilog=__doc__.split("\n\n", 1)[1])
+    p.add_argument("--out", default="out/paper", help="output folder (default: out/paper)")
+    p.add_argument("--rate", type=int, action="append", metavar="HZ",
+                   help="control rate [Hz], repeatable (default: 1000 and 10000)")
+    p.add_argument("--case", type=int, action="append", choices=(1, 2),
+                   help="paper case, repeatable (default: both)")
+    p.add_argument("--controller", action="append", choices=sorted(CONTROLLERS), metavar="NAME",
+                   help="controller, repeatable (default: the paper's set); one of "
+                   + ", ".join(CONTROLLERS))
+    p.add_argument("--duration", type=float, default=None,
+                   help="simulated time [s] (default: the paper's 18 s)")
+    p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
+                   help="parallel runs (default: %(default)s)")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    args = p.parse_args(argv)
+    rates = args.rate or [1000, 10000]
+    if any(r <= 0 for r in rates):
+        p.error("--rate must be a positive number of Hz")
+    if args.duration is not None and args.duration <= 0:
+        p.error("--duration must be > 0 seconds")
+    if args.jobs < 1:
+        p.error("--jobs must be >= 1")
+    specs = default_specs(rates, args.case, args.controller)
+    print(f"{len(specs)} runs into {args.out} ({args.jobs} at a time)")
+    try:
+        metrics = run_batch(specs, args.out, args.duration, args.jobs)
+    except ClicError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if not args.no_figures:
+        from clic_viz.figures import paper_figure
+
+        for num, (case, ctrl) in FIGURES.items():
+            keys = [run_key(case, ctrl, r) for r in sorted(rates, reverse=True)]
+            key = next((k for k in keys if k in metrics), None)
+            if key is None:
+                continue
+            res = Result.load(Path(args.out) / f"{key}.npz")
+            path = paper_figure(res, Path(args.out) / f"fig{num}.png",
+                                title=f"Fig. {num}: Case {case}, {CONTROLLERS[ctrl]} "
+                                      f"({res.params['rate_hz']} Hz)")
+            print(f"wrote {path}")
+    print(f"wrote {Path(args.out) / 'metrics.json'} and {Path(args.out) / 'report.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,68 @@
+"""Paper-style figures of a run: impedance error, torques, parameter estimates vs truth."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from clic.sim import Result
+
+from ._deps import require
+
+__all__ = ["paper_figure"]
+
+_COLORS = ("tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:pink")
+
+
+def paper_figure(result: Result, path: str | os.PathLike[str], title: str | None = None) -> Path:
+    """Write a PNG in the style of the paper's Figs 2-8 and return its path.
+
+    Panels: (a) impedance error e(1..n) (5) with the paper's 0.002 band, (b) control torques
+    u, (c) parameter estimates theta_hat (solid) against the true theta (dashed), with T_e
+    marked when the controller found one.
+    """
+    mpl = require("matplotlib")
+    mpl.use("Agg")
+    plt = require("matplotlib.pyplot")
+    t, e, u, th = result.t, result.e, result.u, result.theta_hat
+    names = result.params.get("parameter_names") or [f"theta{k + 1}" for k in range(th.shape[1])]
+    fig, axes = plt.subplots(3, 1, figsize=(8, 9), sharex=True, constrained_layout=True)
+    ax = axes[0]
+    for i in range(e.shape[1]):
+        ax.plot(t, e[:, i], color=_COLORS[i % 7], lw=1.0, label=f"e({i + 1})")
+    ax.axhspan(-0.002, 0.002, color="0.85", zorder=0, label="|e| < 0.002")
+    lim = max(0.05, 1.1 * float(np.max(np.abs(e[t >= min(4.0, t[-1] / 2)]))))
+    ax.set_ylim(-lim, lim)
+    ax.set_ylabel("impedance error e [N m]")
+    ax.legend(loc="upper right", ncol=3, fontsize=8)
+    ax.grid(alpha=0.3)
+    ax = axes[1]
+    for i in range(u.shape[1]):
+        ax.plot(t, u[:, i], color=_COLORS[i % 7], lw=0.8, label=f"u{i + 1}")
+    ax.set_ylabel("control torque u [N m]")
+    ax.legend(loc="upper right", ncol=3, fontsize=8)
+    ax.grid(alpha=0.3)
+    ax = axes[2]
+    truth = result.theta_true
+    for k in range(th.shape[1]):
+        c = _COLORS[k % 7]
+        ax.plot(t, th[:, k], color=c, lw=1.2, label=f"{names[k]}")
+        if truth.size == th.shape[1]:
+            ax.axhline(truth[k], color=c, ls="--", lw=0.8)
+    if result.T_e is not None:
+        for a in axes:
+            a.axvline(result.T_e, color="k", ls=":", lw=1.0)
+        axes[2].text(result.T_e, axes[2].get_ylim()[1], " T_e", va="top", fontsize=8)
+    ax.set_ylabel("estimates (solid) / truth (dashed)")
+    ax.set_xlabel("t [s]")
+    ax.legend(loc="upper right", ncol=5, fontsize=7)
+    ax.grid(alpha=0.3)
+    p = result.params
+    fig.suptitle(title or f"{p.get('scenario', '')} {p.get('controller')} at {p.get('rate_hz')} Hz")
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+    return out
