@@ -78,6 +78,7 @@ class Robot:
         if not isinstance(source, RobotSource):
             source = resolve_robot(source)
         self.source = source
+        self.locked_joints = list(locked_joints or [])
         self.doc: UrdfDocument = parse_urdf(source.path)
         self.name = source.name
         model = self._build_tree(self.doc, [*source.locked_joints, *(locked_joints or [])])
@@ -460,6 +461,10 @@ class Robot:
             raise UrdfError("the robot's base parameters are not of the form T theta'")
         labels = tuple(names) if names else tuple(f"theta'_{k + 1}" for k in range(T.shape[1]))
         return Parametrisation(T, labels, sol)
+
+    def clone(self) -> Robot:
+        """A new, independent instance of the same robot (own pin.Data and assembly state)."""
+        return Robot(self.source, locked_joints=self.locked_joints)
 
     def __repr__(self) -> str:
         closures = [c.name for c in self.doc.constraints]

@@ -113,8 +113,12 @@ def render_report(claims: list[Claim], metrics: dict[str, dict[str, Any]], notes
     lines = ["# The paper's claims against our simulations", "",
              "| paper claim | criterion | rate | our number | verdict |",
              "|---|---|---|---|---|"]
+    def cell(text: str) -> str:
+        return text.replace("|", "\\|")  # a bare | would end the table cell
+
     for c in claims:
-        lines.append(f"| {c.claim} | {c.criterion} | {c.rate_hz} Hz | {c.measured} | {word[c.holds]} |")
+        lines.append(f"| {cell(c.claim)} | {cell(c.criterion)} | {c.rate_hz} Hz | {cell(c.measured)} "
+                     f"| {word[c.holds]} |")
     lines += ["", "## Metrics of every run", "",
               "| run | max abs e last 2 s | RMS e [0,8] s | RMS e | settle 0.05 [s] | settle 0.01 [s] "
               "| rel. theta error end | peak abs u | chattering [N m/s] | T_e [s] | wall [s] |",

@@ -1,0 +1,119 @@
+#!/usr/bin/env python
+"""Simulate a closed-loop run and animate it in Meshcat (the main job).
+
+With no arguments: the paper's Case 1 with CLIC at 1 kHz on the five-bar, 18 s. The page shows
+every link (URDF geometry and colours; passive links and the closure joint move), the
+interaction force as an arrow at P (2 cm per N by default; green while beta encourages the
+motion, red while it suppresses it), translucent ghosts of the reference q_r (cyan) and the
+desired q_d (grey), and the path of P (orange). Use Meshcat's Animations panel to play, pause
+and scrub. The Meshcat server listens on 127.0.0.1 only and is shut down on exit (Ctrl-C).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+from clic.errors import ClicError
+from clic.scenarios import CONTROLLERS, paper_case, run
+
+
+def _positive(kind: type, name: str):  # type: ignore[no-untyped-def]
+    def parse(text: str):  # type: ignore[no-untyped-def]
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not value > 0:
+            raise argparse.ArgumentTypeError(f"{name} must be > 0, got {text!r}")
+        return value
+    return parse
+
+
+def _bar(frac: float) -> None:
+    n = int(30 * frac)
+    sys.stderr.write(f"\rsimulating [{'#' * n}{'.' * (30 - n)}] {100 * frac:5.1f} %")
+    if frac >= 1.0:
+        sys.stderr.write("\n")
+    sys.stderr.flush()
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                epilog=__doc__.split("\n\n", 1)[1],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--case", type=int, choices=(1, 2), default=1,
+                   help="the paper's impedance profile: 1 (Kd = 21 I) or 2 (Kd = 30 I); default 1")
+    p.add_argument("--controller", choices=list(CONTROLLERS), default="clic", metavar="NAME",
+                   help="controller (default clic): " + "; ".join(f"{k}: {v}" for k, v in CONTROLLERS.items()))
+    p.add_argument("--rate", type=_positive(float, "--rate"), default=1000.0, metavar="HZ",
+                   help="control rate [Hz] (default 1000)")
+    p.add_argument("--duration", type=_positive(float, "--duration"), default=18.0, metavar="S",
+                   help="simulated time [s] (default: the paper's 18 s)")
+    p.add_argument("--speed", type=_positive(float, "--speed"), default=1.0, metavar="X",
+                   help="playback speed, 1 = real time (default 1)")
+    p.add_argument("--force-scale", type=_positive(float, "--force-scale"), default=0.02,
+                   metavar="M_PER_N", help="arrow length per newton [m/N] (default 0.02)")
+    p.add_argument("--fps", type=_positive(float, "--fps"), default=30.0,
+                   help="animation frames per second (default 30)")
+    p.add_argument("--save", metavar="PATH.html", type=Path,
+                   help="also write a self-contained static HTML page of the animation")
+    p.add_argument("--plot", metavar="PATH.png", type=Path,
+                   help="also write the paper-style figure of the same run")
+    p.add_argument("--no-wait", action="store_true",
+                   help="write, print the URL and exit instead of serving until Ctrl-C")
+    args = p.parse_args(argv)
+    for opt, suffix in (("save", ".html"), ("plot", ".png")):
+        path = getattr(args, opt)
+        if path is not None and path.suffix.lower() != suffix:
+            p.error(f"--{opt} must end in {suffix}, got {str(path)!r}")
+    try:
+        from clic_viz.animation import animate
+        from clic_viz.server import meshcat_server
+    except ImportError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    scenario = paper_case(args.case)
+    try:
+        print(f"{scenario.name}: {CONTROLLERS[args.controller]} at {args.rate:g} Hz, "
+              f"{args.duration:g} s on {scenario.robot}")
+        result = run(scenario, args.controller, args.rate, duration=args.duration, progress=_bar)
+    except ClicError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    m = result.metrics()
+    print(f"max |e| over the last 2 s {m['e_max_last2s']:.4f} N m, T_e = {m['T_e']}, "
+          f"final relative parameter error {m['theta_rel_error']:.3f}")
+    if args.plot:
+        from clic_viz.figures import paper_figure
+
+        print(f"wrote {paper_figure(result, args.plot)}")
+    robot = scenario.load_robot()
+    with meshcat_server() as vis:
+        animate(result, robot, vis, fps=args.fps, speed=args.speed, force_scale=args.force_scale)
+        if args.save:
+            args.save.parent.mkdir(parents=True, exist_ok=True)
+            args.save.write_text(vis.static_html())
+            print(f"wrote {args.save} (self-contained, open it in any browser)")
+        url = vis.url()
+        print(f"Meshcat: {url}  (Animations panel: play / pause / scrub)")
+        if args.no_wait:
+            return 0
+        if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY") or sys.platform in ("darwin", "win32"):
+            import webbrowser
+
+            webbrowser.open(url, new=2)
+        print("serving; press Ctrl-C to stop")
+        try:
+            while True:
+                time.sleep(1.0)
+        except KeyboardInterrupt:
+            print("\nstopping the Meshcat server")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

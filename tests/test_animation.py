@@ -1,0 +1,79 @@
+"""The main job: scripts/animate.py writes a self-contained animation; a real browser shows it."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+LINK_RGB = {  # the five-bar's URDF colours (rgba in urdf/five_bar.urdf)
+    "link1": (217, 38, 38), "link2": (38, 89, 217), "link3": (38, 178, 64), "link4": (242, 153, 26),
+}
+ARROW_RGB = {"suppress": (221, 34, 34), "encourage": (34, 187, 68)}
+
+
+@pytest.fixture(scope="module")
+def saved_page(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("anim") / "out.html"
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "animate.py"), "--no-wait", "--save", str(out),
+         "--duration", "3"], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert "http://127.0.0.1:" in proc.stdout
+    return out
+
+
+def test_saved_page_is_self_contained_and_holds_the_animation(saved_page):
+    html = saved_page.read_text()
+    assert len(html) > 100_000
+    # no external network references: no src/href to http(s), no fetch of a remote URL
+    refs = re.findall(r"""(?:src|href)\s*=\s*["'](https?:[^"']*)""", html)
+    assert refs == []
+    fetches = re.findall(r"""fetch\(\s*["']([^"']*)""", html)
+    assert fetches and all(f.startswith("data:") for f in fetches)
+    assert "set_animation" in html or "animation" in html
+
+
+def test_meshcat_server_is_shut_down(saved_page):
+    ps = subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True).stdout
+    assert "meshcat-server" not in ps
+
+
+def test_bad_option_value_is_one_line_error():
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "animate.py"), "--case", "3"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert "choose from 1, 2" in proc.stderr
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "animate.py"), "--rate", "-5"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "must be > 0" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def _has_colour(img: np.ndarray, rgb: tuple[int, int, int], tol: int = 40, min_pixels: int = 20) -> bool:
+    d = np.abs(img[:, :, :3].astype(int) - np.array(rgb)).max(axis=2)
+    return int(np.sum(d < tol)) >= min_pixels
+
+
+@pytest.mark.browser
+@pytest.mark.skipif(shutil.which("chromium") is None or shutil.which("chromedriver") is None,
+                    reason="needs Debian's chromium and chromium-driver (installed by .ci/run)")
+def test_real_browser_shows_links_arrow_and_motion(saved_page, tmp_path):
+    pytest.importorskip("selenium")
+    import matplotlib.image as mpimg
+
+    from clic_viz.browser import screenshots
+
+    shots = screenshots(saved_page, [0.4, 2.6], tmp_path)
+    a, b = ((mpimg.imread(s)[:, :, :3] * 255).astype(np.uint8) for s in shots)
+    for name, rgb in LINK_RGB.items():
+        assert _has_colour(a, rgb), f"{name} colour {rgb} not on screen"
+    assert any(_has_colour(a, rgb) for rgb in ARROW_RGB.values()), "no force arrow on screen"
+    moved = np.abs(a.astype(int) - b.astype(int)).max(axis=2) > 60
+    assert moved.sum() > 500, "the two animation times look the same"

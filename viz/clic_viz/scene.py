@@ -1,0 +1,150 @@
+"""Meshcat scene objects: a robot's visual geometry, ghosts, force arrows, paths.
+
+A Meshcat animation frame keeps position and rotation but drops scale, so nothing here is
+scaled over time: an arrow of varying length is a head cone plus ``K`` equal shaft segments
+spread evenly between the tail and the head (they overlap for short arrows), and a hidden
+object is moved far below the scene.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from clic.model import Robot
+
+from ._deps import require
+
+__all__ = ["Arrow", "RobotGeometry", "HIDDEN"]
+
+#: pose that puts an object out of sight (animation frames cannot toggle visibility reliably)
+HIDDEN = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, -100.0], [0, 0, 0, 1.0]])
+
+
+def _rgb(color: NDArray) -> int:
+    r, g, b = (np.clip(np.asarray(color[:3], float), 0, 1) * 255).astype(int)
+    return int(r) << 16 | int(g) << 8 | int(b)
+
+
+@dataclass
+class _Visual:
+    name: str
+    parent_frame: int
+    placement: pin.SE3
+
+
+class RobotGeometry:
+    """A robot's URDF visual geometry in Meshcat, posed from full tree configurations.
+
+    Args:
+        robot: the robot (its URDF visuals, package dirs for ``package://`` meshes).
+        vis: the Meshcat visualizer node under which to draw (e.g. ``vis["robot"]``).
+        opacity: 1 for the robot, < 1 for a translucent ghost.
+        color: RGB in [0, 1] overriding the URDF colours (ghosts), or None.
+    """
+
+    def __init__(self, robot: Robot, vis, opacity: float = 1.0,  # type: ignore[no-untyped-def]
+                 color: tuple[float, float, float] | None = None) -> None:
+        g = require("meshcat.geometry")
+        self.robot, self.vis = robot, vis
+        gm = pin.buildGeomFromUrdfString(robot.model, robot.doc.xml, pin.GeometryType.VISUAL,
+                                         package_dirs=list(robot.source.package_dirs))
+        self.data = robot.model.createData()
+        self.items: list[_Visual] = []
+        for obj in gm.geometryObjects:
+            shape = obj.geometry
+            kind = type(shape).__name__
+            offset = pin.SE3.Identity()
+            if kind == "Box":
+                geom = g.Box(2 * np.asarray(shape.halfSide))
+            elif kind == "Cylinder":
+                geom = g.Cylinder(2 * shape.halfLength, shape.radius)
+                offset = pin.SE3(pin.utils.rotate("x", np.pi / 2), np.zeros(3))  # y-axis -> z
+            elif kind == "Sphere":
+                geom = g.Sphere(shape.radius)
+            elif obj.meshPath:
+                path = Path(obj.meshPath)
+                loader = {".dae": g.DaeMeshGeometry, ".stl": g.StlMeshGeometry,
+                          ".obj": g.ObjMeshGeometry}.get(path.suffix.lower())
+                if loader is None or not path.is_file():
+                    continue
+                geom = loader.from_file(str(path))
+            else:
+                continue
+            rgba = np.asarray(obj.meshColor) if color is None else np.array([*color, 1.0])
+            mat = g.MeshLambertMaterial(color=_rgb(rgba), opacity=opacity * float(rgba[3]),
+                                        transparent=bool(opacity < 1.0 or rgba[3] < 1.0))
+            vis[obj.name].set_object(geom, mat)
+            scale = np.asarray(obj.meshScale, dtype=float)
+            if obj.meshPath and not np.allclose(scale, 1.0):
+                vis[obj.name].set_property("scale", scale.tolist())  # static: not animated
+            self.items.append(_Visual(obj.name, obj.parentJoint, obj.placement * offset))
+
+    def poses(self, x: NDArray[np.float64]) -> list[tuple[str, NDArray[np.float64]]]:
+        """(node name, 4x4 world pose) of every visual at tree configuration x."""
+        pin.forwardKinematics(self.robot.model, self.data, x)
+        return [(it.name, (self.data.oMi[it.parent_frame] * it.placement).homogeneous)
+                for it in self.items]
+
+    def set(self, node, x: NDArray[np.float64]) -> None:  # type: ignore[no-untyped-def]
+        """Pose every visual under ``node`` (the visualizer or an animation frame)."""
+        for name, T in self.poses(x):
+            node[name].set_transform(T)
+
+
+class Arrow:
+    """A force arrow of variable length built from re-posed pieces.
+
+    Args:
+        vis: node to draw under.
+        color: RGB int.
+        max_length: [m] longest arrow drawn without gaps.
+        radius: [m] shaft radius; the head is a cone of 2.5x the radius.
+    """
+
+    def __init__(self, vis, color: int, max_length: float, radius: float = 0.01) -> None:  # type: ignore[no-untyped-def]
+        g = require("meshcat.geometry")
+        self.head_len = 6 * radius
+        self.seg = max(self.head_len, 0.02)
+        self.k = max(2, int(np.ceil(max_length / self.seg)))
+        self.vis = vis
+        mat = g.MeshLambertMaterial(color=color)
+        for j in range(self.k):
+            vis[f"shaft{j}"].set_object(g.Cylinder(self.seg, radius), mat)
+        vis["head"].set_object(g.Cylinder(self.head_len, 0.0, radiusTop=0.0,
+                                          radiusBottom=2.5 * radius), mat)
+
+    def poses(self, origin: NDArray, vector: NDArray) -> list[tuple[str, NDArray[np.float64]]]:
+        """(node, pose) of each piece for an arrow from ``origin`` along ``vector`` [m]."""
+        length = float(np.linalg.norm(vector))
+        if length < 1e-9:
+            return [(f"shaft{j}", HIDDEN) for j in range(self.k)] + [("head", HIDDEN)]
+        d = vector / length
+        # rotation taking the cylinder axis (y) to d
+        y = np.array([0.0, 1.0, 0.0])
+        axis = np.cross(y, d)
+        s, c = np.linalg.norm(axis), float(y @ d)
+        R = np.eye(3) if s < 1e-12 else pin.exp3(axis / s * np.arctan2(s, c))
+        if s < 1e-12 and c < 0:
+            R = np.diag([1.0, -1.0, -1.0])
+        shaft = max(length - self.head_len, 1e-6)
+        out = []
+        for j in range(self.k):
+            # centres spread so that the segments cover [0, shaft] (overlapping when short)
+            lo = 0.0 if self.k == 1 else j * max(shaft - self.seg, 0.0) / (self.k - 1)
+            centre = origin + d * (lo + min(self.seg, shaft) / 2)
+            T = np.eye(4)
+            T[:3, :3], T[:3, 3] = R, centre
+            out.append((f"shaft{j}", T))
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R, origin + d * (shaft + self.head_len / 2)
+        out.append(("head", T))
+        return out
+
+    def hidden(self) -> list[tuple[str, NDArray[np.float64]]]:
+        """Poses that hide the arrow."""
+        return [(f"shaft{j}", HIDDEN) for j in range(self.k)] + [("head", HIDDEN)]
