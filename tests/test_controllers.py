@@ -73,4 +73,4 @@ def test_clic_finds_te_and_learns():
     k_e = int(np.searchsorted(res.t, res.T_e))
     assert err[-1] < 0.8 * err[k_e]
     lam = res.series["lambda_min"]
-    assert lam[-1] >= 0.01
+    assert lam[k_e] >= 0.01  # rho: the window that fixed T_e was exciting enough

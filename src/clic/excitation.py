@@ -54,30 +54,37 @@ class SlidingWindow:
         return self.count > self.m
 
     def push(self, W: NDArray[np.float64], y: NDArray[np.float64]) -> None:
-        """Add the sample at the current tick and update Q, N."""
-        slot = self.count % (self.m + 1)
-        if self.count > self.m:  # the oldest sample leaves the window
-            old_W, old_y = self.W[slot], self.y[slot]
-            self._SQ -= old_W.T @ old_W
-            self._SN -= old_W.T @ old_y
+        """Add the sample at the current tick and update Q, N.
+
+        Trapezoid over samples k-m..k: Q = dt (sum_j F_j - (F_{k-m} + F_k) / 2), F_j = W_j^T W_j.
+        The end term F_{k-m} of this tick is the sample that leaves at the next one, so each
+        tick computes two products W^T W (the new sample's and the new first sample's).
+        """
+        slots = self.m + 1
+        slot = self.count % slots
+        F_new, G_new = W.T @ W, W.T @ y
+        if self.count > self.m:  # the oldest sample leaves the window: its F was cached
+            self._SQ -= self._F_first
+            self._SN -= self._G_first
         self.W[slot] = W
         self.y[slot] = y
-        self._SQ += W.T @ W
-        self._SN += W.T @ y
+        self._SQ += F_new
+        self._SN += G_new
         self.count += 1
-        if self.count % (self.m + 1) == 0:  # once per window (buffer full): exact sums
+        if self.count % slots == 0:  # once per window (buffer full): exact sums, no drift
             self._SQ = np.einsum("kij,kil->jl", self.W, self.W)
             self._SN = np.einsum("kij,ki->j", self.W, self.y)
-        first = self.W[self.count % (self.m + 1)] if self.full else self.W[0]
-        first_y = self.y[self.count % (self.m + 1)] if self.full else self.y[0]
-        ends_Q = first.T @ first + W.T @ W
-        ends_N = first.T @ first_y + W.T @ y
         if self.count == 1:
+            self._F_first, self._G_first = F_new, G_new
             self.Q[:] = 0.0
             self.N[:] = 0.0
-        else:
-            self.Q = self.dt * (self._SQ - 0.5 * ends_Q)
-            self.N = self.dt * (self._SN - 0.5 * ends_N)
+            return
+        if self.full:
+            first = self.count % slots
+            Wf, yf = self.W[first], self.y[first]
+            self._F_first, self._G_first = Wf.T @ Wf, Wf.T @ yf
+        self.Q = self.dt * (self._SQ - 0.5 * (self._F_first + F_new))
+        self.N = self.dt * (self._SN - 0.5 * (self._G_first + G_new))
 
 
 class Excitation:

@@ -112,6 +112,7 @@ class Robot:
         ]
         self._zeros_v = np.zeros(self.nv)
         self._zeros_n = np.zeros(self.n)
+        self._eye_n = np.eye(self.n)
         self._tril = np.tril_indices(self.nv, -1)
         x0 = pin.neutral(model)
         if self.closures is None:
@@ -124,6 +125,7 @@ class Robot:
         self.pi = self._full_parameters()
         self.full_parameter_names = self._full_parameter_names()
         self.base: BaseParameters = self._identify_base()
+        self._base_columns()
         self.theta: NDArray[np.float64] = self.base.B @ self.pi
         self._asm = self._ref_asm
 
@@ -231,7 +233,7 @@ class Robot:
 
     def _at(self, q: NDArray[np.float64]) -> Assembly:
         asm = self._asm
-        if np.array_equal(q, asm.q):
+        if (q == asm.q).all():
             return asm
         if self.closures is None:
             x = asm.x.copy()
@@ -377,17 +379,23 @@ class Robot:
 
     # -- regressors --------------------------------------------------------------------------
 
-    def _tree_regressor(self, asm: Assembly, v: NDArray, a: NDArray) -> NDArray[np.float64]:
-        """S^T Y_t(x, S v, S a + b(S v)): reduced torque regressor, inertial columns only."""
-        vt = asm.S @ v
-        at = asm.S @ a + self._bias(asm, vt)
-        return asm.S.T @ pin.computeJointTorqueRegressor(self.model, self.data, asm.x, vt, at)
+    def _tree_regressor(self, asm: Assembly, v: NDArray, a: NDArray,
+                        cols: NDArray[np.intp] | slice = slice(None)) -> NDArray[np.float64]:
+        """S^T Y_t(x, S v, S a + b(S v))[:, cols]: reduced torque regressor, inertial columns."""
+        if self.closures is None:  # S is the identity: no mapping, no closure bias
+            Y = pin.computeJointTorqueRegressor(self.model, self.data, asm.x, v, a)
+            return Y[:, cols]
+        S = asm.S
+        vt = S @ v
+        at = S @ a + self._bias(asm, vt)
+        return S.T @ pin.computeJointTorqueRegressor(self.model, self.data, asm.x, vt, at)[:, cols]
 
-    def _gravity_regressor(self, asm: Assembly) -> NDArray[np.float64]:
-        """S^T Y_t(x, 0, 0), cached per configuration."""
-        Yg = asm.cache.get("Yg")
+    def _gravity_regressor(self, asm: Assembly, cols: NDArray[np.intp] | slice = slice(None)) -> NDArray:
+        """S^T Y_t(x, 0, 0)[:, cols], cached per configuration."""
+        key = "Yg_all" if isinstance(cols, slice) else "Yg_base"  # the two column sets used
+        Yg = asm.cache.get(key)
         if Yg is None:
-            Yg = asm.cache["Yg"] = self._tree_regressor(asm, self._zeros_n, self._zeros_n)
+            Yg = asm.cache[key] = self._tree_regressor(asm, self._zeros_n, self._zeros_n, cols)
         return Yg
 
     def _friction_columns(self, asm: Assembly, dq: NDArray) -> NDArray[np.float64]:
@@ -407,20 +415,32 @@ class Robot:
         q, dq = self._check("q", q), self._check("dq", dq)
         return self._regressor_full(q, dq, self._check("phi1", phi1), self._check("phi2", phi2))
 
+    def _base_columns(self) -> None:
+        """Split the base columns into inertial (tree regressor) and friction ones."""
+        ind = self.base.independent
+        n_in = 10 * (self.model.njoints - 1)
+        self._ii = ind[ind < n_in]
+        self._fi = ind[ind >= n_in] - n_in
+
     def regressor(self, q: ArrayLike, dq: ArrayLike, phi1: ArrayLike, phi2: ArrayLike) -> NDArray:
         """Slotine-Li regressor on the base parameters, Eq. (2).
 
         ``Y @ robot.theta == M(q) phi1 + C(q, dq) phi2 + g(q) + F(dq)``.
         """
-        return self.regressor_full(q, dq, phi1, phi2)[:, self.base.independent]
+        q, dq = self._check("q", q), self._check("dq", dq)
+        phi1, phi2 = self._check("phi1", phi1), self._check("phi2", phi2)
+        asm, ii = self._at(q), self._ii
+        Yi = 0.25 * (self._tree_regressor(asm, dq + phi2, 2.0 * phi1, ii)
+                     - self._tree_regressor(asm, dq - phi2, -2.0 * phi1, ii))
+        Yi += self._gravity_regressor(asm, ii)
+        return np.hstack([Yi, self._friction_columns(asm, dq)[:, self._fi]])
 
     def momentum_regressor(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         """Y_p with ``Y_p @ theta == M(q) dq`` (the momentum; no friction part)."""
         q, dq = self._check("q", q), self._check("dq", dq)
-        asm = self._at(q)
-        Yp = self._tree_regressor(asm, self._zeros_n, dq) - self._gravity_regressor(asm)
-        full = np.hstack([Yp, np.zeros((self.n, len(self._friction_joints)))])
-        return full[:, self.base.independent]
+        asm, ii = self._at(q), self._ii
+        Yp = self._tree_regressor(asm, self._zeros_n, dq, ii) - self._gravity_regressor(asm, ii)
+        return np.hstack([Yp, np.zeros((self.n, self._fi.size))])
 
     def remaining_regressor(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         """Y_o with ``Y_o @ theta == -C(q, dq)^T dq + g(q) + F(dq)``.
@@ -430,17 +450,14 @@ class Robot:
         Row i of the C^T dq part is dq^T C(q, e_i) dq, by polarisation.
         """
         q, dq = self._check("q", q), self._check("dq", dq)
-        asm = self._at(q)
-        zero = self._zeros_n
-        Yg = self._gravity_regressor(asm)
-        YCt = np.empty_like(Yg)
+        asm, ii = self._at(q), self._ii
+        zero, eye = self._zeros_n, self._eye_n
+        Y = self._gravity_regressor(asm, ii).copy()
         for i in range(self.n):
-            e = np.zeros(self.n)
-            e[i] = 1.0
-            Ce = 0.25 * (self._tree_regressor(asm, dq + e, zero) - self._tree_regressor(asm, dq - e, zero))
-            YCt[i] = dq @ Ce
-        full = np.hstack([Yg - YCt, self._friction_columns(asm, dq)])
-        return full[:, self.base.independent]
+            Ce = (self._tree_regressor(asm, dq + eye[i], zero, ii)
+                  - self._tree_regressor(asm, dq - eye[i], zero, ii))
+            Y[i] -= 0.25 * (dq @ Ce)
+        return np.hstack([Y, self._friction_columns(asm, dq)[:, self._fi]])
 
     def parametrisation(self, T: ArrayLike | None = None, names: list[str] | None = None) -> Parametrisation:
         """A parametrisation ``theta = T theta'`` of the base parameters (identity by default).

@@ -44,9 +44,14 @@ class FiveBarParameters:
 
 
 class PaperFiveBar:
-    """Closed-form dynamics of the paper's five-bar in (q1, q2), Eqs. (32)-(36)."""
+    """Closed-form dynamics of the paper's five-bar in (q1, q2), Eqs. (32)-(36).
+
+    It also serves as a controller model (``regressor``, ``momentum_regressor``,
+    ``remaining_regressor``, ``parametrisation``), the closed-form path of the benchmark.
+    """
 
     n = 2
+    name = "five_bar (closed form)"
 
     def __init__(self, params: FiveBarParameters | None = None) -> None:
         self.p = params or FiveBarParameters()
@@ -114,6 +119,13 @@ class PaperFiveBar:
         s = np.sin(q[1] - q[0])
         w = dq[0] * dq[1] * s
         return np.array([[0.0, -w, 0.0, dq[0], 0.0], [0.0, w, 0.0, 0.0, dq[1]]])
+
+    def parametrisation(self):  # type: ignore[no-untyped-def]
+        """The paper's 5 parameters as the controller's parametrisation (T = I)."""
+        from .regressor import Parametrisation
+
+        names = ("theta1", "theta2", "theta3", "theta4", "theta5")
+        return Parametrisation(np.eye(5), names, self.theta)
 
     def forward_dynamics(self, q: ArrayLike, dq: ArrayLike, tau: ArrayLike) -> NDArray:
         """Ddq from M ddq + C dq + F = tau."""

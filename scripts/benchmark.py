@@ -1,0 +1,44 @@
+#!/usr/bin/env python
+"""Benchmark the CLIC control tick and whole simulations; print a table, optionally JSON.
+
+Measured in one process with warm-up: one Pinocchio computeJointTorqueRegressor call (the
+floor), one full CLIC tick on the five-bar through the generic Pinocchio path and through the
+closed form, the same tick on Panda, and the wall time / real-time factor of the paper's Case 1
+(18 s simulated) at 1 kHz and 10 kHz. JSON schema: {"five_bar": {"floor_median_us", ...},
+"panda": {...}, "case1_1khz": {"wall_s", "realtime_factor", ...}, "case1_10khz": {...}}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from clic.benchmark import run_benchmarks
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.split("\n\n", 1)[1])
+    p.add_argument("--json", type=Path, metavar="PATH", help="also write the results as JSON")
+    p.add_argument("--reps", type=int, default=3000, help="timed repetitions per tick benchmark")
+    p.add_argument("--sim-duration", type=float, default=18.0,
+                   help="simulated seconds of the Case 1 runs (default: the paper's 18)")
+    args = p.parse_args(argv)
+    if args.reps < 10 or args.sim_duration <= 0:
+        p.error("--reps must be >= 10 and --sim-duration > 0")
+    res = run_benchmarks(args.reps, args.sim_duration, log=lambda s: print(s, file=sys.stderr))
+    print(f"\n{'benchmark':<34}{'value':>14}")
+    print("-" * 48)
+    for group, vals in res.items():
+        for key, val in vals.items():
+            print(f"{group + '.' + key:<34}{val:>14.3f}")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(res, indent=2))
+        print(f"\nwrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
