@@ -18,6 +18,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from .errors import AssemblyError
 from .model import Robot
 
 __all__ = ["Check", "constraint_dynamics", "run_checks"]
@@ -67,12 +68,24 @@ def constraint_dynamics(robot: Robot, q: NDArray, dq: NDArray, tau: NDArray,
 
 
 def _states(robot: Robot, count: int, seed: int) -> list[tuple[NDArray, ...]]:
+    """Random states around the reference posture that the mechanism can reach.
+
+    Postures whose closure cannot be assembled are skipped.
+    """
     rng = np.random.default_rng(seed)
-    span = np.where(robot.upper > robot.lower, np.minimum(robot.upper - robot.lower, 2.0), 2.0)
-    out = []
-    for _ in range(count):
+    half = 1.0
+    limited = robot.upper > robot.lower
+    span = np.where(limited, np.minimum(robot.upper - robot.lower, 2 * half), 2 * half)
+    out: list[tuple[NDArray, ...]] = []
+    for _ in range(50 * count):
+        if len(out) == count:
+            break
         q = robot.q_ref + span * rng.uniform(-0.5, 0.5, robot.n)
-        q = np.where(robot.upper > robot.lower, np.clip(q, robot.lower, robot.upper), q)
+        q = np.where(limited, np.clip(q, robot.lower, robot.upper), q)
+        try:
+            robot.full_configuration(q)
+        except AssemblyError:
+            continue
         out.append((q, *rng.standard_normal((4, robot.n))))
     return out
 

@@ -152,19 +152,20 @@ class ClosureSet:
         """Tangent map S, filtered and truncated pseudo-inverses of Jp, and Jp's rank.
 
         Along a singular direction v_i of Jp (singular value sigma_i) the solved S_p is
-        blended with ``S_prev`` by the spectral filter f_i = sigma_i^4 / (sigma_i^4 + s_c^4),
-        s_c = TANGENT_FILTER_RTOL * sigma_max. Near a singularity the positions are only known
-        to rounding / sigma_i along v_i, so the solved S is unreliable there while the previous
-        tangent map is exact on the five-bar's parallelogram (S constant). Away from
-        singularities (sigma_i > 0.3 sigma_max) 1 - f_i < 2e-6 and S is the exact -Jp^+ Jq.
+        blended with ``S_prev`` by the spectral filter f_i = sigma_i^8 / (sigma_i^8 + s_c^8),
+        s_c = TANGENT_FILTER_RTOL * sigma_max (the acceleration bias uses the same filtered
+        pseudo-inverse). Near a singularity the positions are only known to rounding / sigma_i
+        along v_i, so the solved S is unreliable there while the previous tangent map is exact
+        on the five-bar's parallelogram (S constant). Away from singularities
+        (sigma_i > 0.1 sigma_max) 1 - f_i < 1e-8 and S is the exact -Jp^+ Jq.
         """
         Jp = Jc[:, self.passive]
         U, s, Vt = np.linalg.svd(Jp, full_matrices=False)
         smax = float(s[0]) if s.size and s[0] > 0 else 1.0
         keep = s > SINGULAR_RTOL * smax
         r = int(np.count_nonzero(keep))
-        s4 = s**4
-        f = s4 / (s4 + (TANGENT_FILTER_RTOL * smax) ** 4)
+        s8 = (s / (TANGENT_FILTER_RTOL * smax)) ** 8
+        f = s8 / (s8 + 1.0)
         inv = np.where(keep, 1.0 / np.where(keep, s, 1.0), 0.0)
         UT = U.T
         Jp_trunc = (Vt.T * inv) @ UT

@@ -203,7 +203,8 @@ class Robot:
         p = self.pi.size
         rows = []
         states = int(np.ceil(3 * p / self.n)) + 10
-        span = np.where(self.upper > self.lower, np.minimum(self.upper - self.lower, 2.0), 2.0)
+        half = 1.0  # postures the closures cannot reach are skipped
+        span = np.where(self.upper > self.lower, np.minimum(self.upper - self.lower, 2 * half), 2 * half)
         for _ in range(states):
             q = self.q_ref + span * rng.uniform(-0.5, 0.5, self.n)
             q = np.where(self.upper > self.lower, np.clip(q, self.lower, self.upper), q)

@@ -65,9 +65,12 @@ def compute_base_parameters(
     if len(full_names) != p:
         raise ShapeError(f"{len(full_names)} names for {p} regressor columns")
     # Columns are scaled to unit norm for the rank decision only (units differ: kg, kg m, ...).
+    # A column that is rounding noise must not be scaled up into a "direction": columns below
+    # BASE_RANK_RTOL x the largest norm are zeroed first (their parameter is not identifiable).
     norms = np.linalg.norm(Y_stack, axis=0)
-    scale = np.where(norms > 0, norms, 1.0)
-    _, R, piv = scipy.linalg.qr(Y_stack / scale, mode="economic", pivoting=True)
+    live = norms > BASE_RANK_RTOL * (norms.max() if norms.size else 0.0)
+    scaled = np.where(live, Y_stack / np.where(live, norms, 1.0), 0.0)
+    _, R, piv = scipy.linalg.qr(scaled, mode="economic", pivoting=True)
     diag = np.abs(np.diag(R))
     r = int(np.sum(diag > BASE_RANK_RTOL * diag[0])) if diag.size and diag[0] > 0 else 0
     indep, dep = piv[:r], piv[r:]

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import NDArray
 
 from .controllers import (
@@ -24,14 +25,15 @@ from .controllers import (
     SlidingModeImpedance,
 )
 from .errors import InvalidGainError
-from .forces import ForceProfile, PaperForce
+from .forces import ForceProfile, PaperForce, ScaledPaperForce
 from .impedance import ImpedanceModel
 from .model import Robot, load_robot
 from .regressor import Parametrisation
 from .sim import Result, Simulator
-from .trajectory import PaperTrajectory, Trajectory
+from .trajectory import PaperTrajectory, SumOfSines, Trajectory
 
-__all__ = ["CONTROLLERS", "Scenario", "make_controller", "paper_case", "run"]
+__all__ = ["CONTROLLERS", "Scenario", "default_frame", "generic_scenario", "home_posture",
+           "make_controller", "paper_case", "run"]
 
 #: controller names accepted everywhere (scripts, factory), with a one-line description
 CONTROLLERS: dict[str, str] = {
@@ -148,3 +150,75 @@ def run(scenario: Scenario, controller: str, rate_hz: float = 1000.0,
     result.params["scenario"] = scenario.name
     result.params["overrides"] = {k: v for k, v in overrides.items() if np.isscalar(v)}
     return result
+
+
+#: tool-frame names tried first by :func:`generic_scenario` (common URDF conventions)
+TOOL_FRAMES = ("tool0", "panda_hand_tcp", "tcp", "ee_link", "end_effector", "C", "P")
+
+
+def default_frame(robot: Robot) -> str:
+    """The tool frame: a conventional tool name if present, else the last link of the chain."""
+    names = [f.name for f in robot.model.frames]
+    for name in TOOL_FRAMES:
+        if name in names:
+            return name
+    bodies = [f for f in robot.model.frames if f.type == pin.FrameType.BODY]
+    deepest = max(bodies, key=lambda f: (f.parentJoint, robot.model.frames.tolist().index(f)))
+    return str(deepest.name)
+
+
+def home_posture(robot: Robot) -> NDArray[np.float64]:
+    """Zero posture moved 10 % of the range inside finite joint limits."""
+    lo, hi = robot.lower, robot.upper
+    limited = (hi > lo) & (hi - lo < 1e3)
+    margin = 0.1 * (hi - lo)
+    return np.where(limited, np.clip(np.zeros(robot.n), lo + margin, hi - margin), 0.0)
+
+
+def generic_scenario(robot_name: str, frame: str | None = None, duration: float = 5.0,
+                     locked_joints: list[str] | None = None) -> Scenario:
+    """A scenario for any robot, with rules instead of per-robot numbers.
+
+    * desired motion: two sines per joint around the home posture (:func:`home_posture`),
+      amplitudes 0.6 a and 0.4 a with a = min(0.4 rad, 0.15 x joint range), periods
+      2.0 + 0.31 j s and 1.3 + 0.17 j s and phase 0.7 j for joint j (incommensurate, so every
+      base parameter is excited); the run starts at rest on q_d(0);
+    * impedance: the paper's Case 1 per unit inertia, Md = diag M(home), Bd = 10 Md,
+      Kd = 21 Md;
+    * force: the shape of (38) at ``frame`` (default :func:`default_frame`), peak 10 % of the
+      robot's weight, along J_frame(home) @ 1 (a direction the frame can move in);
+    * CLIC: the paper's gains, k2 per unit inertia: k1 = 1, k2 = 2 Md (per joint), gamma = 2,
+      k_p = 4, eps = 0.01; tau_d = 2 s (a window holds a period of the motion), T_e by the
+      paper's rule with rho = 1e-6; adaptive: K = k2;
+    * theta_hat(0) = the true base parameters scaled by 1.3 and 0.7 alternately.
+    """
+    robot = load_robot(robot_name, locked_joints=locked_joints)
+    n = robot.n
+    frame = frame or default_frame(robot)
+    robot._frame_id(frame)  # unknown frame: FrameNotFoundError listing the frames
+    home = home_posture(robot)
+    rng_ = np.where((robot.upper > robot.lower) & (robot.upper - robot.lower < 1e3),
+                    robot.upper - robot.lower, 2 * np.pi)
+    a = np.minimum(0.4, 0.15 * rng_)
+    j = np.arange(n)
+    traj = SumOfSines(home, np.stack([0.6 * a, 0.4 * a], axis=1),
+                      np.stack([2.0 + 0.31 * j, 1.3 + 0.17 * j], axis=1),
+                      np.stack([0.7 * j, 0.7 * j + 1.0], axis=1))
+    md = np.diag(robot.mass_matrix(home)).copy()
+    imp = ImpedanceModel(md, 10.0 * md, 21.0 * md)
+    mass = sum(float(robot.model.inertias[i].mass) for i in range(1, robot.model.njoints))
+    J = robot.frame_jacobian(home, frame)[:3]
+    direction = J @ np.ones(n)
+    direction = direction / np.linalg.norm(direction) if np.linalg.norm(direction) > 1e-9 else np.array([1.0, 0, 0])
+    force = ScaledPaperForce(direction, 0.1 * mass * 9.81)
+    signs = np.where(np.arange(robot.base.rank) % 2 == 0, 1.3, 0.7)
+    k2 = 2.0 * md
+    gains = {name: {"k2": k2, "tau_d": 2.0, "te_rule": "first", "rho": 1e-6}
+             for name in ("clic", "clic_no_beta", "clic_kp0")}
+    gains["adaptive"] = {"K": k2}
+    return Scenario(
+        name=f"{robot.name}_generic", robot=robot_name, impedance=imp, trajectory=traj,
+        force=force, frame=frame, q0=traj(0.0).q, dq0=np.zeros(n), duration=duration,
+        theta_hat0=robot.theta * signs, parametrisation="base", gains=gains,
+        robot_kwargs={"locked_joints": locked_joints} if locked_joints else {},
+    )

@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .controllers.base import Controller
-from .errors import AssemblyError, ShapeError, SimulationError
+from .errors import AssemblyError, NonFiniteError, ShapeError, SimulationError
 from .forces import ForceProfile
 from .impedance import ImpedanceModel
 from .metrics import compute_metrics
@@ -191,6 +191,10 @@ class Simulator:
                     q, dq = self._rk4(t + j * h, q, dq, u, h)
             except AssemblyError as exc:
                 raise SimulationError(f"the plant left its workspace at t={t:.4f} s: {exc}") from None
+            except NonFiniteError:
+                raise SimulationError(
+                    f"{ctrl.name}: the closed loop diverged at t={t:.4f} s (non-finite state "
+                    "inside the RK4 step): lower the gains or raise the control rate") from None
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
                 raise SimulationError(f"{ctrl.name}: the state diverged at t={t:.4f} s (q={q})")
             if progress is not None and k % 200 == 0:

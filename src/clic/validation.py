@@ -7,7 +7,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import InvalidGainError, NonFiniteError, ShapeError
 
-__all__ = ["as_matrix", "as_vector", "positive"]
+__all__ = ["as_matrix", "as_vector", "positive", "positive_gain"]
 
 
 def as_vector(name: str, value: ArrayLike, n: int) -> NDArray[np.float64]:
@@ -50,3 +50,12 @@ def positive(name: str, value: float, *, allow_zero: bool = False) -> float:
         bound = ">= 0" if allow_zero else "> 0"
         raise InvalidGainError(f"{name}={value!r} must be finite and {bound}")
     return v
+
+
+def positive_gain(name: str, value: ArrayLike, n: int) -> NDArray[np.float64]:
+    """A scalar or per-joint gain as a vector of n finite positive entries."""
+    arr = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy() if np.ndim(value) == 0 \
+        else as_vector(name, value, n)
+    if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise InvalidGainError(f"{name}={value!r} must be finite and > 0 (scalar or {n} entries)")
+    return arr

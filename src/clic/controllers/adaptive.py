@@ -21,7 +21,7 @@ from ..impedance import ImpedanceModel
 from ..model import Robot
 from ..regressor import Parametrisation
 from ..trajectory import Trajectory
-from ..validation import positive
+from ..validation import positive, positive_gain
 from .base import ImpedanceController
 
 __all__ = ["AdaptiveImpedance"]
@@ -46,14 +46,14 @@ class AdaptiveImpedance(ImpedanceController):
 
     def __init__(self, robot: Robot, impedance: ImpedanceModel, trajectory: Trajectory, dt: float,
                  parametrisation: Parametrisation | None = None,
-                 theta_hat0: ArrayLike | None = None, *, K: float = 2.0, Gamma: float = 4.0,
+                 theta_hat0: ArrayLike | None = None, *, K: ArrayLike = 2.0, Gamma: float = 4.0,
                  lambda2: str = "slow") -> None:
         slow, fast = impedance.factorisation()  # refuses Case 2 before anything else
         if lambda2 not in ("slow", "fast"):
             raise ValueError(f"lambda2={lambda2!r}: use 'slow' or 'fast'")
         self.l1, self.l2 = (fast, slow) if lambda2 == "slow" else (slow, fast)
         super().__init__(robot, impedance, trajectory, dt, parametrisation, theta_hat0)
-        self.K, self.Gamma = positive("K", K), positive("Gamma", Gamma)
+        self.K, self.Gamma = positive_gain("K", K, robot.n), positive("Gamma", Gamma)
         # psi' = -l1 psi + Md^-1 tau_e, per joint; l1 > 0 since Md, Bd, Kd > 0
         self._psi = [FirstOrder(float(l), dt, (1,), gain=1.0 / float(l)) for l in self.l1]
 

@@ -12,6 +12,8 @@ and the composite-learning law, Eq. (21)::
 
     theta_hat' = gamma (Y^T e2 + k_p e_p),   e_p = N_e - Q_e theta_hat   (0 before T_e)
 
+integrated once per period, the stiff composite part implicitly (see ``CLIC._update``).
+
 The filtered regressor W = phi * Y(ddq, dq, q, dq) of Eq. (17) is built without accelerations
 for any robot: W = alpha s/(s+alpha)[Y_p] + alpha/(s+alpha)[Y_o] = alpha Y_p + LP[Y_o - alpha Y_p],
 with Y_p the momentum regressor and Y_o the remaining one (DESIGN.md section 3). y = LP[u + tau_e]
@@ -21,6 +23,7 @@ uses the held torque exactly (ZOH) and the sampled tau_e with a first-order hold
 from __future__ import annotations
 
 import numpy as np
+import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 from ..excitation import Excitation
@@ -29,7 +32,7 @@ from ..impedance import ImpedanceModel
 from ..model import Robot
 from ..regressor import Parametrisation
 from ..trajectory import Trajectory
-from ..validation import positive
+from ..validation import positive, positive_gain
 from .base import ImpedanceController
 
 __all__ = ["CLIC", "beta"]
@@ -51,7 +54,7 @@ class CLIC(ImpedanceController):
         robot, impedance, trajectory, dt, parametrisation, theta_hat0: see
             :class:`~clic.controllers.base.ImpedanceController`.
         k1: [1/s] gain of e2 = de1 + k1 e1.
-        k2: [N m s/rad] feedback gain.
+        k2: [N m s/rad] feedback gain (scalar or one per joint).
         gamma: learning rate.
         k_p: weight of the prediction error (0: composite-free adaptation).
         eps: [N m rad/s] width of the transition zone of beta.
@@ -67,12 +70,12 @@ class CLIC(ImpedanceController):
 
     def __init__(self, robot: Robot, impedance: ImpedanceModel, trajectory: Trajectory, dt: float,
                  parametrisation: Parametrisation | None = None,
-                 theta_hat0: ArrayLike | None = None, *, k1: float = 1.0, k2: float = 2.0,
+                 theta_hat0: ArrayLike | None = None, *, k1: float = 1.0, k2: ArrayLike = 2.0,
                  gamma: float = 2.0, k_p: float = 4.0, eps: float = 0.01, alpha: float = 1.0,
                  tau_d: float = 4.0, rho: float = 0.01, encourage: bool = True,
                  te_rule: str = "first") -> None:
         super().__init__(robot, impedance, trajectory, dt, parametrisation, theta_hat0)
-        self.k1, self.k2 = positive("k1", k1), positive("k2", k2)
+        self.k1, self.k2 = positive("k1", k1), positive_gain("k2", k2, robot.n)
         self.gamma = positive("gamma", gamma)
         self.k_p = positive("k_p", k_p, allow_zero=True)
         self.eps, self.alpha = positive("eps", eps), positive("alpha", alpha)
@@ -107,6 +110,7 @@ class CLIC(ImpedanceController):
         self._lp_Z.x = -self.alpha * Yp  # phi * d/dt(Y_p) starts from zero with Y_p(0) != 0
         self._lp_y.x = np.zeros(self.robot.n)
         self._Z, self._tau_e, self._u = Z, tau_e.copy(), None
+        self._lu_key: float | None = None
 
     def _filters(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> None:
         Yp, Z = self._regressors_for_W(q, dq)
@@ -132,6 +136,22 @@ class CLIC(ImpedanceController):
         ex = self.excitation
         e_p = ex.prediction_error(self.theta_hat)
         self._log(q, dq, e2=e2, beta=b.copy(), e_p=e_p, lambda_min=ex.lambda_min)
-        self.theta_hat = self.theta_hat + self.dt * self.gamma * (Y.T @ e2 + self.k_p * e_p)
+        self.theta_hat = self._update(Y.T @ e2)
         self._u = u
         return u
+
+    def _update(self, grad: NDArray[np.float64]) -> NDArray[np.float64]:
+        """One period of Eq. (21), the composite part -gamma k_p Q_e theta_hat implicitly.
+
+        Backward Euler on the stiff linear term, (I + dt gamma k_p Q_e) theta+ =
+        theta + dt gamma (Y^T e2 + k_p N_e), is stable for any lambda_max(Q_e) (explicit Euler
+        needs dt gamma k_p lambda_max < 2, which a heavy arm's window breaks); its LU factors
+        are computed once per Q_e.
+        """
+        ex, step = self.excitation, self.dt * self.gamma
+        if ex.T_e is None or self.k_p == 0.0:
+            return self.theta_hat + step * grad
+        if self._lu_key != ex.T_e:
+            self._lu = scipy.linalg.lu_factor(np.eye(self.p) + step * self.k_p * ex.Q_e)
+            self._lu_key = ex.T_e
+        return scipy.linalg.lu_solve(self._lu, self.theta_hat + step * (grad + self.k_p * ex.N_e))
