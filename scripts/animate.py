@@ -1,7 +1,10 @@
 #!/usr/bin/env python
 """Simulate a closed-loop run and animate it in Meshcat (the main job).
 
-With no arguments: the paper's Case 1 with CLIC at 1 kHz on the five-bar, 18 s. The page shows
+With no arguments: the paper's Case 1 with CLIC at 1 kHz on the five-bar, 18 s. With --robot
+(an example-robot-data name or a URDF path) the generic scenario of that robot is run instead
+(clic.scenarios.generic_scenario: sums of sines around a home posture, the force shape (38)
+at the tool frame, Case 1's impedance per unit inertia), 5 s by default. The page shows
 every link (URDF geometry and colours; passive links and the closure joint move), the
 interaction force as an arrow at P (2 cm per N by default; green while beta encourages the
 motion, red while it suppresses it), translucent ghosts of the reference q_r (cyan) and the
@@ -18,7 +21,7 @@ import time
 from pathlib import Path
 
 from clic.errors import ClicError
-from clic.scenarios import CONTROLLERS, paper_case, run
+from clic.scenarios import CONTROLLERS, generic_scenario, paper_case, run
 
 
 def _positive(kind: type, name: str):  # type: ignore[no-untyped-def]
@@ -45,14 +48,20 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 epilog=__doc__.split("\n\n", 1)[1],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--robot", default="five_bar",
+                   help="five_bar (the paper's cases), an example-robot-data name (panda, ur5, "
+                        "double_pendulum, z1, ...) or a URDF path (default five_bar)")
+    p.add_argument("--frame", default=None,
+                   help="frame where the force acts, for --robot other than five_bar "
+                        "(default: the tool frame)")
     p.add_argument("--case", type=int, choices=(1, 2), default=1,
                    help="the paper's impedance profile: 1 (Kd = 21 I) or 2 (Kd = 30 I); default 1")
     p.add_argument("--controller", choices=list(CONTROLLERS), default="clic", metavar="NAME",
                    help="controller (default clic): " + "; ".join(f"{k}: {v}" for k, v in CONTROLLERS.items()))
     p.add_argument("--rate", type=_positive(float, "--rate"), default=1000.0, metavar="HZ",
                    help="control rate [Hz] (default 1000)")
-    p.add_argument("--duration", type=_positive(float, "--duration"), default=18.0, metavar="S",
-                   help="simulated time [s] (default: the paper's 18 s)")
+    p.add_argument("--duration", type=_positive(float, "--duration"), default=None, metavar="S",
+                   help="simulated time [s] (default: the paper's 18 s, 5 s for other robots)")
     p.add_argument("--speed", type=_positive(float, "--speed"), default=1.0, metavar="X",
                    help="playback speed, 1 = real time (default 1)")
     p.add_argument("--force-scale", type=_positive(float, "--force-scale"), default=0.02,
@@ -76,11 +85,15 @@ def main(argv: list[str] | None = None) -> int:
     except ImportError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    scenario = paper_case(args.case)
     try:
+        if args.robot == "five_bar":
+            scenario = paper_case(args.case)
+        else:
+            scenario = generic_scenario(args.robot, frame=args.frame)
+        duration = args.duration or scenario.duration
         print(f"{scenario.name}: {CONTROLLERS[args.controller]} at {args.rate:g} Hz, "
-              f"{args.duration:g} s on {scenario.robot}")
-        result = run(scenario, args.controller, args.rate, duration=args.duration, progress=_bar)
+              f"{duration:g} s on {scenario.robot}, force at {scenario.frame}")
+        result = run(scenario, args.controller, args.rate, duration=duration, progress=_bar)
     except ClicError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

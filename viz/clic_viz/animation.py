@@ -18,6 +18,7 @@ down on the robot.
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 
 from clic.model import Robot
 from clic.sim import Result
@@ -118,21 +119,30 @@ def animate(result: Result, robot: Robot, vis=None, *, fps: float = 30.0, speed:
 
 
 def _top_view(vis, root, result: Result, robot: Robot, frame: str | None) -> None:  # type: ignore[no-untyped-def]
-    """Camera straight above the workspace centre, on a light background without grid.
+    """Camera framing the robot: straight above a planar robot, oblique above a 3-D arm.
 
-    The orbit controls always aim at the origin, so the scene is shifted instead of the camera.
+    The orbit controls always aim at the origin, so the scene is shifted instead of the camera
+    (Meshcat's camera frame has y up). Light background, no grid.
     """
     tf = require("meshcat.transformations")
-    stride = max(1, result.t.size // 200)
+    bodies = [f.name for f in robot.model.frames if f.type == pin.FrameType.BODY]
     pts = [np.zeros(3)]
-    if frame:
-        pts += [robot.frame_position(q, frame) for q in result.q[::stride]]
+    for q in result.q[:: max(1, result.t.size // 20)]:
+        pts += [robot.frame_position(q, b) for b in bodies]
+        if frame:
+            pts.append(robot.frame_position(q, frame))
     lo, hi = np.min(pts, axis=0), np.max(pts, axis=0)
     centre = (lo + hi) / 2
     span = float(np.max(hi[:2] - lo[:2])) + 0.3
-    root.set_transform(tf.translation_matrix([-centre[0], -centre[1], 0.0]))
-    # Meshcat's camera frame has y up: this puts the camera above the origin, looking down
-    vis["/Cameras/default/rotated/<object>"].set_property("position", [0.0, 0.8 * span + 0.2, 1e-3])
+    height = float(hi[2] - lo[2])
+    if height < 0.3:  # planar robot: look straight down
+        root.set_transform(tf.translation_matrix([-centre[0], -centre[1], 0.0]))
+        position = [0.0, 0.8 * span + 0.2, 1e-3]
+    else:  # 3-D arm: look down at 45 degrees onto the middle of the robot
+        root.set_transform(tf.translation_matrix(-centre))
+        d = 0.55 * max(span, height) + 0.2
+        position = [d, 0.8 * d, d]
+    vis["/Cameras/default/rotated/<object>"].set_property("position", position)
     vis["/Grid"].set_property("visible", False)
     vis["/Axes"].set_property("visible", False)
     vis["/Background"].set_property("top_color", [0.97, 0.97, 0.98])
