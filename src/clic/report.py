@@ -51,6 +51,13 @@ def evaluate_claims(metrics: dict[str, dict[str, Any]], rates: list[int]) -> lis
             meas, holds = "runs missing", None
         out.append(Claim("(1) CLIC: |e| converges to a neighbourhood of radius < 0.002",
                          "max |e| over the last 2 s < 0.002 in Case 1 and Case 2", rate, meas, holds))
+        vals = [(c, _get(metrics, c, "clic_exact0", rate)) for c in (1, 2)]
+        if all(v is not None for _, v in vals):
+            out.append(Claim(
+                "(1') the same, started from the true parameters theta_hat(0) = theta",
+                "max |e| over the last 2 s < 0.002 in Case 1 and Case 2", rate,
+                ", ".join(f"Case {c}: {v['e_max_last2s']:.3g}" for c, v in vals),  # type: ignore[index]
+                all(v["e_max_last2s"] < 0.002 for _, v in vals)))  # type: ignore[index]
         # (2) the encouragement term speeds convergence (Fig 2 vs 3, Fig 5 vs 6)
         parts, ok, missing = [], True, False
         for c in (1, 2):
@@ -60,9 +67,12 @@ def evaluate_claims(metrics: dict[str, dict[str, Any]], rates: list[int]) -> lis
                 continue
             sa, sb = a["settle_0.05"], b["settle_0.05"]
             faster = (sa is not None) and (sb is None or sa < sb)
-            ok &= faster and a["e_rms_transient"] < b["e_rms_transient"]
-            parts.append(f"Case {c}: settle(0.05) {_fmt(sa)} vs {_fmt(sb)} s, "
-                         f"RMS[0,8] {a['e_rms_transient']:.3g} vs {b['e_rms_transient']:.3g}")
+            lower = a["e_rms_transient"] < b["e_rms_transient"]
+            ok &= faster and lower
+            parts.append(f"Case {c}: settle(0.05) {_fmt(sa)} vs {_fmt(sb)} s "
+                         f"({'earlier' if faster else 'not earlier'}), RMS[0,8] "
+                         f"{a['e_rms_transient']:.3g} vs {b['e_rms_transient']:.3g} "
+                         f"({'lower' if lower else 'not lower'})")
         out.append(Claim("(2) the encouragement term beta speeds convergence",
                          "with beta: earlier settling below |e| = 0.05 and lower RMS |e| on [0, 8] s",
                          rate, "; ".join(parts) or "runs missing", None if missing else ok))

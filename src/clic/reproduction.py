@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from .report import evaluate_claims, render_report, run_key
+from .paper import PAPER_THETA
 from .scenarios import paper_case, run
 
 __all__ = ["DEFAULT_RUNS", "FIGURES", "RunSpec", "default_specs", "run_batch"]
@@ -31,7 +32,10 @@ FIGURES: dict[int, tuple[int, str]] = {
     5: (2, "clic"), 6: (2, "clic_no_beta"), 7: (2, "smc"), 8: (2, "robust"),
 }
 
-RunSpec = tuple[int, str, int]  # case, controller, rate [Hz]
+RunSpec = tuple[int, str, int]  # case, controller, rate [Hz]; controller "clic_exact0" is CLIC
+#                                  started from the true parameters (theta_hat(0) = theta)
+#: runs added by default to show what the paper's claim (1) needs (see the report's notes)
+VARIANTS: tuple[tuple[int, str], ...] = ((1, "clic_exact0"), (2, "clic_exact0"))
 
 METRICS_SCHEMA = {
     "schema": "clic.reproduce_paper/1",
@@ -49,7 +53,7 @@ def default_specs(rates: Iterable[int], cases: Iterable[int] | None = None,
         pairs = [(c, n) for c in sorted(cases) for n in controllers
                  if not (n == "adaptive" and c == 2)]
     else:
-        pairs = [(c, n) for c, n in DEFAULT_RUNS if c in cases]
+        pairs = [(c, n) for c, n in (*DEFAULT_RUNS, *VARIANTS) if c in cases]
     return [(c, n, int(r)) for r in rates for c, n in pairs]
 
 
@@ -58,7 +62,11 @@ def _one(spec: RunSpec, out: str, duration: float | None, show: bool) -> tuple[s
     key = run_key(case, ctrl, rate)
     progress = _bar(key) if show else None
     start = time.perf_counter()
-    result = run(paper_case(case), ctrl, rate, duration=duration, progress=progress)
+    scenario = paper_case(case)
+    if ctrl == "clic_exact0":
+        scenario.theta_hat0 = PAPER_THETA.copy()
+    result = run(scenario, ctrl.removesuffix("_exact0"), rate, duration=duration, progress=progress)
+    result.params["variant"] = "theta_hat(0) = theta" if ctrl == "clic_exact0" else None
     wall = time.perf_counter() - start
     path = result.save(Path(out) / f"{key}.npz")
     metrics = result.metrics()
