@@ -45,6 +45,7 @@ def _bar(frac: float) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Parse the arguments, run, and return the exit status."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 epilog=__doc__.split("\n\n", 1)[1],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -57,7 +58,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--case", type=int, choices=(1, 2), default=1,
                    help="the paper's impedance profile: 1 (Kd = 21 I) or 2 (Kd = 30 I); default 1")
     p.add_argument("--controller", choices=list(CONTROLLERS), default="clic", metavar="NAME",
-                   help="controller (default clic): " + "; ".join(f"{k}: {v}" for k, v in CONTROLLERS.items()))
+                   help="controller (default clic): "
+                        + "; ".join(f"{k}: {v}" for k, v in CONTROLLERS.items()))
     p.add_argument("--rate", type=_positive(float, "--rate"), default=1000.0, metavar="HZ",
                    help="control rate [Hz] (default 1000)")
     p.add_argument("--duration", type=_positive(float, "--duration"), default=None, metavar="S",
@@ -115,7 +117,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"Meshcat: {url}  (Animations panel: play / pause / scrub)")
         if args.no_wait:
             return 0
-        if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY") or sys.platform in ("darwin", "win32"):
+        has_display = os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+        if has_display or sys.platform in ("darwin", "win32"):
             import webbrowser
 
             webbrowser.open(url, new=2)

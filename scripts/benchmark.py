@@ -19,14 +19,36 @@ from clic.benchmark import run_benchmarks
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Parse the arguments, run, and return the exit status."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.split("\n\n", 1)[1])
     p.add_argument("--json", type=Path, metavar="PATH", help="also write the results as JSON")
     p.add_argument("--reps", type=int, default=3000, help="timed repetitions per tick benchmark")
     p.add_argument("--sim-duration", type=float, default=18.0,
                    help="simulated seconds of the Case 1 runs (default: the paper's 18)")
+    p.add_argument("--robots", nargs="*", metavar="NAME",
+                   help="instead: the README's robot table (generic scenario, CLIC, 1 kHz, 5 s) "
+                        "for these robots (default: panda ur5 double_pendulum z1 "
+                        "five_bar_nonparallel)")
     args = p.parse_args(argv)
     if args.reps < 10 or args.sim_duration <= 0:
         p.error("--reps must be >= 10 and --sim-duration > 0")
+    if args.robots is not None:
+        from clic.benchmark import robot_summary
+
+        names = args.robots or ["panda", "ur5", "double_pendulum", "z1", "five_bar_nonparallel"]
+        print("| robot | n | base parameters | T_e [s] | rel. theta error (0 -> 5 s) "
+              "| max abs e, last 1 s [N m] | CLIC tick [us] |")
+        print("|---|---|---|---|---|---|---|")
+        rows = []
+        for name in names:
+            r = robot_summary(name)
+            rows.append(r)
+            print(f"| {r['robot']} | {r['n']} | {r['base_parameters']} | {r['T_e']} | "
+                  f"{r['theta_rel_error_start']:.2f} -> {r['theta_rel_error_end']:.3f} | "
+                  f"{r['e_max_last1s']:.4f} | {r['tick_median_us']:.0f} |", flush=True)
+        if args.json:
+            args.json.write_text(json.dumps(rows, indent=2))
+        return 0
     res = run_benchmarks(args.reps, args.sim_duration, log=lambda s: print(s, file=sys.stderr))
     print(f"\n{'benchmark':<34}{'value':>14}")
     print("-" * 48)

@@ -17,6 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Parse the arguments, run, and return the exit status."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out", type=Path, default=ROOT / "docs" / "animation.png", help="PNG to write")
     p.add_argument("--time", type=float, default=2.5, help="animation time of the picture [s]")

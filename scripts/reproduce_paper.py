@@ -16,13 +16,14 @@ import sys
 from pathlib import Path
 
 from clic.errors import ClicError
-from clic.reproduction import FIGURES, default_specs, run_batch
 from clic.report import run_key
+from clic.reproduction import FIGURES, default_specs, run_batch
 from clic.scenarios import CONTROLLERS
 from clic.sim import Result
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Parse the arguments, run, and return the exit status."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter,
                                 epilog=__doc__.split("\n\n", 1)[1])

@@ -22,10 +22,11 @@ from clic.checks import run_checks
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Parse the arguments, run, and return the exit status."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--robot", default="five_bar",
-                        help="robot name (%s) or URDF path (default: five_bar)"
-                        % ", ".join(clic.known_robots()))
+                        help=f"robot name ({', '.join(clic.known_robots())}) or URDF path "
+                             "(default: five_bar)")
     parser.add_argument("--lock", action="append", default=[], metavar="JOINT",
                         help="lock a joint at zero (repeatable), e.g. a gripper's fingers")
     parser.add_argument("--states", type=int, default=100,

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from tolerances import EXACT
 
 import clic
 from clic.controllers import beta

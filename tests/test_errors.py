@@ -49,13 +49,15 @@ def test_external_entity_is_refused_and_reads_nothing(tmp_path):
 
 
 def test_constraint_with_unknown_link(tmp_path):
-    bad = FIVE_BAR.replace('<parent link="link3"/>\n    <parent_origin', '<parent link="link9"/>\n    <parent_origin')
+    bad = FIVE_BAR.replace('<parent link="link3"/>\n    <parent_origin',
+                           '<parent link="link9"/>\n    <parent_origin')
     with pytest.raises(clic.ClosureError, match="unknown parent link 'link9'.*link3"):
         clic.load_robot(_write(tmp_path, bad))
 
 
 def test_constraint_of_unknown_type(tmp_path):
-    bad = FIVE_BAR.replace('type="revolute">\n    <parent link="link3"/>', 'type="gear">\n    <parent link="link3"/>')
+    bad = FIVE_BAR.replace('type="revolute">\n    <parent link="link3"/>',
+                           'type="gear">\n    <parent link="link3"/>')
     with pytest.raises(clic.ClosureError, match="supported types"):
         clic.load_robot(_write(tmp_path, bad))
 

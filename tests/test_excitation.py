@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from tolerances import EXACT
 
 from clic.excitation import Excitation, SlidingWindow
+from tolerances import EXACT
 
 
 def _brute(Ws, ys, dt, m, k):

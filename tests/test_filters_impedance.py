@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
-from tolerances import EXACT
 
 import clic
 from clic.filters import FirstOrder
 from clic.impedance import ImpedanceModel, ReferenceGenerator
+from tolerances import EXACT
 
 ODE_RTOL = 1e-12  # solve_ivp reference accuracy
 

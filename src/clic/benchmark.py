@@ -115,3 +115,26 @@ def run_benchmarks(reps: int = 3000, sim_duration: float = 18.0,
                     "us_per_tick": wall / (sim_duration * rate) * 1e6}
         log(f"{key} done: {wall:.1f} s")
     return out
+
+
+def robot_summary(name: str, duration: float = 5.0, reps: int = 500) -> dict[str, float | str | None]:
+    """One row of the README's robot table: the generic scenario with CLIC at 1 kHz.
+
+    n, base-parameter count, T_e, final relative parameter error, max |e| over the last
+    second, and the median CLIC tick [us] (replayed on the run's own states).
+    """
+    from .scenarios import generic_scenario, make_controller
+
+    sc = generic_scenario(name, duration=duration)
+    res = run(sc, "clic", 1000)
+    m = res.metrics()
+    last = res.t >= res.t[-1] - 1.0
+    robot = sc.load_robot()
+    ctrl = make_controller("clic", sc, robot, 1e-3)
+    states = np.hstack([res.q, res.dq])
+    tick = _tick(ctrl, states, 1e-3, min(reps, states.shape[0] - 250))  # type: ignore[arg-type]
+    return {"robot": name, "n": robot.n, "base_parameters": robot.base.rank, "T_e": res.T_e,
+            "theta_rel_error_start": m["theta_rel_error_start"],
+            "theta_rel_error_end": m["theta_rel_error"],
+            "e_max_last1s": float(np.max(np.abs(res.e[last]))),
+            "tick_median_us": tick["median_us"], "wall_s": res.params["wall_time_s"]}

@@ -35,6 +35,7 @@ class SlidingWindow:
         p: columns of W (parameters).
         dt: [s] sample period.
         tau_d: [s] window length (a whole number of periods after rounding).
+
     """
 
     def __init__(self, n: int, p: int, dt: float, tau_d: float) -> None:
@@ -97,6 +98,7 @@ class Excitation:
         rule: ``"first"`` (the paper's reading) or ``"max"`` (most exciting window so far).
         stride: ticks between lambda_min evaluations once they only serve the log (and, for
             ``"max"``, between re-checks).
+
     """
 
     def __init__(self, n: int, p: int, dt: float, tau_d: float, rho: float,

@@ -27,6 +27,7 @@ class FirstOrder:
         dt: [s] sample period.
         shape: shape of the filtered signal.
         gain: DC gain (1 for the low-pass; 1/a gives x' = -a x + u).
+
     """
 
     def __init__(self, a: float, dt: float, shape: tuple[int, ...], gain: float = 1.0) -> None:

@@ -37,6 +37,7 @@ class PaperForce:
     """The paper's interaction force (38): f_e = [f, f, 0] in the robot's plane."""
 
     def __call__(self, t: float) -> NDArray[np.float64]:
+        """The force [N] at time t [s]."""
         f = paper_magnitude(t)
         return np.array([f, f, 0.0])
 
@@ -48,10 +49,12 @@ class ScaledPaperForce:
     Attributes:
         direction: (3,) unit direction in the world.
         scale: [N] peak force (reached at t = 14 s).
+
     """
 
     direction: NDArray[np.float64]
     scale: float
 
     def __call__(self, t: float) -> NDArray[np.float64]:
+        """The force [N] at time t [s]."""
         return self.scale * paper_magnitude(t) / 18.0 * self.direction

@@ -48,6 +48,7 @@ class ImpedanceModel:
         Bd: desired damping [N m s/rad].
         Kd: desired stiffness [N m/rad].
         n: number of joints (needed when all three are scalars).
+
     """
 
     md: NDArray[np.float64]
@@ -105,6 +106,7 @@ class ImpedanceModel:
         Raises:
             FactorisationError: if some joint's characteristic polynomial has complex roots
                 (Bd^2 < 4 Md Kd), as in the paper's Case 2.
+
         """
         b, k = self.bd / self.md, self.kd / self.md
         disc = b**2 - 4 * k
@@ -132,6 +134,7 @@ class ReferenceGenerator:
     Args:
         impedance: the target impedance.
         dt: [s] control period.
+
     """
 
     def __init__(self, impedance: ImpedanceModel, dt: float) -> None:

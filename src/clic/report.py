@@ -1,4 +1,4 @@
-"""The paper's claims, checked against measured metrics: *claim -> our number -> holds?*
+"""The paper's claims checked against measured metrics: claim, our number, verdict.
 
 Each claim is evaluated per control rate from the metrics of :mod:`clic.metrics`, with the
 criterion written next to it, so that a reader can disagree with the criterion, not guess it.

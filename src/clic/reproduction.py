@@ -15,8 +15,8 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
-from .report import evaluate_claims, render_report, run_key
 from .paper import PAPER_THETA
+from .report import evaluate_claims, render_report, run_key
 from .scenarios import paper_case, run
 
 __all__ = ["DEFAULT_RUNS", "FIGURES", "RunSpec", "default_specs", "run_batch"]

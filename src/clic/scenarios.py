@@ -67,6 +67,7 @@ class Scenario:
         parametrisation: ``"paper"`` (the five-bar's 5 parameters) or ``"base"``.
         gains: per-controller keyword overrides, e.g. ``{"clic": {"rho": 0.02}}``.
         robot_kwargs: extra arguments of :func:`clic.load_robot` (locked joints).
+
     """
 
     name: str
@@ -116,6 +117,7 @@ def make_controller(name: str, scenario: Scenario, robot: Robot, dt: float,
     Raises:
         InvalidGainError: for an unknown name (lists the known ones).
         FactorisationError: for ``adaptive`` on an impedance without real factorisation.
+
     """
     if name not in CONTROLLERS:
         raise InvalidGainError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}")
@@ -209,7 +211,8 @@ def generic_scenario(robot_name: str, frame: str | None = None, duration: float 
     mass = sum(float(robot.model.inertias[i].mass) for i in range(1, robot.model.njoints))
     J = robot.frame_jacobian(home, frame)[:3]
     direction = J @ np.ones(n)
-    direction = direction / np.linalg.norm(direction) if np.linalg.norm(direction) > 1e-9 else np.array([1.0, 0, 0])
+    norm = float(np.linalg.norm(direction))
+    direction = direction / norm if norm > 1e-9 else np.array([1.0, 0.0, 0.0])
     force = ScaledPaperForce(direction, 0.1 * mass * 9.81)
     signs = np.where(np.arange(robot.base.rank) % 2 == 0, 1.3, 0.7)
     k2 = 2.0 * md

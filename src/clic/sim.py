@@ -49,6 +49,7 @@ class Result:
             ``theta_hat``, plus what the controller logs: ``lambda_min``, ``beta``, ...).
         theta_true: true parameters in the controller's parametrisation.
         params: JSON-serialisable description (robot, controller, rate, gains, T_e, ...).
+
     """
 
     series: dict[str, NDArray[np.float64]]
@@ -104,6 +105,7 @@ class Simulator:
         dt: [s] control period (default 1 ms).
         substeps: RK4 steps per control period.
         torque_limit: [N m] optional symmetric limit on u (scalar or per joint).
+
     """
 
     def __init__(self, plant: Robot, controller: Controller, impedance: ImpedanceModel,
@@ -151,6 +153,7 @@ class Simulator:
 
         Raises:
             SimulationError: if the state becomes non-finite or the plant cannot be assembled.
+
         """
         n = self.plant.n
         q = as_vector("q0", q0, n).copy()
@@ -161,6 +164,7 @@ class Simulator:
         log: dict[str, list] = {}
         h = self.dt / self.substeps
         wall = time.perf_counter()
+        u_prev: NDArray[np.float64] | None = None
         for k in range(ticks):
             t = k * self.dt
             tau_e, f_e = self.tau_e(t, q)
@@ -173,7 +177,7 @@ class Simulator:
                 u = np.clip(u, -self.torque_limit, self.torque_limit)
             # the acceleration just before this torque update (u of the previous period
             # still held), so that e includes what the sample-and-hold costs
-            ddq = self.plant.forward_dynamics(q, dq, (u if k == 0 else u_prev) + tau_e)
+            ddq = self.plant.forward_dynamics(q, dq, (u if u_prev is None else u_prev) + tau_e)
             u_prev = u
             d = getattr(ctrl, "desired", None)
             row = {"t": t, "q": q.copy(), "dq": dq.copy(), "ddq": ddq, "u": u, "tau_e": tau_e,

@@ -38,6 +38,7 @@ class SumOfSines:
         amplitude: (n, K) [rad].
         period: (n, K) [s].
         phase: (n, K) [rad].
+
     """
 
     center: NDArray[np.float64]
@@ -51,6 +52,7 @@ class SumOfSines:
         return int(self.center.size)
 
     def __call__(self, t: float) -> Desired:
+        """Desired position, velocity and acceleration at t [s]."""
         w = 2 * np.pi / self.period
         arg = w * t + self.phase
         s, c = np.sin(arg), np.cos(arg)
@@ -65,6 +67,7 @@ class PaperTrajectory:
     n = 2
 
     def __call__(self, t: float) -> Desired:
+        """Desired position, velocity and acceleration at t [s]."""
         w = np.pi / 5
         c, s = np.cos(w * t), np.sin(w * t)
         return Desired(np.array([0.2 + 0.5 * c, 0.2 + 0.5 * s]),

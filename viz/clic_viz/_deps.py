@@ -14,5 +14,6 @@ def require(module: str, extra: str = "viz") -> ModuleType:
         return importlib.import_module(module)
     except ImportError:
         raise OptionalDependencyError(
-            f"{module} is needed for this: pip install -e \".[{extra}]\" (or pip install {module.split('.')[0]})"
+            f"{module} is needed for this: pip install -e \".[{extra}]\" "
+            f"(or pip install {module.split('.')[0]})"
         ) from None

@@ -64,6 +64,7 @@ def animate(result: Result, robot: Robot, vis=None, *, fps: float = 30.0, speed:
         frame: frame of the force arrow and path (default: the run's force frame).
         ghosts: draw the q_r and q_d ghosts.
         play: start playing when the page opens.
+
     """
     meshcat = require("meshcat")
     g = require("meshcat.geometry")

@@ -45,6 +45,7 @@ class RobotGeometry:
         vis: the Meshcat visualizer node under which to draw (e.g. ``vis["robot"]``).
         opacity: 1 for the robot, < 1 for a translucent ghost.
         color: RGB in [0, 1] overriding the URDF colours (ghosts), or None.
+
     """
 
     def __init__(self, robot: Robot, vis, opacity: float = 1.0,  # type: ignore[no-untyped-def]
@@ -104,6 +105,7 @@ class Arrow:
         color: RGB int.
         max_length: [m] longest arrow drawn without gaps.
         radius: [m] shaft radius; the head is a cone of 2.5x the radius.
+
     """
 
     def __init__(self, vis, color: int, max_length: float, radius: float = 0.01) -> None:  # type: ignore[no-untyped-def]

@@ -40,6 +40,7 @@ class AdaptiveImpedance(ImpedanceController):
 
     Raises:
         FactorisationError: if the impedance has no real factorisation.
+
     """
 
     name = "adaptive"
@@ -55,7 +56,7 @@ class AdaptiveImpedance(ImpedanceController):
         super().__init__(robot, impedance, trajectory, dt, parametrisation, theta_hat0)
         self.K, self.Gamma = positive_gain("K", K, robot.n), positive("Gamma", Gamma)
         # psi' = -l1 psi + Md^-1 tau_e, per joint; l1 > 0 since Md, Bd, Kd > 0
-        self._psi = [FirstOrder(float(l), dt, (1,), gain=1.0 / float(l)) for l in self.l1]
+        self._psi = [FirstOrder(float(lam), dt, (1,), gain=1.0 / float(lam)) for lam in self.l1]
 
     def reset(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> None:
         """Start at t with psi = 0 and theta_hat = theta_hat0."""

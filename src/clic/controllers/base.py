@@ -49,6 +49,7 @@ class ImpedanceController(Controller):
         dt: [s] control period.
         parametrisation: theta_b = T theta' (default: the robot's base parameters).
         theta_hat0: initial estimate theta'(0) (default: zeros).
+
     """
 
     def __init__(self, robot: Robot, impedance: ImpedanceModel, trajectory: Trajectory, dt: float,

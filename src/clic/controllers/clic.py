@@ -64,6 +64,7 @@ class CLIC(ImpedanceController):
             paper: it is the guaranteed rate gamma k_p rho of the parameter convergence.
         encourage: use beta of (13); False gives beta = tau_e (the paper's Figs 3, 6).
         te_rule: ``"first"`` (paper) or ``"max"``, see :mod:`clic.excitation`.
+
     """
 
     name = "clic"

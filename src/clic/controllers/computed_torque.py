@@ -27,6 +27,7 @@ class ComputedTorqueImpedance(ImpedanceController):
 
     Args:
         theta: the true parameters in the parametrisation (the oracle's knowledge).
+
     """
 
     name = "ct"

@@ -87,6 +87,7 @@ class SlidingModeImpedance(_SwitchingSurface):
         K_r: gain on r (the paper: 5).
         bound: bound on ||theta - theta_hat0|| used for the switching gain (the paper's 1.08).
         delta0: [N m] margin added to the switching gain.
+
     """
 
     name = "smc"
@@ -114,6 +115,7 @@ class RobustImpedance(_SwitchingSurface):
         K_r: gain on r (the paper: 5).
         bound: radius of the robust term a (the paper: 1.08).
         boundary: width of the boundary layer of (42) (the paper: 0.01; 0 gives (41)).
+
     """
 
     name = "robust"
