@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -122,12 +123,15 @@ def main(argv: list[str] | None = None) -> int:
             import webbrowser
 
             webbrowser.open(url, new=2)
-        print("serving; press Ctrl-C to stop")
+        print("serving; press Ctrl-C to stop", flush=True)
+        # Ctrl-C (and a plain kill) end the wait; the server is stopped by meshcat_server().
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGTERM, signal.default_int_handler)
         try:
             while True:
                 time.sleep(1.0)
         except KeyboardInterrupt:
-            print("\nstopping the Meshcat server")
+            print("\nstopping the Meshcat server", flush=True)
     return 0
 
 

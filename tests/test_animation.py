@@ -40,9 +40,57 @@ def test_saved_page_is_self_contained_and_holds_the_animation(saved_page):
     assert "set_animation" in html or "animation" in html
 
 
-def test_meshcat_server_is_shut_down(saved_page):
+def _listening_addresses(port: int) -> list[str]:
+    """Local addresses of the sockets listening on ``port`` (from /proc/net/tcp and tcp6)."""
+    out = []
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        rows = Path(table).read_text().splitlines()[1:] if Path(table).exists() else []
+        for row in rows:
+            local, state = row.split()[1], row.split()[3]
+            addr, p = local.split(":")
+            if state == "0A" and int(p, 16) == port:  # 0A = LISTEN
+                if len(addr) == 8:
+                    out.append(".".join(str(int(addr[i:i + 2], 16)) for i in (6, 4, 2, 0)))
+                else:
+                    out.append("::" if int(addr, 16) == 0 else addr)
+    return out
+
+
+def _servers() -> list[str]:
     ps = subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True).stdout
-    assert "meshcat-server" not in ps
+    return [line for line in ps.splitlines() if "clic_viz._server_main" in line]
+
+
+def test_meshcat_server_is_shut_down(saved_page):
+    assert _servers() == []
+
+
+def test_serving_listens_on_loopback_only_and_stops_on_interrupt(tmp_path):
+    import signal
+    import time
+
+    before = len(_servers())
+    proc = subprocess.Popen(
+        [sys.executable, str(ROOT / "scripts" / "animate.py"), "--duration", "0.3"],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        lines = []
+        while not any("serving" in line for line in lines):
+            line = proc.stdout.readline()
+            assert line, "animate.py ended before serving"
+            lines.append(line)
+        url = next(line.split()[1] for line in lines if line.startswith("Meshcat: "))
+        port = url.split(":")[2].split("/")[0]
+        addresses = _listening_addresses(int(port))
+        assert addresses and all(a == "127.0.0.1" for a in addresses), addresses
+        assert len(_servers()) == before + 1
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 0
+    assert "stopping the Meshcat server" in out
+    time.sleep(0.5)
+    assert len(_servers()) == before
 
 
 def test_bad_option_value_is_one_line_error():
