@@ -80,7 +80,7 @@ def test_exactly_flat_is_finite(five_bar, paper):
 
 
 def test_mdot_minus_2c_is_skew(five_bar, rng):
-    h = 1e-6
+    h = 1e-5
     for _ in range(30):
         q, dq = rng.uniform(-2, 2, (2, 2))
         Mdot = (five_bar.mass_matrix(q + h * dq) - five_bar.mass_matrix(q - h * dq)) / (2 * h)

@@ -130,7 +130,8 @@ def run_checks(robot: Robot, count: int = 100, seed: int = 1) -> list[Check]:
         Yp_minus = robot.momentum_regressor(q - h * dq, dq - h * ddq)
         lhs = (Yp_plus - Yp_minus) / (2 * h) @ robot.theta + robot.remaining_regressor(q, dq) @ robot.theta
         err["ypo"] = max(err["ypo"], np.max(np.abs(lhs - robot.inverse_dynamics(q, dq, ddq))))
-        Mdot = (robot.mass_matrix(q + h * dq) - robot.mass_matrix(q - h * dq)) / (2 * h)
+        hm = 1e-5  # M is only known to ~1e-12 near a closure singularity: a wider step
+        Mdot = (robot.mass_matrix(q + hm * dq) - robot.mass_matrix(q - hm * dq)) / (2 * hm)
         N = Mdot - 2 * robot.coriolis_matrix(q, dq)
         err["skew"] = max(err["skew"], np.max(np.abs(N + N.T)))
         if robot.closures is not None:
@@ -156,7 +157,7 @@ def run_checks(robot: Robot, count: int = 100, seed: int = 1) -> list[Check]:
         Check("Y(q,0,e_i,0) theta - g", "CRBA of the tree, S^T M S", err["crba"], 1e-10),
         Check("d/dt(Y_p theta) + Y_o theta", "inverse dynamics (central diff., h=1e-6) [rel]",
               err["ypo"] * rel, 1e-6),
-        Check("M' - 2C", "skew-symmetric (central diff., h=1e-6)", err["skew"], 1e-6),
+        Check("M' - 2C", "skew-symmetric (central diff., h=1e-5)", err["skew"], 1e-6),
     ]
     if robot.closures is not None:
         rows += [
