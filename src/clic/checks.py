@@ -105,7 +105,7 @@ def run_checks(robot: Robot, count: int = 100, seed: int = 1) -> list[Check]:
                               "paper_C", "paper_Y", "paper_J", "paper_W")}
     scale_tau = 1.0
     paper = None
-    if robot.name.startswith("five_bar") and robot.name == "five_bar":
+    if robot.name == "five_bar":
         from .paper import PaperFiveBar, paper_parametrisation
 
         paper = PaperFiveBar()
