@@ -213,7 +213,7 @@ class Robot:
             except AssemblyError:
                 continue
             dq, phi1, phi2 = rng.standard_normal((3, self.n))
-            rows.append(self._regressor_full(q, dq, phi1, phi2))
+            rows.append(self._slotine_li(q, dq, phi1, phi2))
         return compute_base_parameters(np.vstack(rows), self.full_parameter_names)
 
     # -- kinematics of the closed chain ------------------------------------------------------
@@ -338,11 +338,9 @@ class Robot:
         asm = self._at(self._check("q", q))
         dq = self._check("dq", dq)
         C = np.empty((self.n, self.n))
-        zero = np.zeros(self.n)
+        zero, eye = self._zeros_n, self._eye_n
         for i in range(self.n):
-            e = np.zeros(self.n)
-            e[i] = 1.0
-            C[:, i] = 0.25 * (self._rnea(asm, dq + e, zero) - self._rnea(asm, dq - e, zero))
+            C[:, i] = 0.25 * (self._rnea(asm, dq + eye[i], zero) - self._rnea(asm, dq - eye[i], zero))
         return C
 
     def gravity(self, q: ArrayLike) -> NDArray[np.float64]:
@@ -403,18 +401,20 @@ class Robot:
         rows = asm.S[self._friction_joints]  # (nf, n)
         return rows.T * (rows @ dq)
 
-    def _regressor_full(self, q: NDArray, dq: NDArray, phi1: NDArray, phi2: NDArray) -> NDArray:
+    def _slotine_li(self, q: NDArray, dq: NDArray, phi1: NDArray, phi2: NDArray,
+                    ii: NDArray[np.intp] | slice = slice(None),
+                    fi: NDArray[np.intp] | slice = slice(None)) -> NDArray:
+        """Polarised regressor on the inertial columns ``ii`` and friction columns ``fi``."""
         asm = self._at(q)
-        Yi = 0.25 * (
-            self._tree_regressor(asm, dq + phi2, 2.0 * phi1)
-            - self._tree_regressor(asm, dq - phi2, -2.0 * phi1)
-        ) + self._gravity_regressor(asm)
-        return np.hstack([Yi, self._friction_columns(asm, dq)])
+        Yi = 0.25 * (self._tree_regressor(asm, dq + phi2, 2.0 * phi1, ii)
+                     - self._tree_regressor(asm, dq - phi2, -2.0 * phi1, ii))
+        Yi += self._gravity_regressor(asm, ii)
+        return np.hstack([Yi, self._friction_columns(asm, dq)[:, fi]])
 
     def regressor_full(self, q: ArrayLike, dq: ArrayLike, phi1: ArrayLike, phi2: ArrayLike) -> NDArray:
         """Regressor on the full parameters ``pi`` (10 per body, then friction)."""
         q, dq = self._check("q", q), self._check("dq", dq)
-        return self._regressor_full(q, dq, self._check("phi1", phi1), self._check("phi2", phi2))
+        return self._slotine_li(q, dq, self._check("phi1", phi1), self._check("phi2", phi2))
 
     def _base_columns(self) -> None:
         """Split the base columns into inertial (tree regressor) and friction ones."""
@@ -430,11 +430,7 @@ class Robot:
         """
         q, dq = self._check("q", q), self._check("dq", dq)
         phi1, phi2 = self._check("phi1", phi1), self._check("phi2", phi2)
-        asm, ii = self._at(q), self._ii
-        Yi = 0.25 * (self._tree_regressor(asm, dq + phi2, 2.0 * phi1, ii)
-                     - self._tree_regressor(asm, dq - phi2, -2.0 * phi1, ii))
-        Yi += self._gravity_regressor(asm, ii)
-        return np.hstack([Yi, self._friction_columns(asm, dq)[:, self._fi]])
+        return self._slotine_li(q, dq, phi1, phi2, self._ii, self._fi)
 
     def momentum_regressor(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         """Y_p with ``Y_p @ theta == M(q) dq`` (the momentum; no friction part)."""
