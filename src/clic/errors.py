@@ -14,6 +14,7 @@ __all__ = [
     "FactorisationError",
     "FrameNotFoundError",
     "InvalidGainError",
+    "NativeUnavailableError",
     "NonFiniteError",
     "OptionalDependencyError",
     "ShapeError",
@@ -72,3 +73,7 @@ class SimulationError(ClicError, RuntimeError):
 
 class OptionalDependencyError(ClicError, ImportError):
     """An optional dependency is missing; the message names the pip command."""
+
+
+class NativeUnavailableError(ClicError, RuntimeError):
+    """The compiled kernel cannot be built or loaded here (no compiler, no headers)."""

@@ -28,6 +28,7 @@ from .errors import InvalidGainError
 from .forces import ForceProfile, PaperForce, ScaledPaperForce
 from .impedance import ImpedanceModel
 from .model import Robot, load_robot
+from .native import use_native
 from .regressor import Parametrisation
 from .sim import Result, Simulator
 from .trajectory import PaperTrajectory, SumOfSines, Trajectory
@@ -111,8 +112,11 @@ def paper_case(case: int) -> Scenario:
 
 
 def make_controller(name: str, scenario: Scenario, robot: Robot, dt: float,
-                    **overrides: Any) -> Controller:
+                    backend: str = "auto", **overrides: Any) -> Controller:
     """Build controller ``name`` of :data:`CONTROLLERS` for ``scenario`` on ``robot``.
+
+    ``backend`` (``"auto"``, ``"native"``, ``"python"``, see :mod:`clic.native`) selects the
+    compiled tick for the CLIC variants; the other controllers are Python.
 
     Raises:
         InvalidGainError: for an unknown name (lists the known ones).
@@ -125,10 +129,15 @@ def make_controller(name: str, scenario: Scenario, robot: Robot, dt: float,
     args = (robot, scenario.impedance, scenario.trajectory, dt, par)
     kw: dict[str, Any] = {**scenario.gains.get(name, {}), **overrides}
     th0 = scenario.theta_hat0
+    clic_class: type[CLIC] = CLIC
+    if name.startswith("clic") and use_native(backend):
+        from .native.controller import NativeCLIC
+
+        clic_class = NativeCLIC
     factories: dict[str, Callable[[], Controller]] = {
-        "clic": lambda: CLIC(*args, th0, **kw),
-        "clic_no_beta": lambda: CLIC(*args, th0, encourage=False, **kw),
-        "clic_kp0": lambda: CLIC(*args, th0, k_p=0.0, **kw),
+        "clic": lambda: clic_class(*args, th0, **kw),
+        "clic_no_beta": lambda: clic_class(*args, th0, encourage=False, **kw),
+        "clic_kp0": lambda: clic_class(*args, th0, k_p=0.0, **kw),
         "adaptive": lambda: AdaptiveImpedance(*args, th0, **kw),
         "smc": lambda: SlidingModeImpedance(*args, th0, **kw),
         "robust": lambda: RobustImpedance(*args, th0, **kw),
@@ -140,14 +149,20 @@ def make_controller(name: str, scenario: Scenario, robot: Robot, dt: float,
 
 def run(scenario: Scenario, controller: str, rate_hz: float = 1000.0,
         duration: float | None = None, substeps: int = 1,
-        progress: Callable[[float], None] | None = None, **overrides: Any) -> Result:
-    """Simulate ``scenario`` with ``controller`` at ``rate_hz``; returns the :class:`Result`."""
+        progress: Callable[[float], None] | None = None, backend: str = "auto",
+        **overrides: Any) -> Result:
+    """Simulate ``scenario`` with ``controller`` at ``rate_hz``; returns the :class:`Result`.
+
+    ``backend``: ``"auto"`` (compiled controller tick and closed loop when the kernel builds
+    here), ``"native"`` or ``"python"`` (the reference implementation), see :mod:`clic.native`.
+    """
     if not rate_hz > 0:
         raise InvalidGainError(f"rate_hz={rate_hz!r} must be > 0")
     dt = 1.0 / rate_hz
     plant, model = scenario.load_robot(), scenario.load_robot()
-    ctrl = make_controller(controller, scenario, model, dt, **overrides)
-    sim = Simulator(plant, ctrl, scenario.impedance, scenario.force, scenario.frame, dt, substeps)
+    ctrl = make_controller(controller, scenario, model, dt, backend, **overrides)
+    sim = Simulator(plant, ctrl, scenario.impedance, scenario.force, scenario.frame, dt, substeps,
+                    backend=backend)
     result = sim.run(scenario.q0, scenario.dq0, duration or scenario.duration, progress)
     result.params["scenario"] = scenario.name
     result.params["overrides"] = {k: v for k, v in overrides.items() if np.isscalar(v)}

@@ -29,6 +29,7 @@ from .forces import ForceProfile
 from .impedance import ImpedanceModel
 from .metrics import compute_metrics
 from .model import Robot
+from .native import use_native
 from .validation import as_vector, positive
 
 __all__ = ["Result", "Simulator"]
@@ -105,12 +106,16 @@ class Simulator:
         dt: [s] control period (default 1 ms).
         substeps: RK4 steps per control period.
         torque_limit: [N m] optional symmetric limit on u (scalar or per joint).
+        backend: ``"auto"`` / ``"native"`` run the whole loop compiled when the controller is a
+            :class:`~clic.native.controller.NativeCLIC` (and, for any other controller, the
+            plant's forward dynamics); ``"python"`` runs the reference loop (:mod:`clic.native`).
 
     """
 
     def __init__(self, plant: Robot, controller: Controller, impedance: ImpedanceModel,
                  force: ForceProfile | None = None, frame: str | None = None, dt: float = 1e-3,
-                 substeps: int = 1, torque_limit: ArrayLike | None = None) -> None:
+                 substeps: int = 1, torque_limit: ArrayLike | None = None,
+                 backend: str = "auto") -> None:
         self.plant, self.controller, self.impedance = plant, controller, impedance
         self.dt = positive("dt", dt)
         if int(substeps) < 1:
@@ -123,6 +128,13 @@ class Simulator:
         self.force, self.frame = force, frame
         self.torque_limit = (None if torque_limit is None else
                              np.broadcast_to(np.asarray(torque_limit, float), (plant.n,)).copy())
+        self.native_plant = None
+        if use_native(backend):
+            from .native.robot import NativeRobot
+
+            self.native_plant = NativeRobot(plant)
+        self._fd = (self.native_plant.forward_dynamics if self.native_plant is not None
+                    else plant.forward_dynamics)
 
     def tau_e(self, t: float, q: NDArray) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Interaction torque J^T f_e and the force f_e at time t, configuration q."""
@@ -134,7 +146,7 @@ class Simulator:
 
 
     def _accel(self, t: float, q: NDArray, dq: NDArray, u: NDArray) -> NDArray[np.float64]:
-        return self.plant.forward_dynamics(q, dq, u + self.tau_e(t, q)[0])
+        return self._fd(q, dq, u + self.tau_e(t, q)[0])
 
     def _rk4(self, t: float, q: NDArray, dq: NDArray, u: NDArray, h: float):  # type: ignore[no-untyped-def]
         a1 = self._accel(t, q, dq, u)
@@ -165,6 +177,13 @@ class Simulator:
         h = self.dt / self.substeps
         wall = time.perf_counter()
         u_prev: NDArray[np.float64] | None = None
+        if self.native_plant is not None and _is_native(ctrl):
+            from .native.loop import run_native
+
+            series, _ = run_native(self, self.native_plant, q, dq, ticks)
+            if progress is not None:
+                progress(1.0)
+            return self._result(series, duration, wall)
         for k in range(ticks):
             t = k * self.dt
             tau_e, f_e = self.tau_e(t, q)
@@ -177,7 +196,7 @@ class Simulator:
                 u = np.clip(u, -self.torque_limit, self.torque_limit)
             # the acceleration just before this torque update (u of the previous period
             # still held), so that e includes what the sample-and-hold costs
-            ddq = self.plant.forward_dynamics(q, dq, (u if u_prev is None else u_prev) + tau_e)
+            ddq = self._fd(q, dq, (u if u_prev is None else u_prev) + tau_e)
             u_prev = u
             d = getattr(ctrl, "desired", None)
             row = {"t": t, "q": q.copy(), "dq": dq.copy(), "ddq": ddq, "u": u, "tau_e": tau_e,
@@ -206,6 +225,10 @@ class Simulator:
         if progress is not None:
             progress(1.0)
         series = {k: np.asarray(v, dtype=float) for k, v in log.items()}
+        return self._result(series, duration, wall)
+
+    def _result(self, series: dict[str, NDArray], duration: float, wall: float) -> Result:
+        ctrl, imp = self.controller, self.impedance
         missing = [k for k in REQUIRED if k not in series]
         if missing:
             raise SimulationError(f"{ctrl.name} did not log {missing}")
@@ -217,5 +240,12 @@ class Simulator:
                   "duration": duration, "frame": self.frame, "T_e": T_e,
                   "impedance": {"Md": imp.md.tolist(), "Bd": imp.bd.tolist(), "Kd": imp.kd.tolist()},
                   "parameter_names": list(par.names) if par is not None else [],
-                  "wall_time_s": time.perf_counter() - wall}
+                  "backend": "native" if self.native_plant is not None and _is_native(ctrl)
+                  else "python", "wall_time_s": time.perf_counter() - wall}
         return Result(series, np.asarray(theta_true, dtype=float), params)
+
+
+def _is_native(ctrl: Controller) -> bool:
+    from .native.controller import NativeCLIC
+
+    return isinstance(ctrl, NativeCLIC)
