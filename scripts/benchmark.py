@@ -1,11 +1,13 @@
 #!/usr/bin/env python
 """Benchmark the CLIC control tick and whole simulations; print a table, optionally JSON.
 
-Measured in one process with warm-up: one Pinocchio computeJointTorqueRegressor call (the
-floor), one full CLIC tick on the five-bar through the generic Pinocchio path and through the
-closed form, the same tick on Panda, and the wall time / real-time factor of the paper's Case 1
-(18 s simulated) at 1 kHz and 10 kHz. JSON schema: {"five_bar": {"floor_median_us", ...},
-"panda": {...}, "case1_1khz": {"wall_s", "realtime_factor", ...}, "case1_10khz": {...}}.
+Measured in one process: one Pinocchio computeJointTorqueRegressor call from Python (the
+floor), the CLIC tick (regressor, filtered regressor, window update, parameter update) timed at
+every tick of a recorded closed-loop run (window filling, T_e search and composite updates
+included, after an untimed warm-up replay) on the five-bar through the generic Pinocchio path
+(compiled, and the Python reference) and through the paper's closed form, the same on Panda,
+and the wall time / real-time factor of the paper's Case 1 (18 s simulated) at 1 kHz and
+10 kHz (compiled loop; Python loop at 1 kHz for comparison). JSON schema in the README.
 """
 
 from __future__ import annotations
@@ -22,7 +24,9 @@ def main(argv: list[str] | None = None) -> int:
     """Parse the arguments, run, and return the exit status."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=__doc__.split("\n\n", 1)[1])
     p.add_argument("--json", type=Path, metavar="PATH", help="also write the results as JSON")
-    p.add_argument("--reps", type=int, default=3000, help="timed repetitions per tick benchmark")
+    p.add_argument("--reps", type=int, default=3000, help="timed repetitions of the floor call")
+    p.add_argument("--no-python", action="store_true",
+                   help="skip the Python-backend comparison (the code before the compiled kernel)")
     p.add_argument("--sim-duration", type=float, default=18.0,
                    help="simulated seconds of the Case 1 runs (default: the paper's 18)")
     p.add_argument("--robots", nargs="*", metavar="NAME",
@@ -49,12 +53,14 @@ def main(argv: list[str] | None = None) -> int:
         if args.json:
             args.json.write_text(json.dumps(rows, indent=2))
         return 0
-    res = run_benchmarks(args.reps, args.sim_duration, log=lambda s: print(s, file=sys.stderr))
-    print(f"\n{'benchmark':<34}{'value':>14}")
-    print("-" * 48)
+    res = run_benchmarks(args.reps, args.sim_duration, python=not args.no_python,
+                         log=lambda s: print(s, file=sys.stderr))
+    print(f"\n{'benchmark':<42}{'value':>14}")
+    print("-" * 56)
     for group, vals in res.items():
         for key, val in vals.items():
-            print(f"{group + '.' + key:<34}{val:>14.3f}")
+            text = f"{val:>14.3f}" if isinstance(val, float) else f"{val!s:>14}"
+            print(f"{group + '.' + key:<42}{text}")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(res, indent=2))

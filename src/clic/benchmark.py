@@ -14,13 +14,13 @@ import numpy as np
 import pinocchio as pin
 
 from .controllers import CLIC
-from .impedance import ImpedanceModel
 from .model import Robot, load_robot
+from .native.controller import NativeCLIC
 from .paper import PaperFiveBar, paper_parametrisation
-from .scenarios import PAPER_THETA_HAT0, paper_case, run
-from .trajectory import PaperTrajectory, SumOfSines
+from .scenarios import PAPER_THETA_HAT0, Scenario, generic_scenario, make_controller, paper_case, run
+from .sim import Result
 
-__all__ = ["measure", "run_benchmarks"]
+__all__ = ["measure", "replay", "run_benchmarks"]
 
 
 def measure(fn: Callable[[int], Any], reps: int, warmup: int = 200) -> dict[str, float]:
@@ -46,93 +46,108 @@ def _floor(robot: Robot, reps: int) -> dict[str, float]:
     return measure(lambda i: pin.computeJointTorqueRegressor(model, data, *xs[i % 64]), reps)
 
 
-def _tick(controller: CLIC, states: np.ndarray, dt: float, reps: int) -> dict[str, float]:
-    """One CLIC step (regressor, filtered regressor, window update, parameter update)."""
-    n = states.shape[1] // 2
-    tau_e = np.full(n, 1.0)
-    controller.reset(0.0, states[0, :n], states[0, n:], tau_e)
-    count = states.shape[0]
+def replay(controller: CLIC, result: Result) -> dict[str, float]:
+    """Time every tick of a recorded closed-loop run, fed its own states and torques.
 
-    def step(i: int) -> None:
-        s = states[1 + i % (count - 1)]
-        controller.step((1 + i) * dt, s[:n], s[n:], tau_e)
+    Unlike a synthetic sequence this goes through everything a run does: the window filling,
+    the T_e search (lambda_min every tick while searching) and the composite updates after
+    it. A first untimed replay warms up (caches, the compiled kernel's first calls).
+    """
+    t, q, dq, tau_e = result.t, result.q, result.dq, result.tau_e
+    clock = time.perf_counter_ns
+    samples = np.empty(t.size - 1)
+    for _ in range(2):  # the second pass overwrites the warm-up's samples
+        controller.reset(t[0], q[0], dq[0], tau_e[0])
+        for k in range(1, t.size):
+            t0 = clock()
+            controller.step(t[k], q[k], dq[k], tau_e[k])
+            samples[k - 1] = clock() - t0
+    samples *= 1e-3
+    return {"median_us": float(np.median(samples)), "p99_us": float(np.percentile(samples, 99)),
+            "max_us": float(np.max(samples)), "ticks": int(samples.size)}
 
-    return measure(step, reps)
+
+def _sim(scenario: Scenario, rate: int, duration: float, backend: str) -> tuple[Result, dict[str, float]]:
+    t0 = time.perf_counter()
+    res = run(scenario, "clic", rate, duration=duration, backend=backend)
+    wall = time.perf_counter() - t0
+    return res, {"simulated_s": duration, "wall_s": wall, "realtime_factor": duration / wall,
+                 "us_per_tick": wall / (duration * rate) * 1e6, "backend": backend}
 
 
-def _five_bar_states(count: int, dt: float) -> np.ndarray:
-    traj = PaperTrajectory()
-    return np.array([np.concatenate(traj(k * dt)[:2]) for k in range(count)])
+def run_benchmarks(reps: int = 3000, sim_duration: float = 18.0, python: bool = True,
+                   log: Callable[[str], None] = print) -> dict[str, dict[str, Any]]:
+    """Run every benchmark; returns the nested JSON-ready dict.
 
-
-def run_benchmarks(reps: int = 3000, sim_duration: float = 18.0,
-                   log: Callable[[str], None] = print) -> dict[str, dict[str, float]]:
-    """Run every benchmark; returns the nested JSON-ready dict."""
-    dt = 1e-3
-    out: dict[str, dict[str, float]] = {}
-    # five-bar: generic Pinocchio path and closed form, along the paper's trajectory
-    robot = load_robot("five_bar")
+    The compiled backend is what clic runs by default; with ``python`` the Python reference
+    implementation (the code before the compiled kernel) is measured in the same process for
+    comparison (keys ``python_*``; Case 1 at 10 kHz only compiled: the Python run takes ~6 min).
+    """
+    out: dict[str, dict[str, Any]] = {}
     case1 = paper_case(1)
-    states = _five_bar_states(reps + 400, dt)
-    floor = _floor(robot, reps)
-    ctrl = CLIC(robot, case1.impedance, case1.trajectory, dt, paper_parametrisation(robot),
-                PAPER_THETA_HAT0)
-    tick = _tick(ctrl, states, dt, reps)
-    paper = PaperFiveBar()
-    ctrl_cf = CLIC(paper, case1.impedance, case1.trajectory, dt, paper.parametrisation(),  # type: ignore[arg-type]
-                   PAPER_THETA_HAT0)
-    tick_cf = _tick(ctrl_cf, states, dt, reps)
-    out["five_bar"] = {
-        "floor_median_us": floor["median_us"], "tick_median_us": tick["median_us"],
-        "tick_p99_us": tick["p99_us"], "closed_form_tick_median_us": tick_cf["median_us"],
-        "closed_form_tick_p99_us": tick_cf["p99_us"],
-        "tick_over_floor": tick["median_us"] / floor["median_us"],
-        "p99_over_median": tick["p99_us"] / tick["median_us"],
-    }
-    log(f"five_bar done: tick {tick['median_us']:.0f} us")
-    # Panda (arm joints, fingers locked), base parameters
-    panda = load_robot("panda")
-    n = panda.n
-    traj = SumOfSines(np.zeros(n) + 0.2, np.full((n, 1), 0.3), np.full((n, 1), 4.0),
-                      np.linspace(0, 2, n)[:, None])
-    pstates = np.array([np.concatenate(traj(k * dt)[:2]) for k in range(reps + 400)])
-    imp = ImpedanceModel(1.0, 10.0, 21.0, n=n)
-    pctrl = CLIC(panda, imp, traj, dt)
-    pfloor = _floor(panda, reps)
-    ptick = _tick(pctrl, pstates, dt, reps)
-    out["panda"] = {
-        "floor_median_us": pfloor["median_us"], "tick_median_us": ptick["median_us"],
-        "tick_p99_us": ptick["p99_us"], "tick_over_floor": ptick["median_us"] / pfloor["median_us"],
-        "parameters": float(pctrl.p),
-    }
-    log(f"panda done: tick {ptick['median_us']:.0f} us")
+    robot = load_robot("five_bar")
+    floor = _floor(robot, reps)["median_us"]
     # whole runs: the paper's Case 1, controller + RK4 plant on the generic closed-loop model
-    for rate, key in ((1000, "case1_1khz"), (10000, "case1_10khz")):
-        t0 = time.perf_counter()
-        run(case1, "clic", rate, duration=sim_duration)
-        wall = time.perf_counter() - t0
-        out[key] = {"simulated_s": sim_duration, "wall_s": wall, "realtime_factor": sim_duration / wall,
-                    "us_per_tick": wall / (sim_duration * rate) * 1e6}
-        log(f"{key} done: {wall:.1f} s")
+    res1, out["case1_1khz"] = _sim(case1, 1000, sim_duration, "native")
+    log(f"case1_1khz done: {out['case1_1khz']['wall_s']:.2f} s")
+    _, out["case1_10khz"] = _sim(case1, 10000, sim_duration, "native")
+    log(f"case1_10khz done: {out['case1_10khz']['wall_s']:.2f} s")
+    # five-bar ticks, replaying the 1 kHz run: generic Pinocchio path (compiled and Python) and
+    # the paper's closed form (Python)
+    par = paper_parametrisation(robot)
+    make = lambda cls, model, p: cls(model, case1.impedance, case1.trajectory, 1e-3, p,  # noqa: E731
+                                     PAPER_THETA_HAT0)
+    tick = replay(make(NativeCLIC, robot, par), res1)
+    paper = PaperFiveBar()
+    tick_cf = replay(make(CLIC, paper, paper.parametrisation()), res1)
+    out["five_bar"] = {
+        "floor_median_us": floor, "tick_median_us": tick["median_us"], "tick_p99_us": tick["p99_us"],
+        "tick_max_us": tick["max_us"], "tick_over_floor": tick["median_us"] / floor,
+        "p99_over_median": tick["p99_us"] / tick["median_us"],
+        "closed_form_tick_median_us": tick_cf["median_us"], "closed_form_tick_p99_us": tick_cf["p99_us"],
+        "ticks": tick["ticks"],
+    }
+    if python:
+        py = replay(make(CLIC, load_robot("five_bar"), par), res1)
+        out["five_bar"].update(python_tick_median_us=py["median_us"], python_tick_p99_us=py["p99_us"],
+                               python_tick_over_floor=py["median_us"] / floor)
+    log(f"five_bar done: tick {tick['median_us']:.1f} us")
+    # Panda (arm joints, fingers locked), the generic scenario's CLIC, replaying its 1 kHz run
+    sc = generic_scenario("panda", duration=min(5.0, sim_duration))
+    panda = sc.load_robot()
+    pres = run(sc, "clic", 1000, backend="native")
+    pfloor = _floor(panda, reps)["median_us"]
+    ptick = replay(make_controller("clic", sc, panda, 1e-3, backend="native"), pres)
+    out["panda"] = {
+        "floor_median_us": pfloor, "tick_median_us": ptick["median_us"], "tick_p99_us": ptick["p99_us"],
+        "tick_max_us": ptick["max_us"], "tick_over_floor": ptick["median_us"] / pfloor,
+        "p99_over_median": ptick["p99_us"] / ptick["median_us"], "parameters": panda.base.rank,
+        "ticks": ptick["ticks"], "T_e": pres.T_e,
+    }
+    if python:
+        pp = replay(make_controller("clic", sc, sc.load_robot(), 1e-3, backend="python"), pres)
+        out["panda"].update(python_tick_median_us=pp["median_us"], python_tick_p99_us=pp["p99_us"],
+                            python_tick_over_floor=pp["median_us"] / pfloor)
+    log(f"panda done: tick {ptick['median_us']:.1f} us")
+    if python:
+        _, py1 = _sim(case1, 1000, sim_duration, "python")
+        out["case1_1khz"].update(python_wall_s=py1["wall_s"], python_realtime_factor=py1["realtime_factor"])
+        log(f"case1_1khz (python) done: {py1['wall_s']:.1f} s")
     return out
 
 
-def robot_summary(name: str, duration: float = 5.0, reps: int = 500) -> dict[str, float | str | None]:
+def robot_summary(name: str, duration: float = 5.0) -> dict[str, float | str | None]:
     """One row of the README's robot table: the generic scenario with CLIC at 1 kHz.
 
     n, base-parameter count, T_e, final relative parameter error, max |e| over the last
-    second, and the median CLIC tick [us] (replayed on the run's own states).
+    second, and the median CLIC tick [us] (every tick of the run replayed).
     """
-    from .scenarios import generic_scenario, make_controller
-
     sc = generic_scenario(name, duration=duration)
     res = run(sc, "clic", 1000)
     m = res.metrics()
     last = res.t >= res.t[-1] - 1.0
     robot = sc.load_robot()
-    ctrl = make_controller("clic", sc, robot, 1e-3)
-    states = np.hstack([res.q, res.dq])
-    tick = _tick(ctrl, states, 1e-3, min(reps, states.shape[0] - 250))  # type: ignore[arg-type]
+    tick = replay(make_controller("clic", sc, robot, 1e-3), res)  # type: ignore[arg-type]
     return {"robot": name, "n": robot.n, "base_parameters": robot.base.rank, "T_e": res.T_e,
             "theta_rel_error_start": m["theta_rel_error_start"],
             "theta_rel_error_end": m["theta_rel_error"],

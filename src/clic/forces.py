@@ -8,7 +8,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ForceProfile", "PaperForce", "ScaledPaperForce"]
+__all__ = ["ForceProfile", "PaperForce", "ScaledPaperForce", "sample_forces"]
 
 
 class ForceProfile(Protocol):
@@ -17,6 +17,28 @@ class ForceProfile(Protocol):
     def __call__(self, t: float) -> NDArray[np.float64]:
         """The (3,) force at time t."""
         ...
+
+
+def sample_forces(force: ForceProfile, t: NDArray[np.float64]) -> NDArray[np.float64]:
+    """f_e at every time of ``t`` (any shape): an array of shape t.shape + (3,).
+
+    Uses the profile's vectorised ``sample`` when it has one, else calls it per instant.
+    """
+    t = np.asarray(t, dtype=float)
+    vectorised = getattr(force, "sample", None)
+    if vectorised is not None:
+        return vectorised(t)
+    flat = [np.asarray(force(float(tk)), dtype=float) for tk in t.ravel()]
+    return np.array(flat).reshape(*t.shape, 3)
+
+
+def paper_magnitudes(t: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`paper_magnitude` at every time of ``t`` (the same expressions, elementwise)."""
+    t = np.asarray(t, dtype=float)
+    return np.where(t <= 3.0, 5.0, np.where(
+        t <= 5.0, 5.0 + 2.5 * (t - 3.0), np.where(
+            t <= 10.0, 10.0, np.where(
+                t <= 14.0, 10.0 + 2.0 * (t - 10.0), 18.0 - 3.0 * (np.minimum(t, 18.0) - 14.0)))))
 
 
 def paper_magnitude(t: float) -> float:
@@ -41,6 +63,11 @@ class PaperForce:
         f = paper_magnitude(t)
         return np.array([f, f, 0.0])
 
+    def sample(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The force at every time of ``t``: shape t.shape + (3,)."""
+        f = paper_magnitudes(t)
+        return np.stack([f, f, np.zeros_like(f)], axis=-1)
+
 
 @dataclass(frozen=True)
 class ScaledPaperForce:
@@ -58,3 +85,7 @@ class ScaledPaperForce:
     def __call__(self, t: float) -> NDArray[np.float64]:
         """The force [N] at time t [s]."""
         return self.scale * paper_magnitude(t) / 18.0 * self.direction
+
+    def sample(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The force at every time of ``t``: shape t.shape + (3,)."""
+        return (self.scale * paper_magnitudes(t) / 18.0)[..., None] * self.direction

@@ -35,6 +35,9 @@ __all__ = ["Robot", "load_robot"]
 _PARAM_SUFFIXES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
 # [rad or m] largest step of the continuation that keeps the closure solver on its branch
 CONTINUATION_STEP = 0.1
+# [rad or m] a jump from the last assembled posture beyond which the state has diverged (the
+# continuation would take millions of steps)
+MAX_JUMP = 1e3
 _SEED = 20260101
 
 
@@ -223,7 +226,13 @@ class Robot:
         asm = self._asm
         assert self.closures is not None
         delta = q - asm.q
-        steps = max(1, int(np.ceil(np.max(np.abs(delta)) / CONTINUATION_STEP)))
+        jump = float(np.max(np.abs(delta)))
+        if not jump <= MAX_JUMP:
+            raise AssemblyError(
+                f"the closure cannot be assembled at q={np.array2string(q, precision=4)}: it is "
+                f"{jump:.3g} rad from the last assembled posture (more than {MAX_JUMP:g}); the "
+                "state has diverged")
+        steps = max(1, int(np.ceil(jump / CONTINUATION_STEP)))
         q_start = asm.q
         for k in range(1, steps + 1):
             qk = q if k == steps else q_start + delta * (k / steps)

@@ -8,7 +8,7 @@ from typing import NamedTuple, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Desired", "PaperTrajectory", "SumOfSines", "Trajectory"]
+__all__ = ["Desired", "PaperTrajectory", "SumOfSines", "Trajectory", "sample"]
 
 
 class Desired(NamedTuple):
@@ -27,6 +27,19 @@ class Trajectory(Protocol):
     def __call__(self, t: float) -> Desired:
         """Desired position, velocity and acceleration at t."""
         ...
+
+
+def sample(trajectory: Trajectory, t: NDArray[np.float64]) -> Desired:
+    """The desired motion at every time of ``t``: (len(t), n) arrays q, dq, ddq.
+
+    Uses the trajectory's vectorised ``sample`` when it has one, else calls it per instant.
+    """
+    vectorised = getattr(trajectory, "sample", None)
+    if vectorised is not None:
+        return vectorised(t)
+    rows = [trajectory(float(tk)) for tk in t]
+    return Desired(*(np.array([r[i] for r in rows], dtype=float).reshape(len(rows), -1)
+                     for i in range(3)))
 
 
 @dataclass(frozen=True)
@@ -60,6 +73,15 @@ class SumOfSines:
                        np.sum(self.amplitude * w * c, axis=1),
                        -np.sum(self.amplitude * w**2 * s, axis=1))
 
+    def sample(self, t: NDArray[np.float64]) -> Desired:
+        """The same at every time of ``t`` at once: (len(t), n) arrays."""
+        w = 2 * np.pi / self.period
+        arg = w * np.asarray(t, dtype=float)[:, None, None] + self.phase
+        s, c = np.sin(arg), np.cos(arg)
+        return Desired(self.center + np.sum(self.amplitude * s, axis=2),
+                       np.sum(self.amplitude * w * c, axis=2),
+                       -np.sum(self.amplitude * w**2 * s, axis=2))
+
 
 class PaperTrajectory:
     """The paper's desired trajectory, Eq. (37): q_d1 = 0.2 + 0.5 cos(pi t/5), q_d2 = 0.2 + 0.5 sin."""
@@ -73,6 +95,15 @@ class PaperTrajectory:
         return Desired(np.array([0.2 + 0.5 * c, 0.2 + 0.5 * s]),
                        np.array([-0.5 * w * s, 0.5 * w * c]),
                        np.array([-0.5 * w**2 * c, -0.5 * w**2 * s]))
+
+    def sample(self, t: NDArray[np.float64]) -> Desired:
+        """The same at every time of ``t`` at once: (len(t), 2) arrays."""
+        w = np.pi / 5
+        wt = w * np.asarray(t, dtype=float)
+        c, s = np.cos(wt), np.sin(wt)
+        return Desired(np.stack([0.2 + 0.5 * c, 0.2 + 0.5 * s], axis=1),
+                       np.stack([-0.5 * w * s, 0.5 * w * c], axis=1),
+                       np.stack([-0.5 * w**2 * c, -0.5 * w**2 * s], axis=1))
 
     def __repr__(self) -> str:
         return "PaperTrajectory(Eq. 37)"

@@ -30,7 +30,7 @@ SOURCE = Path(__file__).with_name("kernel.cpp")
 DEFINES = ["BOOST_MPL_LIMIT_LIST_SIZE=30", "BOOST_MPL_LIMIT_VECTOR_SIZE=30",
            "BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", "BOOST_FUSION_INVOKE_MAX_ARITY=12",
            "PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION", "NDEBUG"]
-FLAGS = ["-O2", "-std=c++17", "-shared", "-fPIC", "-w"]
+FLAGS = ["-O3", "-std=c++17", "-shared", "-fPIC", "-w"]
 
 
 def _prefix() -> Path:

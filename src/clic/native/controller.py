@@ -80,7 +80,7 @@ class NativeCLIC(CLIC):
 
     @property
     def telemetry(self) -> dict[str, NDArray]:  # type: ignore[override]
-        """This tick's internals (q_r, dq_r, theta_hat before the update, e2, beta, e_p, ...)."""
+        """The last tick's internals (q_r, dq_r, theta_hat before the update, e2, beta, e_p, ...)."""
         return telemetry_of(self._tel, self.robot.n, self.p) if self._stepped else {}
 
     @telemetry.setter
@@ -101,11 +101,8 @@ class NativeCLIC(CLIC):
         pass  # the base class's constructor sets theta_hat0; reset() restarts from it
 
     def _pack(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> None:
-        n = self.robot.n
         self.desired = d = self.trajectory(t)
-        buf = self._in
-        buf[:n], buf[n:2 * n], buf[2 * n:3 * n] = q, dq, tau_e
-        buf[3 * n:4 * n], buf[4 * n:5 * n], buf[5 * n:] = d.q, d.dq, d.ddq
+        np.concatenate((q, dq, tau_e, d.q, d.dq, d.ddq), out=self._in)
 
     def reset(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> None:
         """Start at t with q_r = q, dq_r = dq and all filters at rest."""

@@ -53,6 +53,7 @@ constexpr double RESIDUAL_TOL = 1e-13;
 constexpr double ASSEMBLY_FAIL_TOL = 1e-9;
 constexpr double CONTINUATION_STEP = 0.1;
 constexpr int MAX_NEWTON = 30;
+constexpr double MAX_JUMP = 1e3;  // [rad or m] clic.model.MAX_JUMP
 
 enum Status { OK = 0, ASSEMBLY = 1, NONFINITE_TORQUE = 2, DIVERGED = 3, BAD_INPUT = 4 };
 
@@ -92,11 +93,9 @@ struct Robot {
   Mat aS, aJpf;
   double ares = 0.0;
   int arank = 0;
-  bool yg_valid = false;
-  Mat Yg;  // gravity regressor on the base inertial columns, cached per assembly
 
   // workspace
-  Mat Jc, Jtmp, Yt, Ypart, tmpA, tmpB;
+  Mat Jc, Jtmp, Yt, Ypart, tmpA, tmpB, full_P, full_D, full_G, pass_P, pass_D, pass_G;
   Vec c, vt, acc, gam, zero_n, zero_v;
 
   Robot(const std::string& txt, int n_, const int* ind_, int npas, const int* pas_, int npairs,
@@ -123,7 +122,6 @@ struct Robot {
     gam.resize(3 * npairs);
     zero_n = Vec::Zero(n);
     zero_v = Vec::Zero(nv);
-    Yg.resize(n, nii);
     Ypart.resize(n, nii);
   }
 
@@ -226,7 +224,16 @@ struct Robot {
   // Robot._assemble: continuation from the current assembly
   void assemble(const Vec& q) {
     Vec delta = q - aq;
-    int steps = std::max(1, (int)std::ceil(delta.cwiseAbs().maxCoeff() / CONTINUATION_STEP));
+    const double jump = delta.cwiseAbs().maxCoeff();
+    if (!(jump <= MAX_JUMP)) {
+      std::ostringstream msg;
+      msg.precision(3);
+      msg << "the closure cannot be assembled at q=" << vec_str(q) << ": it is " << jump
+          << " rad from the last assembled posture (more than " << MAX_JUMP
+          << "); the state has diverged";
+      throw Failure{ASSEMBLY, msg.str()};
+    }
+    int steps = std::max(1, (int)std::ceil(jump / CONTINUATION_STEP));
     Vec q_start = aq;
     for (int k = 1; k <= steps; ++k) {
       Vec qk = (k == steps) ? q : Vec(q_start + delta * (double(k) / steps));
@@ -244,7 +251,6 @@ struct Robot {
   void at(const Vec& q) {
     if (!q.allFinite()) throw Failure{BAD_INPUT, "non-finite q " + vec_str(q)};
     if (q == aq) return;
-    yg_valid = false;
     if (!closed) {
       for (int j = 0; j < n; ++j) ax[ind[j]] = q[j];
       aq = q;
@@ -286,14 +292,6 @@ struct Robot {
     }
   }
 
-  const Mat& gravity_regressor() {
-    if (!yg_valid) {
-      tree_regressor(zero_n, zero_n, Yg);
-      yg_valid = true;
-    }
-    return Yg;
-  }
-
   // Robot._friction_columns[:, fi]: column j is S[f_j]^T (S[f_j] dq)
   void friction_columns(const Vec& dq, Eigen::Ref<Mat> out) {
     for (size_t j = 0; j < fi.size(); ++j) {
@@ -303,59 +301,88 @@ struct Robot {
     }
   }
 
-  // Slotine-Li regressor on the base columns (n x pb)
+  // Slotine-Li regressor on the base columns (n x pb). Two regressor calls, gravity included:
+  // with N(u) = C(u) u quadratic and Y_t(u, a) = M a + N(u) + g,
+  //   2 Y_t(c dq + s phi2, phi1) - Y_t(sqrt2 (c dq - s phi2), phi1)
+  //     = M phi1 + 8 c s Gamma(dq, phi2) + g   (the N(dq), N(phi2) terms cancel),
+  // and c = s = 1/sqrt8 makes 8 c s = 1: the Christoffel term C(q, dq) phi2 exactly.
   void regressor(const Vec& dq, const Vec& phi1, const Vec& phi2, Eigen::Ref<Mat> Y) {
     const Index ni = ii.size();
-    tree_regressor(dq + phi2, 2.0 * phi1, tmpA);
-    tree_regressor(dq - phi2, -2.0 * phi1, tmpB);
-    Y.leftCols(ni) = 0.25 * (tmpA - tmpB) + gravity_regressor();
+    const double c = 1.0 / std::sqrt(8.0), r2 = std::sqrt(2.0);
+    tree_regressor(c * (dq + phi2), phi1, tmpA);
+    tree_regressor(r2 * c * (dq - phi2), phi1, tmpB);
+    Y.leftCols(ni) = 2.0 * tmpA - tmpB;
     friction_columns(dq, Y.rightCols(fi.size()));
   }
 
-  // momentum regressor Y_p (M dq), friction columns zero
-  void momentum(const Vec& dq, Eigen::Ref<Mat> Yp) {
-    const Index ni = ii.size();
-    tree_regressor(zero_n, dq, tmpA);
-    Yp.leftCols(ni) = tmpA - gravity_regressor();
-    Yp.rightCols(fi.size()).setZero();
-  }
-
-  // remaining regressor Y_o (-C^T dq + g + F)
-  void remaining(const Vec& dq, Eigen::Ref<Mat> Yo) {
-    const Index ni = ii.size();
-    Yo.leftCols(ni) = gravity_regressor();
-    if (identity) {
-      remaining_tree(dq, Yo.leftCols(ni));
-    } else {
-      Vec e = Vec::Zero(n);
-      for (int i = 0; i < n; ++i) {
-        e[i] = 1.0;
-        tree_regressor(dq + e, zero_n, tmpA);
-        tree_regressor(dq - e, zero_n, tmpB);
-        e[i] = 0.0;
-        Yo.row(i).head(ni) -= 0.25 * (dq.transpose() * (tmpA - tmpB));
+  // One kinematic pass at tree velocity v (computeJointJacobiansTimeVariation) gives, on the
+  // base inertial columns, the tree's momentum regressor P (M v = P pi), the regressor D of
+  // C^T v (= sum_k dJ_k^T h_k, since M' v = C v + C^T v and d/dt sum_k J_k^T h_k at zero
+  // acceleration = sum_k dJ_k^T h_k + C v) and the gravity regressor G (dV/dx with
+  // V = -g0 . (m p + R mc)). h_k = X_k^* I_k v_k = X_k^* A(v_k) pi_k, A = bodyRegressor(0, v_k).
+  void kinematic_pass(const Vec& v, Mat& P, Mat& D, Mat& G) {
+    pinocchio::computeJointJacobiansTimeVariation(model, data, ax, v);
+    const int nb = model.njoints - 1;
+    full_P.setZero(nv, 10 * nb);
+    full_D.setZero(nv, 10 * nb);
+    full_G.setZero(nv, 10 * nb);
+    const Eigen::Vector3d g0 = model.gravity.linear();
+    const pinocchio::Motion zero = pinocchio::Motion::Zero();
+    for (int j = 1; j <= nb; ++j) {
+      const Eigen::Matrix<double, 6, 10> H =
+          data.oMi[j].toDualActionMatrix() * pinocchio::bodyRegressor(zero, data.v[j]);
+      const Eigen::Vector3d p = data.oMi[j].translation();
+      const Eigen::Matrix3d R = data.oMi[j].rotation();
+      // a world-frame Jacobian column is the same for every body the joint supports
+      for (const auto sup : model.supports[j]) {
+        if (sup == 0) continue;
+        const int i = model.joints[sup].idx_v();
+        const Eigen::Matrix<double, 6, 1> Ji = data.J.col(i), dJi = data.dJ.col(i);
+        full_P.block<1, 10>(i, 10 * (j - 1)).noalias() = Ji.transpose() * H;
+        full_D.block<1, 10>(i, 10 * (j - 1)).noalias() = dJi.transpose() * H;
+        const Eigen::Vector3d lin = Ji.head<3>(), ang = Ji.tail<3>();
+        full_G(i, 10 * (j - 1)) = -g0.dot(lin + ang.cross(p));
+        full_G.block<1, 3>(i, 10 * (j - 1) + 1).noalias() = ang.cross(g0).transpose() * R;
       }
     }
-    friction_columns(dq, Yo.rightCols(fi.size()));
+    const Index ni = ii.size();
+    P.resize(nv, ni); D.resize(nv, ni); G.resize(nv, ni);
+    for (Index k = 0; k < ni; ++k) {
+      P.col(k) = full_P.col(ii[k]);
+      D.col(k) = full_D.col(ii[k]);
+      G.col(k) = full_G.col(ii[k]);
+    }
   }
 
-  // Tree: C^T dq = sum_k dJ_k^T h_k (world frame), since M' dq = C dq + C^T dq and
-  // d/dt (sum_k J_k^T h_k) at ddq = 0 = sum_k dJ_k^T h_k + C dq. The momentum h_k = X_k^* I_k v_k
-  // is linear in body k's parameters: h_k = X_k^* A(v_k) pi_k, A = bodyRegressor(0, v_k).
-  // One kinematic pass instead of 2n polarised regressors (tests: equal to the polarisation).
-  void remaining_tree(const Vec& dq, Eigen::Ref<Mat> Yo_in) {
-    pinocchio::computeJointJacobiansTimeVariation(model, data, ax, dq);
-    Mat full = Mat::Zero(nv, 10 * (model.njoints - 1));
-    Mat dJ(6, nv);
-    pinocchio::Motion zero = pinocchio::Motion::Zero();
-    for (int j = 1; j < model.njoints; ++j) {
-      dJ.setZero();
-      pinocchio::getJointJacobianTimeVariation(model, data, j, pinocchio::WORLD, dJ);
-      Eigen::Matrix<double, 6, 10> A = pinocchio::bodyRegressor(zero, data.v[j]);
-      Eigen::Matrix<double, 6, 10> H = data.oMi[j].toDualActionMatrix() * A;
-      full.middleCols<10>(10 * (j - 1)).noalias() = dJ.transpose() * H;
+  // Momentum Y_p (M dq) and remaining Y_o (-C^T dq + g + F) regressors, from one pass:
+  //   M_r dq = S^T P,  g_r = S^T G,  C_r^T dq = S^T D + S'^T P,
+  // where S' e_i = H(dq, e_i) = 1/4 [b(dq + e_i) - b(dq - e_i)] is the time derivative of the
+  // tangent map (S = dx/dq is a Hessian-symmetric map, b(dq) = S' dq its quadratic form).
+  void momentum_remaining(const Vec& dq, Eigen::Ref<Mat> Yp, Eigen::Ref<Mat> Yo) {
+    const Index ni = ii.size();
+    Mat Sdot;
+    if (closed) {
+      Sdot.resize(nv, n);
+      Vec e = Vec::Zero(n), bp, bm;
+      for (int i = 0; i < n; ++i) {
+        e[i] = 1.0;
+        bias(aS * (dq + e), bp);
+        bias(aS * (dq - e), bm);
+        e[i] = 0.0;
+        Sdot.col(i) = 0.25 * (bp - bm);
+      }
     }
-    for (size_t j = 0; j < ii.size(); ++j) Yo_in.col(j) -= full.col(ii[j]);
+    kinematic_pass(aS * dq, pass_P, pass_D, pass_G);
+    if (identity) {
+      Yp.leftCols(ni) = pass_P;
+      Yo.leftCols(ni) = pass_G - pass_D;
+    } else {
+      Yp.leftCols(ni).noalias() = aS.transpose() * pass_P;
+      Yo.leftCols(ni).noalias() = aS.transpose() * (pass_G - pass_D);
+      if (closed) Yo.leftCols(ni).noalias() -= Sdot.transpose() * pass_P;
+    }
+    Yp.rightCols(fi.size()).setZero();
+    friction_columns(dq, Yo.rightCols(fi.size()));
   }
 
   // reduced forward dynamics
@@ -404,6 +431,7 @@ struct Clic {
   Robot* r;
   int n, p, pb;
   Mat T;  // (pb, p)
+  bool T_identity;  // the robot's own base parameters: no product with T
   double k1, gamma, kp, eps, alpha, rho, dt;
   Vec k2, md, bd, kd;
   bool encourage, rule_max;
@@ -421,8 +449,8 @@ struct Clic {
   std::vector<Mat> Wbuf;
   std::vector<Vec> ybuf;
   long count = 0;
-  Mat SQ, Ffirst, Q;
-  Vec SN, Gfirst, N;
+  Mat SQ, Ffirst, Q, F_new;
+  Vec SN, Gfirst, N, G_new;
   // excitation
   bool has_Te = false;
   double Te = 0.0, lambda_min = 0.0, lambda_e = 0.0;
@@ -444,6 +472,7 @@ struct Clic {
        const double* theta0_)
       : r(robot), n(robot->n), p(p_), pb(robot->pb) {
     T = MapRow(T_, pb, p);
+    T_identity = pb == p && T.isIdentity(0.0);
     k1 = k1_; gamma = gamma_; kp = kp_; eps = eps_; alpha = alpha_; rho = rho_; dt = dt_;
     k2 = MapVec(k2_, n); md = MapVec(md_, n); bd = MapVec(bd_, n); kd = MapVec(kd_, n);
     encourage = encourage_ != 0; rule_max = rule_max_ != 0; stride = stride_; m = m_;
@@ -461,8 +490,8 @@ struct Clic {
   void reset_state() {
     theta = theta0;
     count = 0; ticks = 0; has_Te = false; Te = 0.0; lambda_min = 0.0; lambda_e = 0.0;
-    SQ = Mat::Zero(p, p); Q = SQ; Ffirst = SQ; Qe = SQ;
-    SN = Vec::Zero(p); N = SN; Gfirst = SN; Ne = SN;
+    SQ = Mat::Zero(p, p); Q = SQ; Ffirst = SQ; Qe = SQ; F_new = SQ;
+    SN = Vec::Zero(p); N = SN; Gfirst = SN; Ne = SN; G_new = SN;
     for (auto& w : Wbuf) w.setZero();
     for (auto& y : ybuf) y.setZero();
     lu_valid = false;
@@ -476,10 +505,14 @@ struct Clic {
 
   // CLIC._regressors_for_W: Y_p T and Z = (Y_o - alpha Y_p) T
   void regressors_for_W(const Vec& dq) {
-    r->momentum(dq, Ypb);
-    r->remaining(dq, Yob);
-    Yp.noalias() = Ypb * T;
-    Z.noalias() = (Yob - alpha * Ypb) * T;
+    r->momentum_remaining(dq, Ypb, Yob);
+    if (T_identity) {
+      Yp = Ypb;
+      Z = Yob - alpha * Ypb;
+    } else {
+      Yp.noalias() = Ypb * T;
+      Z.noalias() = (Yob - alpha * Ypb) * T;
+    }
   }
 
   void reset(double /*t*/, const Vec& q, const Vec& dq, const Vec& tau_e, const Vec& qd,
@@ -496,26 +529,28 @@ struct Clic {
     tau_prev = tau_e;
   }
 
-  // SlidingWindow.push
+  // SlidingWindow.push. Q, SQ, F are symmetric: only their lower triangles are kept (rank-n
+  // updates); Q_e is stored whole when it is frozen.
   void window_push(const Mat& Wk, const Vec& yk) {
     const int slots = m + 1;
     const int slot = (int)(count % slots);
-    Mat F_new = Wk.transpose() * Wk;
-    Vec G_new = Wk.transpose() * yk;
+    F_new.setZero();
+    F_new.selfadjointView<Eigen::Lower>().rankUpdate(Wk.transpose());
+    G_new.noalias() = Wk.transpose() * yk;
     if (count > m) {
-      SQ -= Ffirst;
+      SQ.triangularView<Eigen::Lower>() -= Ffirst;
       SN -= Gfirst;
     }
     Wbuf[slot] = Wk;
     ybuf[slot] = yk;
-    SQ += F_new;
+    SQ.triangularView<Eigen::Lower>() += F_new;
     SN += G_new;
     count += 1;
     if (count % slots == 0) {  // once per window: exact sums
       SQ.setZero();
       SN.setZero();
       for (int k = 0; k < slots; ++k) {
-        SQ.noalias() += Wbuf[k].transpose() * Wbuf[k];
+        SQ.selfadjointView<Eigen::Lower>().rankUpdate(Wbuf[k].transpose());
         SN.noalias() += Wbuf[k].transpose() * ybuf[k];
       }
     }
@@ -528,10 +563,11 @@ struct Clic {
     }
     if (count > m) {
       const int first = (int)(count % slots);
-      Ffirst.noalias() = Wbuf[first].transpose() * Wbuf[first];
+      Ffirst.setZero();
+      Ffirst.selfadjointView<Eigen::Lower>().rankUpdate(Wbuf[first].transpose());
       Gfirst.noalias() = Wbuf[first].transpose() * ybuf[first];
     }
-    Q = dt * (SQ - 0.5 * (Ffirst + F_new));
+    Q.triangularView<Eigen::Lower>() = dt * (SQ - 0.5 * (Ffirst + F_new));
     N = dt * (SN - 0.5 * (Gfirst + G_new));
   }
 
@@ -547,7 +583,7 @@ struct Clic {
     if (full && lambda_min >= rho && (!has_Te || (rule_max && lambda_min > lambda_e))) {
       has_Te = true;
       Te = t;
-      Qe = Q;
+      Qe = Q.selfadjointView<Eigen::Lower>();
       Ne = N;
       lambda_e = lambda_min;
     }
@@ -566,7 +602,7 @@ struct Clic {
     e2 = de1 + k1 * e1;
     r->at(q);
     r->regressor(dq, ddq_r + k1 * de1, dq + e2, Yb);
-    Y.noalias() = Yb * T;
+    if (T_identity) Y = Yb; else Y.noalias() = Yb * T;
     if (encourage) {
       const double s = e2.dot(tau_e);
       beta = s >= 0.0 ? Vec((1.0 - std::tanh(s / eps)) * tau_e) : tau_e;
@@ -662,7 +698,6 @@ int clic_robot_set_assembly(void* h, const double* q, const double* x, const dou
     r->ax = MapVec(x, r->nv);
     r->aS = MapRow(S, r->nv, r->n);
     r->aJpf = jrows * jcols ? Mat(MapRow(Jpf, jrows, jcols)) : Mat(0, 0);
-    r->yg_valid = false;
   });
 }
 
@@ -687,13 +722,11 @@ int clic_robot_regressors(void* h, const double* q, const double* dq, const doub
       r->regressor(vdq, MapVec(phi1, r->n), MapVec(phi2, r->n), out);
       Eigen::Map<RowMat>(Y, r->n, r->pb) = out;
     }
-    if (Yp) {
-      r->momentum(vdq, out);
-      Eigen::Map<RowMat>(Yp, r->n, r->pb) = out;
-    }
-    if (Yo) {
-      r->remaining(vdq, out);
-      Eigen::Map<RowMat>(Yo, r->n, r->pb) = out;
+    if (Yp || Yo) {
+      Mat out2(r->n, r->pb);
+      r->momentum_remaining(vdq, out, out2);
+      if (Yp) Eigen::Map<RowMat>(Yp, r->n, r->pb) = out;
+      if (Yo) Eigen::Map<RowMat>(Yo, r->n, r->pb) = out2;
     }
   });
 }

@@ -14,6 +14,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import AssemblyError, SimulationError
+from ..forces import sample_forces
+from ..trajectory import sample
 from .controller import NativeCLIC, telemetry_of
 from .robot import NativeRobot, check, ptr
 
@@ -24,19 +26,16 @@ __all__ = ["run_native"]
 
 
 def _forces(sim: Simulator, ticks: int) -> tuple[NDArray | None, NDArray | None]:
-    """f_e at every tick and at every RK4 stage time t + j h + {0, h/2, h}."""
+    """f_e at every tick and at every RK4 stage time t + j h + {0, h/2, h} (same expressions)."""
     if sim.force is None:
         return None, None
     dt, sub = sim.dt, sim.substeps
     h = dt / sub
-    f_tick = np.array([sim.force(k * dt) for k in range(ticks)], dtype=float).reshape(ticks, 3)
-    f_stage = np.empty((max(ticks - 1, 0), sub, 3, 3))
-    for k in range(ticks - 1):
-        t = k * dt
-        for j in range(sub):
-            tj = t + j * h
-            f_stage[k, j] = [sim.force(tj), sim.force(tj + 0.5 * h), sim.force(tj + h)]
-    return f_tick, f_stage
+    t = np.arange(ticks) * dt
+    tj = t[:-1, None] + np.arange(sub) * h  # (ticks - 1, substeps)
+    stages = np.stack([tj, tj + 0.5 * h, tj + h], axis=-1)
+    return (np.ascontiguousarray(sample_forces(sim.force, t)),
+            np.ascontiguousarray(sample_forces(sim.force, stages)))
 
 
 def run_native(sim: Simulator, plant: NativeRobot, q0: NDArray, dq0: NDArray, ticks: int
@@ -52,9 +51,7 @@ def run_native(sim: Simulator, plant: NativeRobot, q0: NDArray, dq0: NDArray, ti
     assert isinstance(ctrl, NativeCLIC)
     n, p, dt = plant.n, ctrl.p, sim.dt
     t = np.arange(ticks) * dt
-    des = [ctrl.trajectory(tk) for tk in t]
-    desired = np.ascontiguousarray(np.hstack([np.array([d.q for d in des]), np.array([d.dq for d in des]),
-                                              np.array([d.ddq for d in des])]).reshape(ticks, 3 * n))
+    desired = np.ascontiguousarray(np.hstack(sample(ctrl.trajectory, t)), dtype=float)
     f_tick, f_stage = _forces(sim, ticks)
     fid = plant.robot._frame_id(sim.frame) if sim.frame is not None else -1
     limit = None if sim.torque_limit is None else np.ascontiguousarray(sim.torque_limit, dtype=float)
@@ -78,7 +75,7 @@ def run_native(sim: Simulator, plant: NativeRobot, q0: NDArray, dq0: NDArray, ti
             raise SimulationError(f"{ctrl.name}: {exc}; lower the gains or raise the control rate") from None
     ctrl._tel[:] = tel[-1]
     ctrl._stepped = True
-    ctrl.desired = des[-1]
+    ctrl.desired = ctrl.trajectory(float(t[-1]))
     series = {"t": t, "q": out[:, :n], "dq": out[:, n:2 * n], "ddq": out[:, 2 * n:], "u": u,
               "tau_e": tau_e,
               "f_e": np.zeros((ticks, 3)) if f_tick is None else f_tick,

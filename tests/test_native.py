@@ -1,0 +1,140 @@
+"""The compiled backend against the Python reference implementation.
+
+The kernel evaluates the regressors by other formulas than the Python model (two regressor
+calls instead of three for Slotine-Li; one kinematic pass, sum_k dJ_k^T h_k and S'^T P, for the
+momentum and remaining regressors instead of 2n polarised calls), so agreement to 1e-10 is an
+independent check of both. The CLIC tick and the closed loop must reproduce the Python ones.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from clic.errors import (
+    AssemblyError,
+    InvalidGainError,
+    NativeUnavailableError,
+    NonFiniteError,
+    SimulationError,
+)
+from clic.model import load_robot
+from clic.native import use_native
+from clic.native.controller import NativeCLIC
+from clic.native.robot import NativeRobot
+from clic.scenarios import generic_scenario, make_controller, paper_case, run
+from clic.sim import Simulator
+
+# relative agreement of two exact evaluations of the same identity (rounding only)
+EXACT_TOL = 1e-10
+# the same closed loop run by two implementations for seconds: rounding stays rounding
+LOOP_TOL = 1e-8
+
+ROBOTS = ["five_bar", "five_bar_nonparallel", "panda", "ur5", "double_pendulum"]
+
+
+def _rel(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.max(np.abs(a - b)) / max(1.0, np.max(np.abs(b))))
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_regressors_and_dynamics_match_python(name: str) -> None:
+    robot = load_robot(name)
+    nat = NativeRobot(robot)
+    rng = np.random.default_rng(3)
+    q = robot.q_ref.copy()
+    worst = np.zeros(4)
+    for _ in range(30):  # a random walk, so both continuations follow the same branch
+        q = q + 0.04 * rng.standard_normal(robot.n)
+        dq, phi1, phi2, tau = rng.standard_normal((4, robot.n))
+        Y, Yp, Yo = nat.regressors(q, dq, phi1, phi2)
+        worst = np.maximum(worst, [
+            _rel(Y, robot.regressor(q, dq, phi1, phi2)),
+            _rel(Yp, robot.momentum_regressor(q, dq)),
+            _rel(Yo, robot.remaining_regressor(q, dq)),
+            _rel(nat.forward_dynamics(q, dq, tau), robot.forward_dynamics(q, dq, tau)),
+        ])
+        x, S = nat.full_configuration(q)
+        assert np.max(np.abs(x - robot.full_configuration(q))) < EXACT_TOL
+        assert np.max(np.abs(S - robot.tangent_map(q))) < EXACT_TOL
+    print(f"{name}: Y {worst[0]:.1e}, Y_p {worst[1]:.1e}, Y_o {worst[2]:.1e}, FD {worst[3]:.1e}")
+    assert np.all(worst < EXACT_TOL), worst
+
+
+def test_native_regressors_satisfy_the_dynamics_identities() -> None:
+    """Physical check on Panda: Y theta = M phi1 + C phi2 + g + F, Y_p theta = M dq, and
+    d/dt(Y_p theta) + Y_o theta = M ddq + C dq + g + F (central differences along a motion)."""
+    robot = load_robot("panda")
+    nat = NativeRobot(robot)
+    rng = np.random.default_rng(5)
+    q, dq, ddq, phi1, phi2 = rng.uniform(-0.5, 0.5, (5, robot.n))
+    th = robot.theta
+    Y, Yp, Yo = nat.regressors(q, dq, phi1, phi2)
+    M, C = robot.mass_matrix(q), robot.coriolis_matrix(q, dq)
+    g, F = robot.gravity(q), robot.friction(q, dq)
+    assert _rel(Y @ th, M @ phi1 + C @ phi2 + g + F) < EXACT_TOL
+    assert _rel(Yp @ th, M @ dq) < EXACT_TOL
+    h = 1e-5
+    p_plus = nat.regressors(q + h * dq + 0.5 * h * h * ddq, dq + h * ddq, phi1, phi2)[1] @ th
+    p_minus = nat.regressors(q - h * dq + 0.5 * h * h * ddq, dq - h * ddq, phi1, phi2)[1] @ th
+    lhs = (p_plus - p_minus) / (2 * h) + Yo @ th
+    assert _rel(lhs, robot.inverse_dynamics(q, dq, ddq)) < 1e-7  # O(h^2) differences
+
+
+def test_native_loop_reproduces_the_python_loop() -> None:
+    """Case 1 through T_e (tau_d = 4 s): every logged series agrees with the Python run."""
+    ref = run(paper_case(1), "clic", 1000, duration=4.5, backend="python")
+    nat = run(paper_case(1), "clic", 1000, duration=4.5, backend="native")
+    assert nat.params["backend"] == "native" and ref.params["backend"] == "python"
+    assert ref.T_e == nat.T_e == pytest.approx(4.0)
+    assert sorted(ref.series) == sorted(nat.series)
+    for key in ref.series:
+        assert _rel(nat.series[key], ref.series[key]) < LOOP_TOL, key
+
+
+def test_native_tick_in_the_python_loop() -> None:
+    """NativeCLIC.step / telemetry / T_e through the Python loop equal the compiled loop."""
+    sc = paper_case(2)
+    ctrl = make_controller("clic", sc, sc.load_robot(), 1e-3, backend="native", tau_d=0.5, rho=1e-5)
+    assert isinstance(ctrl, NativeCLIC)
+    sim = Simulator(sc.load_robot(), ctrl, sc.impedance, sc.force, sc.frame, 1e-3, backend="python")
+    py = sim.run(sc.q0, sc.dq0, 1.0)
+    nat = run(sc, "clic", 1000, duration=1.0, backend="native", tau_d=0.5, rho=1e-5)
+    assert py.params["backend"] == "python"
+    assert py.T_e == nat.T_e == pytest.approx(0.5)
+    for key in nat.series:
+        assert _rel(py.series[key], nat.series[key]) < EXACT_TOL, key
+    assert np.all(np.isfinite(ctrl.theta_hat)) and ctrl.telemetry["theta_hat"].shape == (5,)
+
+
+def test_native_generic_robot_runs_like_python() -> None:
+    sc = generic_scenario("double_pendulum", duration=1.0)
+    ref = run(sc, "clic", 1000, backend="python")
+    nat = run(sc, "clic", 1000, backend="native")
+    for key in ("q", "u", "theta_hat", "e"):
+        assert _rel(nat.series[key], ref.series[key]) < LOOP_TOL, key
+
+
+def test_backend_errors() -> None:
+    with pytest.raises(InvalidGainError, match="backend='gpu'"):
+        use_native("gpu")
+    nat = NativeRobot(load_robot("five_bar"))
+    with pytest.raises(NonFiniteError, match="non-finite"):
+        nat.forward_dynamics([np.nan, 0.0], [0.0, 0.0], [0.0, 0.0])
+    with pytest.raises(AssemblyError, match="cannot be assembled"):
+        NativeRobot(load_robot("five_bar_nonparallel")).full_configuration([3.0, -3.0])
+
+
+def test_native_divergence_is_reported_with_its_time() -> None:
+    # the five-bar flies apart within a few periods: reported as leaving the workspace
+    with pytest.raises(SimulationError, match=r"at t=0\.0\d{3} s"):
+        run(paper_case(1), "clic", 200, duration=2.0, backend="native", k2=5000.0)
+
+
+def test_missing_compiler_is_a_clear_error(tmp_path, monkeypatch) -> None:
+    from clic.native import build
+
+    monkeypatch.setenv("CXX", str(tmp_path / "no-such-g++"))
+    monkeypatch.setenv("CLIC_NATIVE_DIR", str(tmp_path))
+    with pytest.raises(NativeUnavailableError, match="does not run"):
+        build.library_path()
