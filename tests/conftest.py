@@ -9,6 +9,15 @@ import clic
 from clic.paper import PaperFiveBar
 
 
+@pytest.fixture(scope="session", autouse=True)
+def native_kernel() -> None:
+    """Build the compiled kernel once, before any test (the scripts' subprocesses then find it
+    in the cache instead of compiling under their own timeouts)."""
+    from clic.native.build import library
+
+    library()
+
+
 @pytest.fixture(scope="session")
 def five_bar() -> clic.Robot:
     return clic.load_robot("five_bar")

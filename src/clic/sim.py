@@ -123,8 +123,8 @@ class Simulator:
         self.substeps = int(substeps)
         if force is not None and frame is None:
             raise ShapeError("a force profile needs the frame it acts on: pass frame=...")
-        if frame is not None:
-            plant._frame_id(frame)  # unknown frame: FrameNotFoundError listing the frames
+        # unknown frame: FrameNotFoundError listing the frames
+        self._fid = plant._frame_id(frame) if frame is not None else -1
         self.force, self.frame = force, frame
         self.torque_limit = (None if torque_limit is None else
                              np.broadcast_to(np.asarray(torque_limit, float), (plant.n,)).copy())
@@ -142,6 +142,8 @@ class Simulator:
             return np.zeros(self.plant.n), np.zeros(3)
         f = np.asarray(self.force(t), dtype=float)
         assert self.frame is not None
+        if self.native_plant is not None:
+            return self.native_plant.frame_jacobian3(q, self._fid).T @ f, f
         return self.plant.frame_jacobian(q, self.frame)[:3].T @ f, f
 
 

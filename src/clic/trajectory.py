@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple, Protocol
 
@@ -90,11 +91,11 @@ class PaperTrajectory:
 
     def __call__(self, t: float) -> Desired:
         """Desired position, velocity and acceleration at t [s]."""
-        w = np.pi / 5
-        c, s = np.cos(w * t), np.sin(w * t)
-        return Desired(np.array([0.2 + 0.5 * c, 0.2 + 0.5 * s]),
-                       np.array([-0.5 * w * s, 0.5 * w * c]),
-                       np.array([-0.5 * w**2 * c, -0.5 * w**2 * s]))
+        w = math.pi / 5
+        c, s = math.cos(w * t), math.sin(w * t)
+        rows = np.array([(0.2 + 0.5 * c, 0.2 + 0.5 * s), (-0.5 * w * s, 0.5 * w * c),
+                         (-0.5 * w**2 * c, -0.5 * w**2 * s)])
+        return Desired(rows[0], rows[1], rows[2])
 
     def sample(self, t: NDArray[np.float64]) -> Desired:
         """The same at every time of ``t`` at once: (len(t), 2) arrays."""

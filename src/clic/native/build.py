@@ -93,7 +93,7 @@ def library_path() -> Path:
         if target.exists():  # another process built it while we waited
             return target
         tmp = cache / f"clic_kernel_{key}.{os.getpid()}.tmp.so"
-        print(f"clic: compiling the native kernel into {target} (once, about a minute)",
+        print(f"clic: compiling the native kernel into {target} (once, about two minutes)",
               file=sys.stderr, flush=True)
         proc = subprocess.run(_command(tmp), capture_output=True, text=True)
         if proc.returncode != 0:
@@ -114,6 +114,7 @@ _SIGNATURES = {
     "clic_robot_full_configuration": (c_int, [_P, _P, _P, _P]),
     "clic_robot_regressors": (c_int, [_P, _P, _P, _P, _P, _P, _P, _P]),
     "clic_robot_forward_dynamics": (c_int, [_P, _P, _P, _P, _P]),
+    "clic_robot_frame_jacobian3": (c_int, [_P, _P, c_int, _P]),
     "clic_ctrl_new": (c_void_p, [_P, c_int, _P, c_double, _P, c_double, c_double, c_double,
                                  c_double, c_double, c_int, c_int, c_int, c_int, c_double, _P,
                                  _P, _P, _P, _P, _P, _P, _P]),

@@ -96,7 +96,8 @@ struct Robot {
 
   // workspace
   Mat Jc, Jtmp, Yt, Ypart, tmpA, tmpB, full_P, full_D, full_G, pass_P, pass_D, pass_G;
-  Vec c, vt, acc, gam, zero_n, zero_v;
+  Vec c, vt, acc, gam, zero_n, zero_v, fd_h;
+  Eigen::PartialPivLU<Mat> fd_lu;
 
   Robot(const std::string& txt, int n_, const int* ind_, int npas, const int* pas_, int npairs,
         const int* pairs_, const double* damping_, int nf, const int* fric_, int nii,
@@ -385,34 +386,29 @@ struct Robot {
     friction_columns(dq, Yo.rightCols(fi.size()));
   }
 
-  // reduced forward dynamics
-  void forward_dynamics(const Vec& q, const Vec& dq, const Vec& tau, Vec& ddq) {
+  // M_r (factorised) and h = C dq + g + F at (q, dq): what forward dynamics needs
+  void dynamics_terms(const Vec& q, const Vec& dq) {
     at(q);
-    Vec v = aS * dq;
+    const Vec v = aS * dq;
     Vec b;
     bias(v, b);
-    Vec h = aS.transpose() * pinocchio::rnea(model, data, ax, v, b);
-    h += aS.transpose() * damping.cwiseProduct(v);
+    fd_h.noalias() = aS.transpose() * (pinocchio::rnea(model, data, ax, v, b) + damping.cwiseProduct(v));
     pinocchio::crba(model, data, ax);
     data.M.triangularView<Eigen::StrictlyLower>() = data.M.transpose().triangularView<Eigen::StrictlyLower>();
-    Mat Mr = aS.transpose() * data.M * aS;
-    ddq = Mr.partialPivLu().solve(tau - h);
+    fd_lu.compute(aS.transpose() * data.M * aS);
   }
 
-  // forward dynamics for two torques sharing M and h (the logged acceleration and RK4's first stage)
+  // reduced forward dynamics: M_r ddq = tau - h
+  void forward_dynamics(const Vec& q, const Vec& dq, const Vec& tau, Vec& ddq) {
+    dynamics_terms(q, dq);
+    ddq = fd_lu.solve(tau - fd_h);
+  }
+
+  // the same for two torques at one state (the logged acceleration and RK4's first stage)
   void forward_dynamics2(const Vec& q, const Vec& dq, const Vec& tau1, const Vec& tau2, Vec& a1, Vec& a2) {
-    at(q);
-    Vec v = aS * dq;
-    Vec b;
-    bias(v, b);
-    Vec h = aS.transpose() * pinocchio::rnea(model, data, ax, v, b);
-    h += aS.transpose() * damping.cwiseProduct(v);
-    pinocchio::crba(model, data, ax);
-    data.M.triangularView<Eigen::StrictlyLower>() = data.M.transpose().triangularView<Eigen::StrictlyLower>();
-    Mat Mr = aS.transpose() * data.M * aS;
-    Eigen::PartialPivLU<Mat> lu(Mr);
-    a1 = lu.solve(tau1 - h);
-    a2 = lu.solve(tau2 - h);
+    dynamics_terms(q, dq);
+    a1 = fd_lu.solve(tau1 - fd_h);
+    a2 = fd_lu.solve(tau2 - fd_h);
   }
 
   // (3, n) linear part of the world-aligned frame Jacobian, reduced
@@ -738,6 +734,15 @@ int clic_robot_forward_dynamics(void* h, const double* q, const double* dq, cons
     Vec a;
     r->forward_dynamics(MapVec(q, r->n), MapVec(dq, r->n), MapVec(tau, r->n), a);
     Eigen::Map<Vec>(ddq, r->n) = a;
+  });
+}
+
+int clic_robot_frame_jacobian3(void* h, const double* q, int fid, double* J3) {
+  auto* r = static_cast<Robot*>(h);
+  return guarded([&] {
+    Mat J;
+    r->frame_jacobian3(MapVec(q, r->n), fid, J);
+    Eigen::Map<RowMat>(J3, 3, r->n) = J;
   });
 }
 

@@ -115,6 +115,13 @@ class NativeRobot:
         check(self._lib.clic_robot_full_configuration(self.handle, ptr(q), ptr(x), ptr(S)))
         return x, S
 
+    def frame_jacobian3(self, q: ArrayLike, frame_id: int) -> NDArray[np.float64]:
+        """(3, n) linear rows of the world-aligned Jacobian of a frame (by Pinocchio id)."""
+        q = self._vec("q", q)
+        out = np.empty((3, self.n))
+        check(self._lib.clic_robot_frame_jacobian3(self.handle, ptr(q), int(frame_id), ptr(out)))
+        return out
+
     def forward_dynamics(self, q: ArrayLike, dq: ArrayLike, tau: ArrayLike) -> NDArray[np.float64]:
         """Acceleration ddq of M ddq + C dq + g + F = tau, as :meth:`Robot.forward_dynamics`."""
         q, dq, tau = self._vec("q", q), self._vec("dq", dq), self._vec("tau", tau)
