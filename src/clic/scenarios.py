@@ -21,6 +21,7 @@ from .controllers import (
     AdaptiveImpedance,
     ComputedTorqueImpedance,
     Controller,
+    ImpedanceController,
     RobustImpedance,
     SlidingModeImpedance,
 )
@@ -116,7 +117,8 @@ def make_controller(name: str, scenario: Scenario, robot: Robot, dt: float,
     """Build controller ``name`` of :data:`CONTROLLERS` for ``scenario`` on ``robot``.
 
     ``backend`` (``"auto"``, ``"native"``, ``"python"``, see :mod:`clic.native`) selects the
-    compiled tick for the CLIC variants; the other controllers are Python.
+    compiled tick for the CLIC variants; the other controllers are Python with the compiled
+    regressor.
 
     Raises:
         InvalidGainError: for an unknown name (lists the known ones).
@@ -144,7 +146,12 @@ def make_controller(name: str, scenario: Scenario, robot: Robot, dt: float,
         "robust_pure": lambda: RobustImpedance(*args, th0, boundary=0.0, **kw),
         "ct": lambda: ComputedTorqueImpedance(*args, **kw),
     }
-    return factories[name]()
+    ctrl = factories[name]()
+    if not name.startswith("clic") and use_native(backend) and isinstance(ctrl, ImpedanceController):
+        from .native.robot import NativeRobot
+
+        ctrl.use_compiled_model(NativeRobot(robot))  # the baselines: compiled regressor
+    return ctrl
 
 
 def run(scenario: Scenario, controller: str, rate_hz: float = 1000.0,

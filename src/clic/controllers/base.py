@@ -11,6 +11,7 @@ parameters, except the computed-torque oracle, which is given them explicitly.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -21,7 +22,15 @@ from ..regressor import Parametrisation
 from ..trajectory import Desired, Trajectory
 from ..validation import as_vector, positive
 
-__all__ = ["Controller", "ImpedanceController"]
+__all__ = ["Controller", "ImpedanceController", "RegressorModel"]
+
+
+class RegressorModel(Protocol):
+    """What evaluates the Slotine-Li regressor on the base parameters."""
+
+    def regressor(self, q: NDArray, dq: NDArray, phi1: NDArray, phi2: NDArray) -> NDArray:
+        """Y with Y theta_b = M phi1 + C(q, dq) phi2 + g + F."""
+        ...
 
 
 class Controller(ABC):
@@ -72,10 +81,17 @@ class ImpedanceController(Controller):
         self.reference = ReferenceGenerator(impedance, dt)
         self.desired: Desired = trajectory(0.0)
         self.telemetry = {}
+        self._compiled: RegressorModel | None = None
+
+    def use_compiled_model(self, model: RegressorModel) -> None:
+        """Evaluate the regressor with ``model`` (a :class:`~clic.native.robot.NativeRobot` of
+        the same robot: the same function, compiled) instead of the Python model."""
+        self._compiled = model
 
     def Y(self, q: NDArray, dq: NDArray, phi1: NDArray, phi2: NDArray) -> NDArray[np.float64]:
         """Regressor in the controller's parametrisation, Y_b T."""
-        return self.robot.regressor(q, dq, phi1, phi2) @ self.par.T
+        model = self._compiled or self.robot
+        return model.regressor(q, dq, phi1, phi2) @ self.par.T
 
     def _reference(self, t: float, tau_e: NDArray, first: bool, q: NDArray, dq: NDArray) -> None:
         """Advance (or, at reset, initialise) q_r to time t with the measured tau_e."""
