@@ -82,7 +82,12 @@ def test_native_regressors_satisfy_the_dynamics_identities() -> None:
 
 
 def test_native_loop_reproduces_the_python_loop() -> None:
-    """Case 1 through T_e (tau_d = 4 s): every logged series agrees with the Python run."""
+    """Case 1 through T_e (tau_d = 4 s): every logged series agrees with the Python run.
+
+    4.5 s, not 18: from about 6.5 s the encouragement term switches at the sample rate (e2^T
+    tau_e hovers in [0, eps]) and amplifies rounding differences into a different switching
+    pattern; over 18 s the two runs' max |e| over the last 2 s are 0.0170 and 0.0172.
+    """
     ref = run(paper_case(1), "clic", 1000, duration=4.5, backend="python")
     nat = run(paper_case(1), "clic", 1000, duration=4.5, backend="native")
     assert nat.params["backend"] == "native" and ref.params["backend"] == "python"

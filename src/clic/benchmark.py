@@ -67,12 +67,20 @@ def replay(controller: CLIC, result: Result) -> dict[str, float]:
             "max_us": float(np.max(samples)), "ticks": int(samples.size)}
 
 
-def _sim(scenario: Scenario, rate: int, duration: float, backend: str) -> tuple[Result, dict[str, float]]:
+def _sim(scenario: Scenario, rate: int, duration: float, backend: str) -> tuple[Result, dict[str, Any]]:
+    """One run of ``scenario`` with CLIC at ``rate``.
+
+    The real-time factor is that of the simulation proper (``Simulator.run``: controller, RK4
+    plant, sampling of the desired motion and the force, logging); the model construction
+    (URDF, base parameters, kernel objects) is reported apart as ``setup_s``.
+    """
     t0 = time.perf_counter()
     res = run(scenario, "clic", rate, duration=duration, backend=backend)
-    wall = time.perf_counter() - t0
+    total = time.perf_counter() - t0
+    wall = float(res.params["wall_time_s"])
     return res, {"simulated_s": duration, "wall_s": wall, "realtime_factor": duration / wall,
-                 "us_per_tick": wall / (duration * rate) * 1e6, "backend": backend}
+                 "us_per_tick": wall / (duration * rate) * 1e6, "setup_s": total - wall,
+                 "backend": backend}
 
 
 def run_benchmarks(reps: int = 3000, sim_duration: float = 18.0, python: bool = True,

@@ -84,8 +84,11 @@ class ImpedanceController(Controller):
         self._compiled: RegressorModel | None = None
 
     def use_compiled_model(self, model: RegressorModel) -> None:
-        """Evaluate the regressor with ``model`` (a :class:`~clic.native.robot.NativeRobot` of
-        the same robot: the same function, compiled) instead of the Python model."""
+        """Evaluate the regressor with ``model`` instead of the Python model.
+
+        ``model`` is a :class:`~clic.native.robot.NativeRobot` of the same robot: the same
+        function, compiled.
+        """
         self._compiled = model
 
     def Y(self, q: NDArray, dq: NDArray, phi1: NDArray, phi2: NDArray) -> NDArray[np.float64]:

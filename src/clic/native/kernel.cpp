@@ -96,8 +96,16 @@ struct Robot {
 
   // workspace
   Mat Jc, Jtmp, Yt, Ypart, tmpA, tmpB, full_P, full_D, full_G, pass_P, pass_D, pass_G;
-  Vec c, vt, acc, gam, zero_n, zero_v, fd_h;
+  Vec c, vt, acc, gam, zero_n, zero_v, fd_h, fd_v, fd_b, tr_b, bias_p;
+  Mat fd_MS, fd_Mr;
   Eigen::PartialPivLU<Mat> fd_lu;
+  // closure solver workspaces (no allocation per tick)
+  Mat tg_Jp, tg_Jq, tg_Sp, tg_Sprev, sv_S, sv_Jpf, sv_Jpt, as_S, as_Jpf;
+  Vec tg_inv, tg_f, sv_x, sv_step, as_delta, as_start, as_qk, as_guess, as_x;
+  Eigen::JacobiSVD<Mat> tg_svd;
+  // momentum/remaining workspaces
+  Mat Sdot;
+  Vec sd_e, sd_bp, sd_bm;
 
   Robot(const std::string& txt, int n_, const int* ind_, int npas, const int* pas_, int npairs,
         const int* pairs_, const double* damping_, int nf, const int* fric_, int nii,
@@ -118,6 +126,11 @@ struct Robot {
     fi.assign(fi_, fi_ + nfi);
     pb = nii + nfi;
     Jc.resize(3 * npairs, nv);
+    tg_Jp.resize(3 * npairs, npas);
+    tg_Jq.resize(3 * npairs, n);
+    tg_Sp.resize(npas, n);
+    tg_Sprev.resize(npas, n);
+    if (npairs) tg_svd = Eigen::JacobiSVD<Mat>(3 * npairs, npas, Eigen::ComputeThinU | Eigen::ComputeThinV);
     Jtmp.resize(6, nv);
     c.resize(3 * npairs);
     gam.resize(3 * npairs);
@@ -147,16 +160,20 @@ struct Robot {
 
   // ClosureSet.tangent: S, filtered and truncated pseudo-inverses, rank
   void tangent(const Mat* S_prev, Mat& S, Mat& Jpf, Mat& Jpt, int& r) {
-    const Index m = Jc.rows(), np = (Index)pas.size();
-    Mat Jp(m, np), Jq(m, n);
+    const Index np = (Index)pas.size();
+    Mat& Jp = tg_Jp;
+    Mat& Jq = tg_Jq;
     for (Index j = 0; j < np; ++j) Jp.col(j) = Jc.col(pas[j]);
     for (Index j = 0; j < n; ++j) Jq.col(j) = Jc.col(ind[j]);
-    Eigen::JacobiSVD<Mat> svd(Jp, Eigen::ComputeThinU | Eigen::ComputeThinV);
-    const Vec& s = svd.singularValues();
-    const Mat& U = svd.matrixU();
-    const Mat& V = svd.matrixV();
+    tg_svd.compute(Jp, Eigen::ComputeThinU | Eigen::ComputeThinV);
+    const Vec& s = tg_svd.singularValues();
+    const Mat& U = tg_svd.matrixU();
+    const Mat& V = tg_svd.matrixV();
     double smax = (s.size() && s[0] > 0) ? s[0] : 1.0;
-    Vec inv(s.size()), f(s.size());
+    Vec& inv = tg_inv;
+    Vec& f = tg_f;
+    inv.resize(s.size());
+    f.resize(s.size());
     r = 0;
     for (Index i = 0; i < s.size(); ++i) {
       bool keep = s[i] > SINGULAR_RTOL * smax;
@@ -165,17 +182,19 @@ struct Robot {
       f[i] = s8 / (s8 + 1.0);
       inv[i] = keep ? 1.0 / s[i] : 0.0;
     }
-    Jpt = V * inv.asDiagonal() * U.transpose();
-    Jpf = V * (f.cwiseProduct(inv)).asDiagonal() * U.transpose();
+    Jpt.noalias() = V * inv.asDiagonal() * U.transpose();
+    Jpf.noalias() = V * (f.cwiseProduct(inv)).asDiagonal() * U.transpose();
     S.setZero(nv, n);
     for (int j = 0; j < n; ++j) S(ind[j], j) = 1.0;
-    Mat Sp(np, n);
+    Mat& Sp = tg_Sp;
     if (S_prev == nullptr) {
-      Sp = -Jpt * Jq;
+      Sp.noalias() = -Jpt * Jq;
     } else {
-      Mat Sprev_p(np, n);
+      Mat& Sprev_p = tg_Sprev;
       for (Index j = 0; j < np; ++j) Sprev_p.row(j) = S_prev->row(pas[j]);
-      Sp = -Jpf * Jq + Sprev_p - V * f.asDiagonal() * (V.transpose() * Sprev_p);
+      Sp.noalias() = -Jpf * Jq;
+      Sp += Sprev_p;
+      Sp.noalias() -= V * f.asDiagonal() * (V.transpose() * Sprev_p);
     }
     for (Index j = 0; j < np; ++j) S.row(pas[j]) = Sp.row(j);
   }
@@ -183,10 +202,13 @@ struct Robot {
   // ClosureSet.solve: Newton on the passive joints from x_guess
   void solve(const Vec& q, const Vec& x_guess, const Mat& S_prev, Vec& x_out, Mat& S_out,
              Mat& Jpf_out, double& res_out, int& r_out) {
-    Vec x = x_guess;
+    Vec& x = sv_x;
+    x = x_guess;
     for (int j = 0; j < n; ++j) x[ind[j]] = q[j];
     double res = std::numeric_limits<double>::infinity(), prev_step = res;
-    Mat S, Jpf, Jpt;
+    Mat& S = sv_S;
+    Mat& Jpf = sv_Jpf;
+    Mat& Jpt = sv_Jpt;
     int r = 0;
     bool have = false;
     for (int it = 0; it < MAX_NEWTON; ++it) {
@@ -199,12 +221,14 @@ struct Robot {
       tangent(&S_prev, S, Jpf, Jpt, r);
       have = true;
       if (res < RESIDUAL_TOL) {
-        Vec corr = Jpf * c;
+        Vec& corr = sv_step;
+        corr.noalias() = Jpf * c;
         for (size_t j = 0; j < pas.size(); ++j) x[pas[j]] -= corr[j];
-        x_out = x; S_out = S; Jpf_out = Jpf; res_out = res; r_out = r;
+        x_out.swap(x); S_out.swap(S); Jpf_out.swap(Jpf); res_out = res; r_out = r;
         return;
       }
-      Vec step = Jpt * c;
+      Vec& step = sv_step;
+      step.noalias() = Jpt * c;
       for (size_t j = 0; j < pas.size(); ++j) x[pas[j]] -= step[j];
       if (!x.allFinite()) break;
       double size = step.size() ? step.cwiseAbs().maxCoeff() : 0.0;
@@ -212,7 +236,7 @@ struct Robot {
       prev_step = size;
     }
     if (have && res < ASSEMBLY_FAIL_TOL) {
-      x_out = x; S_out = S; Jpf_out = Jpf; res_out = res; r_out = r;
+      x_out.swap(x); S_out.swap(S); Jpf_out.swap(Jpf); res_out = res; r_out = r;
       return;
     }
     std::ostringstream msg;
@@ -224,7 +248,8 @@ struct Robot {
 
   // Robot._assemble: continuation from the current assembly
   void assemble(const Vec& q) {
-    Vec delta = q - aq;
+    Vec& delta = as_delta;
+    delta = q - aq;
     const double jump = delta.cwiseAbs().maxCoeff();
     if (!(jump <= MAX_JUMP)) {
       std::ostringstream msg;
@@ -235,16 +260,15 @@ struct Robot {
       throw Failure{ASSEMBLY, msg.str()};
     }
     int steps = std::max(1, (int)std::ceil(jump / CONTINUATION_STEP));
-    Vec q_start = aq;
+    as_start = aq;
     for (int k = 1; k <= steps; ++k) {
-      Vec qk = (k == steps) ? q : Vec(q_start + delta * (double(k) / steps));
-      Vec guess = ax + aS * (qk - aq);
-      Vec x;
-      Mat S, Jpf;
+      if (k == steps) as_qk = q; else as_qk = as_start + delta * (double(k) / steps);
+      as_guess = ax;
+      as_guess.noalias() += aS * (as_qk - aq);
       double res;
       int r;
-      solve(qk, guess, aS, x, S, Jpf, res, r);
-      aq = qk; ax = x; aS = S; aJpf = Jpf; ares = res; arank = r;
+      solve(as_qk, as_guess, aS, as_x, as_S, as_Jpf, res, r);
+      aq = as_qk; ax.swap(as_x); aS.swap(as_S); aJpf.swap(as_Jpf); ares = res; arank = r;
     }
   }
 
@@ -269,8 +293,8 @@ struct Robot {
       gam.segment<3>(3 * k) =
           pinocchio::getFrameClassicalAcceleration(model, data, pairs[k].first, pinocchio::LOCAL_WORLD_ALIGNED).linear() -
           pinocchio::getFrameClassicalAcceleration(model, data, pairs[k].second, pinocchio::LOCAL_WORLD_ALIGNED).linear();
-    Vec bp = -aJpf * gam;
-    for (size_t j = 0; j < pas.size(); ++j) b[pas[j]] = bp[j];
+    bias_p.noalias() = -aJpf * gam;
+    for (size_t j = 0; j < pas.size(); ++j) b[pas[j]] = bias_p[j];
   }
 
   // Robot._tree_regressor on the base inertial columns: S^T Y_t(x, S v, S a + b)[:, ii]
@@ -278,10 +302,10 @@ struct Robot {
     if (identity) {
       pinocchio::computeJointTorqueRegressor(model, data, ax, v, a);
     } else {
-      vt = aS * v;
-      Vec b;
-      bias(vt, b);
-      acc = aS * a + b;
+      vt.noalias() = aS * v;
+      bias(vt, tr_b);
+      acc = tr_b;
+      acc.noalias() += aS * a;
       pinocchio::computeJointTorqueRegressor(model, data, ax, vt, acc);
     }
     const auto& Y = data.jointTorqueRegressor;
@@ -361,19 +385,21 @@ struct Robot {
   // tangent map (S = dx/dq is a Hessian-symmetric map, b(dq) = S' dq its quadratic form).
   void momentum_remaining(const Vec& dq, Eigen::Ref<Mat> Yp, Eigen::Ref<Mat> Yo) {
     const Index ni = ii.size();
-    Mat Sdot;
     if (closed) {
       Sdot.resize(nv, n);
-      Vec e = Vec::Zero(n), bp, bm;
+      sd_e.setZero(n);
       for (int i = 0; i < n; ++i) {
-        e[i] = 1.0;
-        bias(aS * (dq + e), bp);
-        bias(aS * (dq - e), bm);
-        e[i] = 0.0;
-        Sdot.col(i) = 0.25 * (bp - bm);
+        sd_e[i] = 1.0;
+        vt.noalias() = aS * (dq + sd_e);
+        bias(vt, sd_bp);
+        vt.noalias() = aS * (dq - sd_e);
+        bias(vt, sd_bm);
+        sd_e[i] = 0.0;
+        Sdot.col(i) = 0.25 * (sd_bp - sd_bm);
       }
     }
-    kinematic_pass(aS * dq, pass_P, pass_D, pass_G);
+    vt.noalias() = aS * dq;
+    kinematic_pass(vt, pass_P, pass_D, pass_G);
     if (identity) {
       Yp.leftCols(ni) = pass_P;
       Yo.leftCols(ni) = pass_G - pass_D;
@@ -389,13 +415,14 @@ struct Robot {
   // M_r (factorised) and h = C dq + g + F at (q, dq): what forward dynamics needs
   void dynamics_terms(const Vec& q, const Vec& dq) {
     at(q);
-    const Vec v = aS * dq;
-    Vec b;
-    bias(v, b);
-    fd_h.noalias() = aS.transpose() * (pinocchio::rnea(model, data, ax, v, b) + damping.cwiseProduct(v));
+    fd_v.noalias() = aS * dq;
+    bias(fd_v, fd_b);
+    fd_h.noalias() = aS.transpose() * (pinocchio::rnea(model, data, ax, fd_v, fd_b) + damping.cwiseProduct(fd_v));
     pinocchio::crba(model, data, ax);
     data.M.triangularView<Eigen::StrictlyLower>() = data.M.transpose().triangularView<Eigen::StrictlyLower>();
-    fd_lu.compute(aS.transpose() * data.M * aS);
+    fd_MS.noalias() = data.M * aS;
+    fd_Mr.noalias() = aS.transpose() * fd_MS;
+    fd_lu.compute(fd_Mr);
   }
 
   // reduced forward dynamics: M_r ddq = tau - h
@@ -809,17 +836,21 @@ int clic_simulate(void* plant_h, void* ctrl_h, int ticks, double dt, int substep
   const double h = dt / substeps;
   *done = 0;
   return guarded([&] {
-    Vec q = MapVec(q0, n), dq = MapVec(dq0, n), u, u_prev, ddq, a1;
-    Vec in(6 * n);
+    Vec q = MapVec(q0, n), dq = MapVec(dq0, n), u, u_prev, ddq, a1, tau_e(n), tau_s(n);
+    Vec in(6 * n), q2, v2, q3, v3, q4, v4, k1a, k2a, k3a, k4a;
     Mat J3;
-    auto tau_at = [&](const Vec& qq, const double* f) -> Vec {
-      if (!f_tick) return Vec::Zero(n);
+    // tau_e = J(q)^T f at the force frame (zero without a force)
+    auto tau_at = [&](const Vec& qq, const double* f, Vec& out_tau) {
+      if (!f_tick) {
+        out_tau.setZero(n);
+        return;
+      }
       P->frame_jacobian3(qq, fid, J3);
-      return J3.transpose() * Eigen::Map<const Eigen::Vector3d>(f);
+      out_tau.noalias() = J3.transpose() * Eigen::Map<const Eigen::Vector3d>(f);
     };
     for (int k = 0; k < ticks; ++k) {
       const double t = k * dt;
-      Vec tau_e = tau_at(q, f_tick ? f_tick + 3L * k : nullptr);
+      tau_at(q, f_tick ? f_tick + 3L * k : nullptr, tau_e);
       in << q, dq, tau_e, MapVec(desired + 3L * n * k, 3 * n);
       if (k == 0) C->reset(t, q, dq, tau_e, in.segment(3 * n, n), in.segment(4 * n, n), in.segment(5 * n, n));
       C->theta_logged = C->theta;
@@ -843,17 +874,26 @@ int clic_simulate(void* plant_h, void* ctrl_h, int ticks, double dt, int substep
       if (k == ticks - 1) break;
       for (int j = 0; j < substeps; ++j) {  // Simulator._rk4
         const double* fs = f_stage ? f_stage + 9L * (substeps * (long)k + j) : nullptr;
-        Vec k1a;
-        if (j == 0) k1a = a1;
-        else P->forward_dynamics(q, dq, u + tau_at(q, fs), k1a);
-        Vec q2 = q + 0.5 * h * dq, v2 = dq + 0.5 * h * k1a, k2a, k3a, k4a;
-        P->forward_dynamics(q2, v2, u + tau_at(q2, fs ? fs + 3 : nullptr), k2a);
-        Vec q3 = q + 0.5 * h * v2, v3 = dq + 0.5 * h * k2a;
-        P->forward_dynamics(q3, v3, u + tau_at(q3, fs ? fs + 3 : nullptr), k3a);
-        Vec q4 = q + h * v3, v4 = dq + h * k3a;
-        P->forward_dynamics(q4, v4, u + tau_at(q4, fs ? fs + 6 : nullptr), k4a);
-        q = q + h / 6 * (dq + 2 * v2 + 2 * v3 + v4);
-        dq = dq + h / 6 * (k1a + 2 * k2a + 2 * k3a + k4a);
+        if (j == 0) {
+          k1a = a1;
+        } else {
+          tau_at(q, fs, tau_s);
+          P->forward_dynamics(q, dq, u + tau_s, k1a);
+        }
+        q2 = q + 0.5 * h * dq;
+        v2 = dq + 0.5 * h * k1a;
+        tau_at(q2, fs ? fs + 3 : nullptr, tau_s);
+        P->forward_dynamics(q2, v2, u + tau_s, k2a);
+        q3 = q + 0.5 * h * v2;
+        v3 = dq + 0.5 * h * k2a;
+        tau_at(q3, fs ? fs + 3 : nullptr, tau_s);
+        P->forward_dynamics(q3, v3, u + tau_s, k3a);
+        q4 = q + h * v3;
+        v4 = dq + h * k3a;
+        tau_at(q4, fs ? fs + 6 : nullptr, tau_s);
+        P->forward_dynamics(q4, v4, u + tau_s, k4a);
+        q += h / 6 * (dq + 2 * v2 + 2 * v3 + v4);
+        dq += h / 6 * (k1a + 2 * k2a + 2 * k3a + k4a);
       }
       if (!(q.allFinite() && dq.allFinite())) {
         std::ostringstream s;
