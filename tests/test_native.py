@@ -86,7 +86,7 @@ def test_native_loop_reproduces_the_python_loop() -> None:
 
     4.5 s, not 18: from about 6.5 s the encouragement term switches at the sample rate (e2^T
     tau_e hovers in [0, eps]) and amplifies rounding differences into a different switching
-    pattern; over 18 s the two runs' max |e| over the last 2 s are 0.0170 and 0.0172.
+    pattern; over 18 s the two runs' max |e| over the last 2 s are 0.0170 and 0.0168.
     """
     ref = run(paper_case(1), "clic", 1000, duration=4.5, backend="python")
     nat = run(paper_case(1), "clic", 1000, duration=4.5, backend="native")
