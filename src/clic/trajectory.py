@@ -65,14 +65,26 @@ class SumOfSines:
         """Number of joints."""
         return int(self.center.size)
 
+    def __post_init__(self) -> None:
+        # per call: one sin, one cos and one matrix product [q - center; dq; ddq] = G [s; c]
+        amp = np.asarray(self.amplitude, dtype=float)
+        w = 2 * np.pi / np.asarray(self.period, dtype=float)
+        n, k = amp.shape
+        G = np.zeros((3 * n, 2 * n * k))
+        for j in range(n):
+            cols = slice(j * k, (j + 1) * k)
+            G[j, cols] = amp[j]
+            G[n + j, n * k + j * k:n * k + (j + 1) * k] = amp[j] * w[j]
+            G[2 * n + j, cols] = -amp[j] * w[j] ** 2
+        object.__setattr__(self, "_w", w)
+        object.__setattr__(self, "_G", G)
+
     def __call__(self, t: float) -> Desired:
         """Desired position, velocity and acceleration at t [s]."""
-        w = 2 * np.pi / self.period
-        arg = w * t + self.phase
-        s, c = np.sin(arg), np.cos(arg)
-        return Desired(self.center + np.sum(self.amplitude * s, axis=1),
-                       np.sum(self.amplitude * w * c, axis=1),
-                       -np.sum(self.amplitude * w**2 * s, axis=1))
+        arg = self._w * t + self.phase
+        v = self._G @ np.concatenate((np.sin(arg).ravel(), np.cos(arg).ravel()))
+        n = self.center.size
+        return Desired(self.center + v[:n], v[n:2 * n], v[2 * n:])
 
     def sample(self, t: NDArray[np.float64]) -> Desired:
         """The same at every time of ``t`` at once: (len(t), n) arrays."""
