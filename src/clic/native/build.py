@@ -93,7 +93,7 @@ def library_path() -> Path:
         if target.exists():  # another process built it while we waited
             return target
         tmp = cache / f"clic_kernel_{key}.{os.getpid()}.tmp.so"
-        print(f"clic: compiling the native kernel into {target} (once, about two minutes)",
+        print(f"clic: compiling the native kernel into {target} (once, two to four minutes)",
               file=sys.stderr, flush=True)
         proc = subprocess.run(_command(tmp), capture_output=True, text=True)
         if proc.returncode != 0:
