@@ -24,7 +24,7 @@ __all__ = ["measure", "replay", "run_benchmarks"]
 
 
 def measure(fn: Callable[[int], Any], reps: int, warmup: int = 200) -> dict[str, float]:
-    """Median, 99th percentile and mean [us] of ``fn(i)`` over ``reps`` calls."""
+    """Median, 99th percentile, mean and maximum [us] of ``fn(i)`` over ``reps`` calls."""
     for i in range(warmup):
         fn(i)
     samples = np.empty(reps)
@@ -33,9 +33,14 @@ def measure(fn: Callable[[int], Any], reps: int, warmup: int = 200) -> dict[str,
         t0 = clock()
         fn(warmup + i)
         samples[i] = clock() - t0
-    samples *= 1e-3
-    return {"median_us": float(np.median(samples)), "p99_us": float(np.percentile(samples, 99)),
-            "mean_us": float(np.mean(samples)), "reps": reps}
+    return {**_stats(samples), "reps": reps}
+
+
+def _stats(samples_ns: np.ndarray) -> dict[str, float]:
+    """Median, 99th percentile, mean and maximum [us] of timings in ns."""
+    us = samples_ns * 1e-3
+    return {"median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99)),
+            "mean_us": float(np.mean(us)), "max_us": float(np.max(us))}
 
 
 def _floor(robot: Robot, reps: int) -> dict[str, float]:
@@ -62,9 +67,7 @@ def replay(controller: CLIC, result: Result) -> dict[str, float]:
             t0 = clock()
             controller.step(t[k], q[k], dq[k], tau_e[k])
             samples[k - 1] = clock() - t0
-    samples *= 1e-3
-    return {"median_us": float(np.median(samples)), "p99_us": float(np.percentile(samples, 99)),
-            "max_us": float(np.max(samples)), "ticks": int(samples.size)}
+    return {**_stats(samples), "ticks": int(samples.size)}
 
 
 def _sim(scenario: Scenario, rate: int, duration: float, backend: str) -> tuple[Result, dict[str, Any]]:

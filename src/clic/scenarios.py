@@ -131,8 +131,9 @@ def make_controller(name: str, scenario: Scenario, robot: Robot, dt: float,
     args = (robot, scenario.impedance, scenario.trajectory, dt, par)
     kw: dict[str, Any] = {**scenario.gains.get(name, {}), **overrides}
     th0 = scenario.theta_hat0
+    native = use_native(backend)
     clic_class: type[CLIC] = CLIC
-    if name.startswith("clic") and use_native(backend):
+    if name.startswith("clic") and native:
         from .native.controller import NativeCLIC
 
         clic_class = NativeCLIC
@@ -147,7 +148,7 @@ def make_controller(name: str, scenario: Scenario, robot: Robot, dt: float,
         "ct": lambda: ComputedTorqueImpedance(*args, **kw),
     }
     ctrl = factories[name]()
-    if not name.startswith("clic") and use_native(backend) and isinstance(ctrl, ImpedanceController):
+    if native and not name.startswith("clic") and isinstance(ctrl, ImpedanceController):
         from .native.robot import NativeRobot
 
         ctrl.use_compiled_model(NativeRobot(robot))  # the baselines: compiled regressor

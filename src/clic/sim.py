@@ -136,6 +136,13 @@ class Simulator:
         self._fd = (self.native_plant.forward_dynamics if self.native_plant is not None
                     else plant.forward_dynamics)
 
+    @property
+    def _compiled_loop(self) -> bool:
+        """Whether run() goes through the compiled loop (a compiled plant and a NativeCLIC)."""
+        from .native.controller import NativeCLIC
+
+        return self.native_plant is not None and isinstance(self.controller, NativeCLIC)
+
     def tau_e(self, t: float, q: NDArray) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Interaction torque J^T f_e and the force f_e at time t, configuration q."""
         if self.force is None:
@@ -179,10 +186,11 @@ class Simulator:
         h = self.dt / self.substeps
         wall = time.perf_counter()
         u_prev: NDArray[np.float64] | None = None
-        if self.native_plant is not None and _is_native(ctrl):
+        if self._compiled_loop:
             from .native.loop import run_native
 
-            series, _ = run_native(self, self.native_plant, q, dq, ticks)
+            assert self.native_plant is not None
+            series = run_native(self, self.native_plant, q, dq, ticks)
             if progress is not None:
                 progress(1.0)
             return self._result(series, duration, wall)
@@ -242,12 +250,6 @@ class Simulator:
                   "duration": duration, "frame": self.frame, "T_e": T_e,
                   "impedance": {"Md": imp.md.tolist(), "Bd": imp.bd.tolist(), "Kd": imp.kd.tolist()},
                   "parameter_names": list(par.names) if par is not None else [],
-                  "backend": "native" if self.native_plant is not None and _is_native(ctrl)
-                  else "python", "wall_time_s": time.perf_counter() - wall}
+                  "backend": "native" if self._compiled_loop else "python",
+                  "wall_time_s": time.perf_counter() - wall}
         return Result(series, np.asarray(theta_true, dtype=float), params)
-
-
-def _is_native(ctrl: Controller) -> bool:
-    from .native.controller import NativeCLIC
-
-    return isinstance(ctrl, NativeCLIC)

@@ -88,12 +88,13 @@ class SumOfSines:
 
     def sample(self, t: NDArray[np.float64]) -> Desired:
         """The same at every time of ``t`` at once: (len(t), n) arrays."""
-        w = 2 * np.pi / self.period
-        arg = w * np.asarray(t, dtype=float)[:, None, None] + self.phase
-        s, c = np.sin(arg), np.cos(arg)
-        return Desired(self.center + np.sum(self.amplitude * s, axis=2),
-                       np.sum(self.amplitude * w * c, axis=2),
-                       -np.sum(self.amplitude * w**2 * s, axis=2))
+        t = np.asarray(t, dtype=float)
+        arg = self._w * t[:, None, None] + self.phase
+        sc = np.concatenate((np.sin(arg).reshape(t.size, -1), np.cos(arg).reshape(t.size, -1)),
+                            axis=1)
+        v = sc @ self._G.T
+        n = self.center.size
+        return Desired(self.center + v[:, :n], v[:, n:2 * n], v[:, 2 * n:])
 
 
 class PaperTrajectory:

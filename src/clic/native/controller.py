@@ -61,7 +61,6 @@ class NativeCLIC(CLIC):
         self._u = np.empty(n)
         self._tel = np.empty(4 * n + 2 * p + 2)
         self._in_p, self._u_p, self._tel_p = ptr(self._in), ptr(self._u), ptr(self._tel)
-        self._stepped = False
 
     def __del__(self) -> None:
         h = getattr(self, "handle", None)

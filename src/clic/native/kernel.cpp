@@ -62,8 +62,6 @@ struct Failure {
   std::string what;
 };
 
-bool finite(const Eigen::Ref<const Mat>& m) { return m.allFinite(); }
-
 std::string vec_str(const Vec& v) {
   std::ostringstream s;
   s.precision(4);
@@ -91,12 +89,10 @@ struct Robot {
   // assembly (clic.closure.Assembly)
   Vec aq, ax;
   Mat aS, aJpf;
-  double ares = 0.0;
-  int arank = 0;
 
   // workspace
-  Mat Jc, Jtmp, Yt, Ypart, tmpA, tmpB, full_P, full_D, full_G, pass_P, pass_D, pass_G;
-  Vec c, vt, acc, gam, zero_n, zero_v, fd_h, fd_v, fd_b, tr_b, bias_p;
+  Mat Jc, Jtmp, tmpA, tmpB, full_P, full_D, full_G, pass_P, pass_D, pass_G;
+  Vec c, vt, acc, gam, zero_v, fd_h, fd_v, fd_b, tr_b, bias_p;
   Mat fd_MS, fd_Mr;
   Eigen::PartialPivLU<Mat> fd_lu;
   // closure solver workspaces (no allocation per tick)
@@ -134,9 +130,7 @@ struct Robot {
     Jtmp.resize(6, nv);
     c.resize(3 * npairs);
     gam.resize(3 * npairs);
-    zero_n = Vec::Zero(n);
     zero_v = Vec::Zero(nv);
-    Ypart.resize(n, nii);
   }
 
   // -- closure -----------------------------------------------------------------------------
@@ -158,8 +152,8 @@ struct Robot {
     }
   }
 
-  // ClosureSet.tangent: S, filtered and truncated pseudo-inverses, rank
-  void tangent(const Mat* S_prev, Mat& S, Mat& Jpf, Mat& Jpt, int& r) {
+  // ClosureSet.tangent: S and the filtered and truncated pseudo-inverses (the rank is not needed here)
+  void tangent(const Mat& S_prev, Mat& S, Mat& Jpf, Mat& Jpt) {
     const Index np = (Index)pas.size();
     Mat& Jp = tg_Jp;
     Mat& Jq = tg_Jq;
@@ -174,10 +168,8 @@ struct Robot {
     Vec& f = tg_f;
     inv.resize(s.size());
     f.resize(s.size());
-    r = 0;
     for (Index i = 0; i < s.size(); ++i) {
-      bool keep = s[i] > SINGULAR_RTOL * smax;
-      r += keep;
+      const bool keep = s[i] > SINGULAR_RTOL * smax;
       double s8 = std::pow(s[i] / (TANGENT_FILTER_RTOL * smax), 8);
       f[i] = s8 / (s8 + 1.0);
       inv[i] = keep ? 1.0 / s[i] : 0.0;
@@ -186,22 +178,19 @@ struct Robot {
     Jpf.noalias() = V * (f.cwiseProduct(inv)).asDiagonal() * U.transpose();
     S.setZero(nv, n);
     for (int j = 0; j < n; ++j) S(ind[j], j) = 1.0;
+    // the kernel always starts from the Python model's assembly, so S_prev always exists
     Mat& Sp = tg_Sp;
-    if (S_prev == nullptr) {
-      Sp.noalias() = -Jpt * Jq;
-    } else {
-      Mat& Sprev_p = tg_Sprev;
-      for (Index j = 0; j < np; ++j) Sprev_p.row(j) = S_prev->row(pas[j]);
-      Sp.noalias() = -Jpf * Jq;
-      Sp += Sprev_p;
-      Sp.noalias() -= V * f.asDiagonal() * (V.transpose() * Sprev_p);
-    }
+    Mat& Sprev_p = tg_Sprev;
+    for (Index j = 0; j < np; ++j) Sprev_p.row(j) = S_prev.row(pas[j]);
+    Sp.noalias() = -Jpf * Jq;
+    Sp += Sprev_p;
+    Sp.noalias() -= V * f.asDiagonal() * (V.transpose() * Sprev_p);
     for (Index j = 0; j < np; ++j) S.row(pas[j]) = Sp.row(j);
   }
 
   // ClosureSet.solve: Newton on the passive joints from x_guess
   void solve(const Vec& q, const Vec& x_guess, const Mat& S_prev, Vec& x_out, Mat& S_out,
-             Mat& Jpf_out, double& res_out, int& r_out) {
+             Mat& Jpf_out) {
     Vec& x = sv_x;
     x = x_guess;
     for (int j = 0; j < n; ++j) x[ind[j]] = q[j];
@@ -209,7 +198,6 @@ struct Robot {
     Mat& S = sv_S;
     Mat& Jpf = sv_Jpf;
     Mat& Jpt = sv_Jpt;
-    int r = 0;
     bool have = false;
     for (int it = 0; it < MAX_NEWTON; ++it) {
       pinocchio::forwardKinematics(model, data, x);
@@ -218,13 +206,13 @@ struct Robot {
       res = c.cwiseAbs().maxCoeff();
       pinocchio::computeJointJacobians(model, data, x);
       jacobian();
-      tangent(&S_prev, S, Jpf, Jpt, r);
+      tangent(S_prev, S, Jpf, Jpt);
       have = true;
       if (res < RESIDUAL_TOL) {
         Vec& corr = sv_step;
         corr.noalias() = Jpf * c;
         for (size_t j = 0; j < pas.size(); ++j) x[pas[j]] -= corr[j];
-        x_out.swap(x); S_out.swap(S); Jpf_out.swap(Jpf); res_out = res; r_out = r;
+        x_out.swap(x); S_out.swap(S); Jpf_out.swap(Jpf);
         return;
       }
       Vec& step = sv_step;
@@ -236,7 +224,7 @@ struct Robot {
       prev_step = size;
     }
     if (have && res < ASSEMBLY_FAIL_TOL) {
-      x_out.swap(x); S_out.swap(S); Jpf_out.swap(Jpf); res_out = res; r_out = r;
+      x_out.swap(x); S_out.swap(S); Jpf_out.swap(Jpf);
       return;
     }
     std::ostringstream msg;
@@ -265,10 +253,8 @@ struct Robot {
       if (k == steps) as_qk = q; else as_qk = as_start + delta * (double(k) / steps);
       as_guess = ax;
       as_guess.noalias() += aS * (as_qk - aq);
-      double res;
-      int r;
-      solve(as_qk, as_guess, aS, as_x, as_S, as_Jpf, res, r);
-      aq = as_qk; ax.swap(as_x); aS.swap(as_S); aJpf.swap(as_Jpf); ares = res; arank = r;
+      solve(as_qk, as_guess, aS, as_x, as_S, as_Jpf);
+      aq = as_qk; ax.swap(as_x); aS.swap(as_S); aJpf.swap(as_Jpf);
     }
   }
 

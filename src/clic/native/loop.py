@@ -39,8 +39,8 @@ def _forces(sim: Simulator, ticks: int) -> tuple[NDArray | None, NDArray | None]
 
 
 def run_native(sim: Simulator, plant: NativeRobot, q0: NDArray, dq0: NDArray, ticks: int
-               ) -> tuple[dict[str, NDArray], int]:
-    """Run ``ticks`` control periods in the kernel; returns the logged series and the ticks done.
+               ) -> dict[str, NDArray]:
+    """Run ``ticks`` control periods in the kernel; returns the logged series.
 
     Raises:
         SimulationError: non-finite torque, diverged state or a plant outside its workspace
@@ -53,7 +53,6 @@ def run_native(sim: Simulator, plant: NativeRobot, q0: NDArray, dq0: NDArray, ti
     t = np.arange(ticks) * dt
     desired = np.ascontiguousarray(np.hstack(sample(ctrl.trajectory, t)), dtype=float)
     f_tick, f_stage = _forces(sim, ticks)
-    fid = plant.robot._frame_id(sim.frame) if sim.frame is not None else -1
     limit = None if sim.torque_limit is None else np.ascontiguousarray(sim.torque_limit, dtype=float)
     out = np.zeros((ticks, 3 * n))
     u, tau_e = np.zeros((ticks, n)), np.zeros((ticks, n))
@@ -62,11 +61,10 @@ def run_native(sim: Simulator, plant: NativeRobot, q0: NDArray, dq0: NDArray, ti
     q0c, dq0c = np.ascontiguousarray(q0, dtype=float), np.ascontiguousarray(dq0, dtype=float)
     status = ctrl._lib.clic_simulate(
         plant.handle, ctrl.handle, ticks, dt, sim.substeps, ptr(q0c), ptr(dq0c), ptr(desired),
-        None if f_tick is None else ptr(f_tick), None if f_stage is None else ptr(f_stage), fid,
+        None if f_tick is None else ptr(f_tick), None if f_stage is None else ptr(f_stage), sim._fid,
         None if limit is None else ptr(limit), ptr(out), ptr(u), ptr(tau_e), ptr(tel), ptr(done))
-    k = int(done[0])
     if status:
-        t_fail = k * dt
+        t_fail = int(done[0]) * dt
         try:
             check(status)
         except AssemblyError as exc:
@@ -84,4 +82,4 @@ def run_native(sim: Simulator, plant: NativeRobot, q0: NDArray, dq0: NDArray, ti
     imp = sim.impedance
     series["e"] = imp.error(series["q"], series["dq"], series["ddq"], series["q_d"],
                             series["dq_d"], series["ddq_d"], tau_e)
-    return {key: np.ascontiguousarray(v, dtype=float) for key, v in series.items()}, k
+    return {key: np.ascontiguousarray(v, dtype=float) for key, v in series.items()}

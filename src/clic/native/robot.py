@@ -91,21 +91,24 @@ class NativeRobot:
     def _vec(self, name: str, value: ArrayLike) -> NDArray[np.float64]:
         return np.ascontiguousarray(as_vector(name, value, self.n))
 
+    def _regressors(self, q: ArrayLike, dq: ArrayLike, phi1: ArrayLike, phi2: ArrayLike,
+                    with_W: bool) -> None:
+        """Fill _Y (and, ``with_W``, _Yp and _Yo) at the given state."""
+        q, dq = self._vec("q", q), self._vec("dq", dq)
+        phi1, phi2 = self._vec("phi1", phi1), self._vec("phi2", phi2)
+        check(self._lib.clic_robot_regressors(
+            self.handle, ptr(q), ptr(dq), ptr(phi1), ptr(phi2), ptr(self._Y),
+            ptr(self._Yp) if with_W else None, ptr(self._Yo) if with_W else None))
+
     def regressors(self, q: ArrayLike, dq: ArrayLike, phi1: ArrayLike, phi2: ArrayLike
                    ) -> tuple[NDArray, NDArray, NDArray]:
         """Slotine-Li Y, momentum Y_p and remaining Y_o on the base parameters (copies)."""
-        q, dq = self._vec("q", q), self._vec("dq", dq)
-        phi1, phi2 = self._vec("phi1", phi1), self._vec("phi2", phi2)
-        check(self._lib.clic_robot_regressors(self.handle, ptr(q), ptr(dq), ptr(phi1), ptr(phi2),
-                                              ptr(self._Y), ptr(self._Yp), ptr(self._Yo)))
+        self._regressors(q, dq, phi1, phi2, True)
         return self._Y.copy(), self._Yp.copy(), self._Yo.copy()
 
     def regressor(self, q: ArrayLike, dq: ArrayLike, phi1: ArrayLike, phi2: ArrayLike) -> NDArray:
         """Slotine-Li regressor on the base parameters, as :meth:`Robot.regressor`."""
-        q, dq = self._vec("q", q), self._vec("dq", dq)
-        phi1, phi2 = self._vec("phi1", phi1), self._vec("phi2", phi2)
-        check(self._lib.clic_robot_regressors(self.handle, ptr(q), ptr(dq), ptr(phi1), ptr(phi2),
-                                              ptr(self._Y), None, None))
+        self._regressors(q, dq, phi1, phi2, False)
         return self._Y.copy()
 
     def full_configuration(self, q: ArrayLike) -> tuple[NDArray, NDArray]:
