@@ -134,9 +134,12 @@ class ClosureSet:
 
     def jacobian(self, model: pin.Model, data: pin.Data) -> NDArray[np.float64]:
         """Closure Jacobian dc/dx (m, nv); needs ``computeJointJacobians``."""
-        lwa, get = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED, pin.getFrameJacobian
-        return np.concatenate([get(model, data, fp, lwa)[:3] - get(model, data, fc, lwa)[:3]
-                               for fp, fc in self.pairs])
+        lwa, nv = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED, model.nv
+
+        def get(frame: int) -> NDArray[np.float64]:  # (6, nv) even when Pinocchio gives (6,)
+            return pin.getFrameJacobian(model, data, frame, lwa).reshape(6, nv)
+
+        return np.concatenate([get(fp)[:3] - get(fc)[:3] for fp, fc in self.pairs])
 
     def gamma(self, model: pin.Model, data: pin.Data) -> NDArray[np.float64]:
         """Acceleration bias dJc dx; needs ``forwardKinematics(x, v, 0)``."""

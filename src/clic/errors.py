@@ -7,6 +7,8 @@ so ``except ValueError`` keeps working. Messages name the problem and the fix.
 
 from __future__ import annotations
 
+import numpy as np
+
 __all__ = [
     "AssemblyError",
     "ClicError",
@@ -17,8 +19,11 @@ __all__ = [
     "NativeUnavailableError",
     "NonFiniteError",
     "OptionalDependencyError",
+    "OutputPathError",
+    "ResultFileError",
     "ShapeError",
     "SimulationError",
+    "SingularInertiaError",
     "UrdfError",
     "UrdfNotFoundError",
 ]
@@ -67,8 +72,20 @@ class FactorisationError(ClicError, ValueError):
     """An impedance profile has no real factorisation (s + l1)(s + l2)."""
 
 
+class SingularInertiaError(ClicError, np.linalg.LinAlgError):
+    """The reduced inertia matrix M(q) is singular: forward dynamics has no solution."""
+
+
+class ResultFileError(ClicError, ValueError):
+    """A result file is not a readable clic result (truncated, corrupt, another schema)."""
+
+
 class SimulationError(ClicError, RuntimeError):
     """A closed-loop simulation diverged (non-finite state) or left the workspace."""
+
+
+class OutputPathError(ClicError, OSError):
+    """An output path cannot be written (a folder where a file is meant, read-only, ...)."""
 
 
 class OptionalDependencyError(ClicError, ImportError):

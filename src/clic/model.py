@@ -18,6 +18,7 @@ and regressor ignore it, so clic adds it (and its regressor columns) itself.
 
 from __future__ import annotations
 
+import math
 import os
 
 import numpy as np
@@ -25,10 +26,10 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from .closure import Assembly, ClosureSet
-from .errors import AssemblyError, FrameNotFoundError, UrdfError
+from .errors import AssemblyError, FrameNotFoundError, SingularInertiaError, UrdfError
 from .regressor import BaseParameters, Parametrisation, compute_base_parameters
 from .urdf import RobotSource, UrdfDocument, parse_urdf, resolve_robot
-from .validation import as_vector
+from .validation import as_vector, finite_output
 
 __all__ = ["Robot", "load_robot"]
 
@@ -39,6 +40,35 @@ CONTINUATION_STEP = 0.1
 # continuation would take millions of steps)
 MAX_JUMP = 1e3
 _SEED = 20260101
+# [rad/s] velocity pairs up to this size are polarised as given; larger ones are balanced first
+# (see balanced): 2^8, so that every run at physical speeds keeps today's exact arithmetic
+POLARISATION_BALANCE = 2.0**8
+
+
+def balanced(u: NDArray[np.float64], w: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
+    """(u / l, l w) with l a power of two making both the same size: Gamma(u, w) is unchanged.
+
+    Polarisation evaluates a symmetric bilinear term Gamma(u, w) (the Christoffel term, the
+    closure's acceleration bias) as 1/4 [h(u + w) - h(u - w)] of its quadratic form h. When
+    |u| >> |w| the two quadratic terms are |u|^2 and their difference |u| |w|: the digits of
+    the result cancel away (|dq| = 1e10 left rounding noise of 1e4), and at |u| ~ 1e155 the
+    squares overflow. Balancing the pair by a power of two (exact in floating point) keeps the
+    relative error at rounding level. Pairs below POLARISATION_BALANCE are returned as given;
+    a zero operand gives Gamma = 0, so both are returned as zeros.
+    """
+    nu, nw = float(np.max(np.abs(u))), float(np.max(np.abs(w)))
+    if max(nu, nw) <= POLARISATION_BALANCE:
+        return u, w
+    if nu == 0.0 or nw == 0.0:
+        return np.zeros_like(u), np.zeros_like(w)
+    k = round(0.5 * (math.log2(nu) - math.log2(nw)))
+    return np.ldexp(u, -k), np.ldexp(w, k)
+
+
+def singular_inertia_message(q: NDArray[np.float64]) -> str:
+    """Why forward dynamics failed at q: M(q) is singular (both backends raise with this)."""
+    return (f"the reduced inertia matrix M(q) is singular at q={np.array2string(q, precision=4)}: "
+            "some joint moves no mass or inertia (check the URDF's <inertial> elements)")
 
 
 def load_robot(
@@ -106,10 +136,16 @@ class Robot:
         self.n = len(actuated)
         self.nv = model.nv
         self._ind, self._pas = independent, passive
+        # S is the identity only for a tree whose actuated joints are listed in tree order;
+        # transmissions in another order make it a permutation, which must be applied
+        self._identity = self.closures is None and np.array_equal(independent, np.arange(self.nv))
         self.damping = np.array(model.damping, dtype=float)
         self.model.armature[:] = 0.0  # the regressor has no armature term (DESIGN.md 3)
         self.lower = np.array(model.lowerPositionLimit[independent], dtype=float)
         self.upper = np.array(model.upperPositionLimit[independent], dtype=float)
+        # [rad/s or m/s], [N m or N] URDF <limit velocity, effort> (0 where the URDF gives none)
+        self.velocity_limit = np.array(model.velocityLimit[independent], dtype=float)
+        self.effort_limit = np.array(model.effortLimit[independent], dtype=float)
         self._friction_joints = [
             j for j in range(self.nv) if j in set(independent.tolist()) or self.damping[j] != 0
         ]
@@ -263,13 +299,23 @@ class Robot:
     def _check(self, name: str, value: ArrayLike) -> NDArray[np.float64]:
         return as_vector(name, value, self.n)
 
-    def _frame_id(self, frame: str) -> int:
-        if not isinstance(frame, str) or not self.model.existFrame(frame):
-            known = sorted({f.name for f in self.model.frames} - {"universe"})
-            raise FrameNotFoundError(
-                f"frame {frame!r} is not in robot {self.name!r}; known frames: {', '.join(known)}"
-            )
-        return int(self.model.getFrameId(frame))
+    def frame_id(self, frame: str | int) -> int:
+        """Pinocchio id of a frame given by name (or an id, checked).
+
+        Raises:
+            FrameNotFoundError: for an unknown name or an id out of range (lists the frames).
+
+        """
+        if isinstance(frame, (int, np.integer)) and not isinstance(frame, bool):
+            if 0 <= int(frame) < self.model.nframes:
+                return int(frame)
+        elif isinstance(frame, str) and self.model.existFrame(frame):
+            return int(self.model.getFrameId(frame))
+        known = sorted({f.name for f in self.model.frames} - {"universe"})
+        raise FrameNotFoundError(
+            f"frame {frame!r} is not in robot {self.name!r} (ids 0..{self.model.nframes - 1}); "
+            f"known frames: {', '.join(known)}")
+
 
     @property
     def frame_names(self) -> list[str]:
@@ -291,18 +337,19 @@ class Robot:
     def acceleration_bias(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         """Tree acceleration bias b(x, S dq) with ddx = S ddq + b."""
         asm = self._at(self._check("q", q))
-        return self._bias(asm, asm.S @ self._check("dq", dq))
+        dq = self._check("dq", dq)
+        return finite_output("acceleration_bias", self._bias(asm, asm.S @ dq), asm.q, dq)
 
     def frame_position(self, q: ArrayLike, frame: str) -> NDArray[np.float64]:
         """[m] position of ``frame`` in the world."""
-        fid = self._frame_id(frame)
+        fid = self.frame_id(frame)
         asm = self._at(self._check("q", q))
         pin.forwardKinematics(self.model, self.data, asm.x)
         return pin.updateFramePlacement(self.model, self.data, fid).translation.copy()
 
     def frame_placement(self, q: ArrayLike, frame: str) -> pin.SE3:
         """Pose of ``frame`` in the world."""
-        fid = self._frame_id(frame)
+        fid = self.frame_id(frame)
         asm = self._at(self._check("q", q))
         pin.forwardKinematics(self.model, self.data, asm.x)
         return pin.updateFramePlacement(self.model, self.data, fid).copy()
@@ -312,12 +359,12 @@ class Robot:
 
         The interaction torque of a force f [N] at the frame origin is ``J[:3].T @ f``.
         """
-        fid = self._frame_id(frame)
+        fid = self.frame_id(frame)
         asm = self._at(self._check("q", q))
         J = pin.computeFrameJacobian(
             self.model, self.data, asm.x, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         )
-        return J @ asm.S
+        return J.reshape(6, self.nv) @ asm.S  # Pinocchio returns a 1-D array when nv = 1
 
     # -- dynamics ----------------------------------------------------------------------------
 
@@ -325,7 +372,7 @@ class Robot:
         """Reduced inertia matrix M(q) = S^T M_tree S."""
         asm = self._at(self._check("q", q))
         S = asm.S
-        return S.T @ self._crba(asm.x) @ S
+        return finite_output("mass_matrix", S.T @ self._crba(asm.x) @ S, asm.q)
 
     def _crba(self, x: NDArray) -> NDArray[np.float64]:
         """Full symmetric tree inertia (Pinocchio fills the upper triangle only)."""
@@ -344,18 +391,20 @@ class Robot:
         Column i is C(q, dq) e_i = 1/4 [h(dq + e_i) - h(dq - e_i)], with h the quadratic
         velocity term: exact by polarisation, no finite differences.
         """
-        asm = self._at(self._check("q", q))
-        dq = self._check("dq", dq)
+        q, dq = self._check("q", q), self._check("dq", dq)
+        asm = self._at(q)
         C = np.empty((self.n, self.n))
         zero, eye = self._zeros_n, self._eye_n
         for i in range(self.n):
-            C[:, i] = 0.25 * (self._rnea(asm, dq + eye[i], zero) - self._rnea(asm, dq - eye[i], zero))
-        return C
+            u, w = balanced(dq, eye[i])
+            C[:, i] = 0.25 * (self._rnea(asm, u + w, zero) - self._rnea(asm, u - w, zero))
+        return finite_output("coriolis_matrix", C, q, dq)
 
     def gravity(self, q: ArrayLike) -> NDArray[np.float64]:
         """Reduced gravity torque g(q) = S^T g_tree."""
         asm = self._at(self._check("q", q))
-        return asm.S.T @ pin.computeGeneralizedGravity(self.model, self.data, asm.x)
+        return finite_output("gravity", asm.S.T @ pin.computeGeneralizedGravity(
+            self.model, self.data, asm.x), asm.q)
 
     def _friction(self, asm: Assembly, dq: NDArray) -> NDArray[np.float64]:
         return asm.S.T @ (self.damping * (asm.S @ dq))
@@ -363,40 +412,53 @@ class Robot:
     def friction(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         """Viscous friction F = S^T D S dq (D from the URDF ``<dynamics damping>``)."""
         asm = self._at(self._check("q", q))
-        return self._friction(asm, self._check("dq", dq))
+        dq = self._check("dq", dq)
+        return finite_output("friction", self._friction(asm, dq), asm.q, dq)
 
     def nonlinear_effects(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         """C(q, dq) dq + g(q) + F(dq)."""
         asm = self._at(self._check("q", q))
         dq = self._check("dq", dq)
-        return self._rnea(asm, dq, np.zeros(self.n)) + self._friction(asm, dq)
+        return finite_output("nonlinear_effects",
+                             self._rnea(asm, dq, self._zeros_n) + self._friction(asm, dq), asm.q, dq)
 
     def inverse_dynamics(self, q: ArrayLike, dq: ArrayLike, ddq: ArrayLike) -> NDArray[np.float64]:
         """Torque M ddq + C dq + g + F of the independent joints."""
         asm = self._at(self._check("q", q))
         dq, ddq = self._check("dq", dq), self._check("ddq", ddq)
-        return self._rnea(asm, dq, ddq) + self._friction(asm, dq)
+        return finite_output("inverse_dynamics", self._rnea(asm, dq, ddq) + self._friction(asm, dq),
+                             asm.q, dq)
 
     def forward_dynamics(self, q: ArrayLike, dq: ArrayLike, tau: ArrayLike) -> NDArray[np.float64]:
         """Acceleration ddq solving M ddq + C dq + g + F = tau (tau: [N m] on each joint)."""
         asm = self._at(self._check("q", q))
         dq, tau = self._check("dq", dq), self._check("tau", tau)
         Mr = asm.S.T @ self._crba(asm.x) @ asm.S
-        rhs = tau - self._rnea(asm, dq, np.zeros(self.n)) - self._friction(asm, dq)
-        return np.linalg.solve(Mr, rhs)
+        rhs = finite_output("forward_dynamics: tau - C dq - g - F",
+                            tau - self._rnea(asm, dq, self._zeros_n) - self._friction(asm, dq),
+                            asm.q, dq)
+        try:
+            ddq = np.linalg.solve(Mr, rhs)
+        except np.linalg.LinAlgError:
+            ddq = np.full(self.n, np.nan)
+        if not np.all(np.isfinite(ddq)):
+            raise SingularInertiaError(singular_inertia_message(asm.q))
+        return ddq
 
     # -- regressors --------------------------------------------------------------------------
 
     def _tree_regressor(self, asm: Assembly, v: NDArray, a: NDArray,
                         cols: NDArray[np.intp] | slice = slice(None)) -> NDArray[np.float64]:
         """S^T Y_t(x, S v, S a + b(S v))[:, cols]: reduced torque regressor, inertial columns."""
-        if self.closures is None:  # S is the identity: no mapping, no closure bias
-            Y = pin.computeJointTorqueRegressor(self.model, self.data, asm.x, v, a)
-            return Y[:, cols]
+        model, data = self.model, self.data
+        if self._identity:  # S = I: no mapping, no closure bias
+            Y = pin.computeJointTorqueRegressor(model, data, asm.x, v, a)
+            return Y.reshape(self.nv, -1)[:, cols]  # Pinocchio returns a 1-D array when nv = 1
         S = asm.S
         vt = S @ v
         at = S @ a + self._bias(asm, vt)
-        return S.T @ pin.computeJointTorqueRegressor(self.model, self.data, asm.x, vt, at)[:, cols]
+        Y = pin.computeJointTorqueRegressor(model, data, asm.x, vt, at).reshape(self.nv, -1)
+        return S.T @ Y[:, cols]
 
     def _gravity_regressor(self, asm: Assembly, cols: NDArray[np.intp] | slice = slice(None)) -> NDArray:
         """S^T Y_t(x, 0, 0)[:, cols], cached per configuration."""
@@ -415,10 +477,12 @@ class Robot:
                     fi: NDArray[np.intp] | slice = slice(None)) -> NDArray:
         """Polarised regressor on the inertial columns ``ii`` and friction columns ``fi``."""
         asm = self._at(q)
-        Yi = 0.25 * (self._tree_regressor(asm, dq + phi2, 2.0 * phi1, ii)
-                     - self._tree_regressor(asm, dq - phi2, -2.0 * phi1, ii))
+        u, w = balanced(dq, phi2)
+        Yi = 0.25 * (self._tree_regressor(asm, u + w, 2.0 * phi1, ii)
+                     - self._tree_regressor(asm, u - w, -2.0 * phi1, ii))
         Yi += self._gravity_regressor(asm, ii)
-        return np.hstack([Yi, self._friction_columns(asm, dq)[:, fi]])
+        return finite_output("regressor", np.hstack([Yi, self._friction_columns(asm, dq)[:, fi]]),
+                             q, dq)
 
     def regressor_full(self, q: ArrayLike, dq: ArrayLike, phi1: ArrayLike, phi2: ArrayLike) -> NDArray:
         """Regressor on the full parameters ``pi`` (10 per body, then friction)."""
@@ -446,7 +510,8 @@ class Robot:
         q, dq = self._check("q", q), self._check("dq", dq)
         asm, ii = self._at(q), self._ii
         Yp = self._tree_regressor(asm, self._zeros_n, dq, ii) - self._gravity_regressor(asm, ii)
-        return np.hstack([Yp, np.zeros((self.n, self._fi.size))])
+        return finite_output("momentum_regressor", np.hstack([Yp, np.zeros((self.n, self._fi.size))]),
+                             q, dq)
 
     def remaining_regressor(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         """Y_o with ``Y_o @ theta == -C(q, dq)^T dq + g(q) + F(dq)``.
@@ -460,10 +525,12 @@ class Robot:
         zero, eye = self._zeros_n, self._eye_n
         Y = self._gravity_regressor(asm, ii).copy()
         for i in range(self.n):
-            Ce = (self._tree_regressor(asm, dq + eye[i], zero, ii)
-                  - self._tree_regressor(asm, dq - eye[i], zero, ii))
+            u, w = balanced(dq, eye[i])
+            Ce = (self._tree_regressor(asm, u + w, zero, ii)
+                  - self._tree_regressor(asm, u - w, zero, ii))
             Y[i] -= 0.25 * (dq @ Ce)
-        return np.hstack([Y, self._friction_columns(asm, dq)[:, self._fi]])
+        return finite_output("remaining_regressor",
+                             np.hstack([Y, self._friction_columns(asm, dq)[:, self._fi]]), q, dq)
 
     def parametrisation(self, T: ArrayLike | None = None, names: list[str] | None = None) -> Parametrisation:
         """A parametrisation ``theta = T theta'`` of the base parameters (identity by default).

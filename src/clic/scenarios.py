@@ -33,6 +33,7 @@ from .native import use_native
 from .regressor import Parametrisation
 from .sim import Result, Simulator
 from .trajectory import PaperTrajectory, SumOfSines, Trajectory
+from .validation import positive
 
 __all__ = ["CONTROLLERS", "Scenario", "default_frame", "generic_scenario", "home_posture",
            "make_controller", "paper_case", "run"]
@@ -158,20 +159,23 @@ def make_controller(name: str, scenario: Scenario, robot: Robot, dt: float,
 def run(scenario: Scenario, controller: str, rate_hz: float = 1000.0,
         duration: float | None = None, substeps: int = 1,
         progress: Callable[[float], None] | None = None, backend: str = "auto",
-        **overrides: Any) -> Result:
+        log_every: int = 1, **overrides: Any) -> Result:
     """Simulate ``scenario`` with ``controller`` at ``rate_hz``; returns the :class:`Result`.
 
-    ``backend``: ``"auto"`` (compiled controller tick and closed loop when the kernel builds
-    here), ``"native"`` or ``"python"`` (the reference implementation), see :mod:`clic.native`.
+    ``duration``: [s] simulated time (None: the scenario's). ``backend``: ``"auto"`` (compiled
+    controller tick and closed loop when the kernel builds here), ``"native"`` or ``"python"``
+    (the reference implementation), see :mod:`clic.native`. ``log_every``: keep every k-th
+    tick in the log (the metrics use every tick), see :class:`~clic.sim.Simulator`.
+    ``overrides``: controller gains (``gamma=...``).
     """
-    if not rate_hz > 0:
-        raise InvalidGainError(f"rate_hz={rate_hz!r} must be > 0")
+    rate_hz = positive("rate_hz", rate_hz)
+    duration = scenario.duration if duration is None else positive("duration", duration)
     dt = 1.0 / rate_hz
     plant, model = scenario.load_robot(), scenario.load_robot()
     ctrl = make_controller(controller, scenario, model, dt, backend, **overrides)
     sim = Simulator(plant, ctrl, scenario.impedance, scenario.force, scenario.frame, dt, substeps,
-                    backend=backend)
-    result = sim.run(scenario.q0, scenario.dq0, duration or scenario.duration, progress)
+                    backend=backend, log_every=log_every)
+    result = sim.run(scenario.q0, scenario.dq0, duration, progress)
     result.params["scenario"] = scenario.name
     result.params["overrides"] = {k: v for k, v in overrides.items() if np.isscalar(v)}
     return result
@@ -220,7 +224,7 @@ def generic_scenario(robot_name: str, frame: str | None = None, duration: float 
     robot = load_robot(robot_name, locked_joints=locked_joints)
     n = robot.n
     frame = frame or default_frame(robot)
-    robot._frame_id(frame)  # unknown frame: FrameNotFoundError listing the frames
+    robot.frame_id(frame)  # unknown frame: FrameNotFoundError listing the frames
     home = home_posture(robot)
     rng_ = np.where((robot.upper > robot.lower) & (robot.upper - robot.lower < 1e3),
                     robot.upper - robot.lower, 2 * np.pi)

@@ -8,90 +8,72 @@ reduced closed-loop model (the passive joints solved at every stage). Pinocchio'
 dynamics of the tree is not used as the plant: at the five-bar's flat configuration (q1 = q2,
 crossed by the paper's trajectory) the tree has an instantaneous extra degree of freedom and
 the KKT solution leaves the parallelogram branch, which the real mechanism never does.
+
+Ticks are processed in chunks of :data:`CHUNK_TICKS`: the log keeps every ``log_every``-th tick
+(and the last), the metrics are accumulated on every tick (:mod:`clic.metrics`), the
+divergence guard (:mod:`clic.guard`) checks every tick, and the compiled loop returns to Python
+after each chunk (progress, Ctrl-C within a chunk's time, memory that does not grow with the
+run). Whatever fails inside the loop (a controller, the plant, the guard) is one
+:class:`~clic.errors.SimulationError` naming the time, on both backends.
 """
 
 from __future__ import annotations
 
-import json
-import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .controllers.base import Controller
-from .errors import AssemblyError, NonFiniteError, ShapeError, SimulationError
+from .errors import ClicError, InvalidGainError, ShapeError, SimulationError
 from .forces import ForceProfile
+from .guard import DivergenceGuard, GuardBounds
 from .impedance import ImpedanceModel
-from .metrics import compute_metrics
+from .metrics import MetricsAccumulator
 from .model import Robot
 from .native import use_native
+from .result import REQUIRED, Result
 from .validation import as_vector, positive
 
-__all__ = ["Result", "Simulator"]
+__all__ = ["CHUNK_TICKS", "REQUIRED", "Result", "Simulator"]
 
-#: series every Result holds (one row per tick)
-REQUIRED = ("t", "q", "dq", "ddq", "u", "tau_e", "f_e", "q_d", "dq_d", "ddq_d", "q_r", "e",
-            "e2", "theta_hat")
+#: ticks per chunk of the loop (log decimation, metrics, guard, progress, Ctrl-C)
+CHUNK_TICKS = 1000
+#: the divergence guard every simulation uses unless told otherwise
+DEFAULT_GUARD = DivergenceGuard()
 
 
-@dataclass
-class Result:
-    """Every time series of a run, its parameters, and its metrics.
+class Recorder:
+    """The log of a run: keeps every ``log_every``-th tick and the last, measures every tick.
 
-    Attributes:
-        series: name -> array with one row per tick (``t``, ``q``, ``dq``, ``ddq`` (the
-            acceleration at t_k just before the torque update, with u_{k-1} held), ``u``,
-            ``tau_e``, ``f_e``, ``q_d``, ``q_r``, ``e`` (impedance error (5)), ``e2``,
-            ``theta_hat``, plus what the controller logs: ``lambda_min``, ``beta``, ...).
-        theta_true: true parameters in the controller's parametrisation.
-        params: JSON-serialisable description (robot, controller, rate, gains, T_e, ...).
+    Args:
+        ticks: ticks of the run.
+        log_every: keep one tick in this many.
+        theta_true: for the metrics.
+        t_end: [s] time of the last tick.
 
     """
 
-    series: dict[str, NDArray[np.float64]]
-    theta_true: NDArray[np.float64]
-    params: dict[str, Any] = field(default_factory=dict)
+    def __init__(self, ticks: int, log_every: int, theta_true: NDArray, t_end: float) -> None:
+        self.ticks, self.every = ticks, log_every
+        self.kept: dict[str, list[NDArray]] = {}
+        self.metrics = MetricsAccumulator(t_end, theta_true)
 
-    def __getattr__(self, name: str) -> NDArray[np.float64]:
-        series = self.__dict__.get("series", {})
-        if name in series:
-            return series[name]
-        raise AttributeError(f"Result has no series {name!r}; it has {sorted(series)}")
+    def add(self, k0: int, rows: dict[str, NDArray]) -> None:
+        """Add the consecutive ticks k0, k0 + 1, ... (arrays with one row per tick)."""
+        missing = [k for k in ("t", "e", "u", "theta_hat") if k not in rows]
+        if missing:
+            raise SimulationError(f"the controller did not log {missing}")
+        self.metrics.add(rows["t"], rows["e"], rows["u"], rows["theta_hat"])
+        k = k0 + np.arange(rows["t"].shape[0])
+        keep = (k % self.every == 0) | (k == self.ticks - 1)
+        for key, value in rows.items():
+            self.kept.setdefault(key, []).append(value[keep])
 
-    @property
-    def T_e(self) -> float | None:
-        """[s] excitation instant (None if never found or not applicable)."""
-        return self.params.get("T_e")
-
-    def metrics(self) -> dict[str, float | None]:
-        """The figures of merit of :mod:`clic.metrics`."""
-        s = self.series
-        return compute_metrics(s["t"], s["e"], s["u"], s["theta_hat"], self.theta_true, self.T_e)
-
-    def save(self, path: str | os.PathLike[str]) -> Path:
-        """Write a ``.npz`` (no pickle): every series, ``theta_true`` and ``params`` as JSON."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(path, **self.series, theta_true=self.theta_true,
-                            params=np.array(json.dumps(self.params)))
-        return path
-
-    @classmethod
-    def load(cls, path: str | os.PathLike[str]) -> Result:
-        """Read a file written by :meth:`save`."""
-        with np.load(path, allow_pickle=False) as data:
-            series = {k: data[k] for k in data.files if k not in ("theta_true", "params")}
-            return cls(series, data["theta_true"], json.loads(str(data["params"])))
-
-    def __repr__(self) -> str:
-        p = self.params
-        return (f"Result(robot={p.get('robot')!r}, controller={p.get('controller')!r}, "
-                f"rate={p.get('rate_hz')} Hz, ticks={self.series['t'].size})")
+    def series(self) -> dict[str, NDArray[np.float64]]:
+        """The kept rows of every series."""
+        return {k: np.ascontiguousarray(np.concatenate(v), dtype=float) for k, v in self.kept.items()}
 
 
 class Simulator:
@@ -105,29 +87,37 @@ class Simulator:
         frame: frame where the force acts (required with ``force``).
         dt: [s] control period (default 1 ms).
         substeps: RK4 steps per control period.
-        torque_limit: [N m] optional symmetric limit on u (scalar or per joint).
+        torque_limit: [N m] optional symmetric limit on u (scalar or per joint, > 0).
         backend: ``"auto"`` / ``"native"`` run the whole loop compiled when the controller is a
             :class:`~clic.native.controller.NativeCLIC` (and, for any other controller, the
             plant's forward dynamics); ``"python"`` runs the reference loop (:mod:`clic.native`).
+        log_every: keep every k-th tick in the log (and the last); the metrics are computed on
+            every tick regardless (default 1: every tick, ~330 bytes per tick on the five-bar).
+        guard: the divergence guard (:class:`~clic.guard.DivergenceGuard`), None to disable.
 
     """
 
     def __init__(self, plant: Robot, controller: Controller, impedance: ImpedanceModel,
                  force: ForceProfile | None = None, frame: str | None = None, dt: float = 1e-3,
                  substeps: int = 1, torque_limit: ArrayLike | None = None,
-                 backend: str = "auto") -> None:
+                 backend: str = "auto", log_every: int = 1,
+                 guard: DivergenceGuard | None = DEFAULT_GUARD) -> None:
         self.plant, self.controller, self.impedance = plant, controller, impedance
         self.dt = positive("dt", dt)
-        if int(substeps) < 1:
-            raise ShapeError(f"substeps={substeps} must be >= 1")
+        if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
+            raise ShapeError(f"substeps={substeps!r} must be an integer >= 1")
         self.substeps = int(substeps)
+        if isinstance(log_every, bool) or int(log_every) != log_every or log_every < 1:
+            raise InvalidGainError(f"log_every={log_every!r} must be an integer >= 1")
+        self.log_every = int(log_every)
         if force is not None and frame is None:
             raise ShapeError("a force profile needs the frame it acts on: pass frame=...")
         # unknown frame: FrameNotFoundError listing the frames
-        self._fid = plant._frame_id(frame) if frame is not None else -1
+        self.frame_id = plant.frame_id(frame) if frame is not None else -1
         self.force, self.frame = force, frame
-        self.torque_limit = (None if torque_limit is None else
-                             np.broadcast_to(np.asarray(torque_limit, float), (plant.n,)).copy())
+        self.torque_limit = None if torque_limit is None else _torque_limit(torque_limit, plant.n)
+        self.guard = guard
+        self.bounds: GuardBounds | None = guard.bounds(plant) if guard is not None else None
         self.native_plant = None
         if use_native(backend):
             from .native.robot import NativeRobot
@@ -137,7 +127,7 @@ class Simulator:
                     else plant.forward_dynamics)
 
     @property
-    def _compiled_loop(self) -> bool:
+    def compiled_loop(self) -> bool:
         """Whether run() goes through the compiled loop (a compiled plant and a NativeCLIC)."""
         from .native.controller import NativeCLIC
 
@@ -148,11 +138,9 @@ class Simulator:
         if self.force is None:
             return np.zeros(self.plant.n), np.zeros(3)
         f = np.asarray(self.force(t), dtype=float)
-        assert self.frame is not None
         if self.native_plant is not None:
-            return self.native_plant.frame_jacobian3(q, self._fid).T @ f, f
-        return self.plant.frame_jacobian(q, self.frame)[:3].T @ f, f
-
+            return self.native_plant.frame_jacobian3(q, self.frame_id).T @ f, f
+        return self.plant.frame_jacobian(q, self.frame_id)[:3].T @ f, f
 
     def _accel(self, t: float, q: NDArray, dq: NDArray, u: NDArray) -> NDArray[np.float64]:
         return self._fd(q, dq, u + self.tau_e(t, q)[0])
@@ -168,12 +156,31 @@ class Simulator:
         return (q + h / 6 * (dq + 2 * v2 + 2 * v3 + v4),
                 dq + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4))
 
+    def failure(self, t: float, why: str) -> SimulationError:
+        """The error of a run that failed at time t [s] (both backends word it so)."""
+        return SimulationError(f"{self.controller.name}: the closed loop failed at t={t:.4f} s: "
+                               f"{why}")
+
+    def check_guard(self, k0: int, q: NDArray, dq: NDArray, u: NDArray) -> None:
+        """Raise if a row of ticks k0, k0 + 1, ... is outside the divergence guard's bounds."""
+        if self.bounds is None:
+            return
+        hit = self.bounds.first_violation(q, dq, u)
+        if hit is not None:
+            k, why = hit
+            raise SimulationError(
+                f"{self.controller.name}: the closed loop diverged at t={(k0 + k) * self.dt:.4f} s: "
+                f"{why}. Likely cause: a control rate too low for the gains ({1 / self.dt:g} Hz), "
+                "or gains too high; the guard (clic.guard.DivergenceGuard) can be relaxed, or "
+                "disabled with guard=None")
+
     def run(self, q0: ArrayLike, dq0: ArrayLike, duration: float,
             progress: Callable[[float], None] | None = None) -> Result:
         """Simulate ``duration`` seconds from (q0, dq0); returns the logged :class:`Result`.
 
         Raises:
-            SimulationError: if the state becomes non-finite or the plant cannot be assembled.
+            SimulationError: if the loop diverges (the guard, a non-finite state or torque) or
+                the plant or the controller's model fails (a posture outside the workspace).
 
         """
         n = self.plant.n
@@ -181,75 +188,97 @@ class Simulator:
         dq = as_vector("dq0", dq0, n).copy()
         duration = positive("duration", duration)
         ticks = int(round(duration / self.dt)) + 1
-        ctrl, imp = self.controller, self.impedance
-        log: dict[str, list] = {}
-        h = self.dt / self.substeps
+        par = getattr(self.controller, "par", None)
+        theta_true = np.asarray(par.theta_true if par is not None else np.zeros(0), dtype=float)
+        recorder = Recorder(ticks, self.log_every, theta_true, (ticks - 1) * self.dt)
         wall = time.perf_counter()
-        u_prev: NDArray[np.float64] | None = None
-        if self._compiled_loop:
+        if self.compiled_loop:
             from .native.loop import run_native
 
             assert self.native_plant is not None
-            series = run_native(self, self.native_plant, q, dq, ticks)
-            if progress is not None:
-                progress(1.0)
-            return self._result(series, duration, wall)
+            run_native(self, self.native_plant, q, dq, ticks, recorder, progress)
+        else:
+            self._run_python(q, dq, ticks, recorder, progress)
+        if progress is not None:
+            progress(1.0)
+        return self._result(recorder, duration, wall, ticks, theta_true)
+
+    def _run_python(self, q: NDArray, dq: NDArray, ticks: int, recorder: Recorder,
+                    progress: Callable[[float], None] | None) -> None:
+        ctrl, imp = self.controller, self.impedance
+        h = self.dt / self.substeps
+        u_prev: NDArray[np.float64] | None = None
+        buffer: dict[str, list] = {}
+        k0 = 0
         for k in range(ticks):
             t = k * self.dt
-            tau_e, f_e = self.tau_e(t, q)
-            if k == 0:
-                ctrl.reset(t, q, dq, tau_e)
-            u = np.asarray(ctrl.step(t, q, dq, tau_e), dtype=float)
-            if not np.all(np.isfinite(u)):
-                raise SimulationError(f"{ctrl.name}: non-finite torque {u} at t={t:.4f} s")
-            if self.torque_limit is not None:
-                u = np.clip(u, -self.torque_limit, self.torque_limit)
-            # the acceleration just before this torque update (u of the previous period
-            # still held), so that e includes what the sample-and-hold costs
-            ddq = self._fd(q, dq, (u if u_prev is None else u_prev) + tau_e)
+            try:
+                tau_e, f_e = self.tau_e(t, q)
+                if k == 0:
+                    ctrl.reset(t, q, dq, tau_e)
+                u = np.asarray(ctrl.step(t, q, dq, tau_e), dtype=float)
+                if u.shape != (self.plant.n,) or not np.all(np.isfinite(u)):
+                    raise SimulationError(f"non-finite or misshaped torque {u}")
+                if self.torque_limit is not None:
+                    u = np.clip(u, -self.torque_limit, self.torque_limit)
+                # the acceleration just before this torque update (u of the previous period
+                # still held), so that e includes what the sample-and-hold costs
+                ddq = self._fd(q, dq, (u if u_prev is None else u_prev) + tau_e)
+            except ClicError as exc:
+                raise self.failure(t, str(exc)) from exc
             u_prev = u
-            d = getattr(ctrl, "desired", None)
+            d = ctrl.desired
             row = {"t": t, "q": q.copy(), "dq": dq.copy(), "ddq": ddq, "u": u, "tau_e": tau_e,
-                   "f_e": f_e}
-            if d is not None:
-                row.update(q_d=d.q, dq_d=d.dq, ddq_d=d.ddq,
-                           e=imp.error(q, dq, ddq, d.q, d.dq, d.ddq, tau_e))
-            row.update(ctrl.telemetry)
+                   "f_e": f_e, "q_d": d.q, "dq_d": d.dq, "ddq_d": d.ddq,
+                   "e": imp.error(q, dq, ddq, d.q, d.dq, d.ddq, tau_e), **ctrl.telemetry}
             for key, value in row.items():
-                log.setdefault(key, []).append(np.copy(value))
+                buffer.setdefault(key, []).append(np.copy(value))
+            self.check_guard(k, q[None], dq[None], u[None])
+            if len(buffer["t"]) == CHUNK_TICKS or k == ticks - 1:
+                recorder.add(k0, {key: np.asarray(v, dtype=float) for key, v in buffer.items()})
+                buffer, k0 = {}, k + 1
             if k == ticks - 1:
                 break
             try:
                 for j in range(self.substeps):
                     q, dq = self._rk4(t + j * h, q, dq, u, h)
-            except AssemblyError as exc:
-                raise SimulationError(f"the plant left its workspace at t={t:.4f} s: {exc}") from None
-            except NonFiniteError:
-                raise SimulationError(
-                    f"{ctrl.name}: the closed loop diverged at t={t:.4f} s (non-finite state "
-                    "inside the RK4 step): lower the gains or raise the control rate") from None
+            except ClicError as exc:
+                raise self.failure(t, f"the plant failed during the period: {exc}") from exc
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
-                raise SimulationError(f"{ctrl.name}: the state diverged at t={t:.4f} s (q={q})")
+                raise self.failure(t, f"the state diverged (q={q})")
             if progress is not None and k % 200 == 0:
                 progress(k / (ticks - 1))
-        if progress is not None:
-            progress(1.0)
-        series = {k: np.asarray(v, dtype=float) for k, v in log.items()}
-        return self._result(series, duration, wall)
 
-    def _result(self, series: dict[str, NDArray], duration: float, wall: float) -> Result:
+    def _result(self, recorder: Recorder, duration: float, wall: float, ticks: int,
+                theta_true: NDArray) -> Result:
         ctrl, imp = self.controller, self.impedance
+        series = recorder.series()
         missing = [k for k in REQUIRED if k not in series]
         if missing:
             raise SimulationError(f"{ctrl.name} did not log {missing}")
         par = getattr(ctrl, "par", None)
-        theta_true = par.theta_true if par is not None else np.zeros(0)
         T_e = getattr(ctrl, "T_e", None)
         params = {"robot": self.plant.name, "controller": ctrl.name, "dt": self.dt,
                   "rate_hz": round(1.0 / self.dt), "substeps": self.substeps,
                   "duration": duration, "frame": self.frame, "T_e": T_e,
                   "impedance": {"Md": imp.md.tolist(), "Bd": imp.bd.tolist(), "Kd": imp.kd.tolist()},
                   "parameter_names": list(par.names) if par is not None else [],
-                  "backend": "native" if self._compiled_loop else "python",
+                  "backend": "native" if self.compiled_loop else "python",
+                  "ticks": ticks, "log_every": self.log_every,
+                  "metrics": recorder.metrics.result(T_e),
                   "wall_time_s": time.perf_counter() - wall}
-        return Result(series, np.asarray(theta_true, dtype=float), params)
+        return Result(series, theta_true, params)
+
+
+def _torque_limit(value: ArrayLike, n: int) -> NDArray[np.float64]:
+    """A torque limit as n finite, strictly positive entries (a scalar applies to every joint)."""
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise ShapeError(f"torque_limit has shape {arr.shape} but the robot has n={n}: pass a "
+                         f"scalar or {n} values")
+    if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise InvalidGainError(f"torque_limit={arr} must be finite and > 0 on every joint "
+                               "(None for no limit)")
+    return arr

@@ -7,7 +7,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import InvalidGainError, NonFiniteError, ShapeError
 
-__all__ = ["as_matrix", "as_vector", "positive", "positive_gain"]
+__all__ = ["as_matrix", "as_vector", "finite_output", "positive", "positive_gain"]
 
 
 def as_vector(name: str, value: ArrayLike, n: int) -> NDArray[np.float64]:
@@ -59,3 +59,23 @@ def positive_gain(name: str, value: ArrayLike, n: int) -> NDArray[np.float64]:
     if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
         raise InvalidGainError(f"{name}={value!r} must be finite and > 0 (scalar or {n} entries)")
     return arr
+
+
+def finite_output(what: str, value: NDArray[np.float64], q: NDArray[np.float64],
+                  dq: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+    """Return ``value`` if every entry is finite; else raise, naming the inputs that caused it.
+
+    Finite inputs can still overflow double precision (a velocity of 1e300 rad/s squared):
+    NaN or infinity must never leave the model silently.
+
+    Raises:
+        NonFiniteError: if an entry of ``value`` is NaN or infinite.
+
+    """
+    total = float(np.sum(value))
+    if total - total == 0.0 or np.all(np.isfinite(value)):  # the sum alone may overflow
+        return value
+    speed = "" if dq is None else f", max |dq| = {float(np.max(np.abs(dq))):.3g}"
+    raise NonFiniteError(
+        f"{what} is not finite at q={np.array2string(np.asarray(q), precision=4)}{speed}: the "
+        "inputs overflow double precision for this robot; check their units and source")

@@ -60,6 +60,7 @@ class AdaptiveImpedance(ImpedanceController):
 
     def reset(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> None:
         """Start at t with psi = 0 and theta_hat = theta_hat0."""
+        q, dq, tau_e = self.measured(q, dq, tau_e)
         self.theta_hat = self.theta_hat0.copy()
         self._reference(t, tau_e, True, q, dq)
         for f in self._psi:
@@ -69,6 +70,7 @@ class AdaptiveImpedance(ImpedanceController):
 
     def step(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> NDArray[np.float64]:
         """Torque for the period starting at t, then theta_hat' = -Gamma Y^T z."""
+        q, dq, tau_e = self.measured(q, dq, tau_e)
         w = tau_e / self.impedance.md
         if self._started:
             self._reference(t, tau_e, False, q, dq)

@@ -83,6 +83,17 @@ class ImpedanceController(Controller):
         self.telemetry = {}
         self._compiled: RegressorModel | None = None
 
+    def measured(self, q: ArrayLike, dq: ArrayLike, tau_e: ArrayLike
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """The measured state and interaction torque, checked (shape n, finite).
+
+        Raises:
+            ShapeError, NonFiniteError: as the robot model would, on both backends.
+
+        """
+        n = self.robot.n
+        return as_vector("q", q, n), as_vector("dq", dq, n), as_vector("tau_e", tau_e, n)
+
     def use_compiled_model(self, model: RegressorModel) -> None:
         """Evaluate the regressor with ``model`` instead of the Python model.
 

@@ -104,6 +104,7 @@ class CLIC(ImpedanceController):
 
     def reset(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> None:
         """Start at t with q_r = q, dq_r = dq and all filters at rest (W(t) = 0, y(t) = 0)."""
+        q, dq, tau_e = self.measured(q, dq, tau_e)
         self.theta_hat = self.theta_hat0.copy()
         self._reference(t, tau_e, True, q, dq)
         self.excitation = Excitation(self.robot.n, self.p, self.dt, self.tau_d, self.rho, self.te_rule)
@@ -125,6 +126,7 @@ class CLIC(ImpedanceController):
 
     def step(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> NDArray[np.float64]:
         """Torque for the period starting at t, then the parameter update, Eqs. (12), (21)."""
+        q, dq, tau_e = self.measured(q, dq, tau_e)
         if self._u is not None:
             self._reference(t, tau_e, False, q, dq)
         ref = self.reference

@@ -41,11 +41,13 @@ class ComputedTorqueImpedance(ImpedanceController):
 
     def reset(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> None:
         """Start at t (q_r is logged for comparison)."""
+        q, dq, tau_e = self.measured(q, dq, tau_e)
         self._reference(t, tau_e, True, q, dq)
         self._started = False
 
     def step(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> NDArray:
         """Inverse-dynamics torque imposing (4) over the period starting at t."""
+        q, dq, tau_e = self.measured(q, dq, tau_e)
         if self._started:
             self._reference(t, tau_e, False, q, dq)
         self._started = True

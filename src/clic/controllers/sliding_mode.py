@@ -56,6 +56,7 @@ class _SwitchingSurface(ImpedanceController):
 
     def reset(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> None:
         """Start with z chosen so that r(0) = 0 (the sliding surface at t = 0)."""
+        q, dq, tau_e = self.measured(q, dq, tau_e)
         self.theta_hat = self.theta_hat0.copy()
         self._reference(t, tau_e, True, q, dq)
         z0 = -(dq - self.desired.dq)
@@ -101,6 +102,7 @@ class SlidingModeImpedance(_SwitchingSurface):
 
     def step(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> NDArray[np.float64]:
         """Torque of Eq. (39) for the period starting at t."""
+        q, dq, tau_e = self.measured(q, dq, tau_e)
         r, _, _, Y = self._surface(t, q, dq, tau_e)
         delta = self.delta0 + self.bound * np.linalg.norm(Y, axis=1)
         u = Y @ self.theta_hat - self.K_r * r - tau_e - delta * np.sign(r)
@@ -131,6 +133,7 @@ class RobustImpedance(_SwitchingSurface):
 
     def step(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> NDArray[np.float64]:
         """Torque of Eq. (40) with a from (41) or (42) for the period starting at t."""
+        q, dq, tau_e = self.measured(q, dq, tau_e)
         r, _, _, Y = self._surface(t, q, dq, tau_e)
         g = Y.T @ r
         norm = float(np.linalg.norm(g))

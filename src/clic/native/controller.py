@@ -100,6 +100,7 @@ class NativeCLIC(CLIC):
         pass  # the base class's constructor sets theta_hat0; reset() restarts from it
 
     def _pack(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> None:
+        q, dq, tau_e = self.measured(q, dq, tau_e)
         self.desired = d = self.trajectory(t)
         np.concatenate((q, dq, tau_e, d.q, d.dq, d.ddq), out=self._in)
 

@@ -55,12 +55,37 @@ constexpr double CONTINUATION_STEP = 0.1;
 constexpr int MAX_NEWTON = 30;
 constexpr double MAX_JUMP = 1e3;  // [rad or m] clic.model.MAX_JUMP
 
-enum Status { OK = 0, ASSEMBLY = 1, NONFINITE_TORQUE = 2, DIVERGED = 3, BAD_INPUT = 4 };
+// status codes, mapped to clic errors by clic.native.robot.check
+enum Status {
+  OK = 0, ASSEMBLY = 1, NONFINITE_TORQUE = 2, DIVERGED = 3, NONFINITE = 4, SINGULAR = 5,
+  UNKNOWN_FRAME = 6, INTERNAL = 7
+};
+// [rad/s] clic.model.POLARISATION_BALANCE
+constexpr double POLARISATION_BALANCE = 256.0;
 
 struct Failure {
   int code;
   std::string what;
 };
+
+// clic.model.balanced: (u / l, l w) with l a power of two making both the same size, so that a
+// polarised bilinear term Gamma(u, w) = 1/4 [h(u + w) - h(u - w)] neither cancels nor overflows
+void balance(const Vec& u, const Vec& w, Vec& ub, Vec& wb) {
+  const double nu = u.cwiseAbs().maxCoeff(), nw = w.cwiseAbs().maxCoeff();
+  if (std::max(nu, nw) <= POLARISATION_BALANCE) {
+    ub = u;
+    wb = w;
+    return;
+  }
+  if (nu == 0.0 || nw == 0.0) {
+    ub.setZero(u.size());
+    wb.setZero(w.size());
+    return;
+  }
+  const int k = (int)std::lround(0.5 * (std::log2(nu) - std::log2(nw)));
+  ub = u.unaryExpr([k](double x) { return std::ldexp(x, -k); });
+  wb = w.unaryExpr([k](double x) { return std::ldexp(x, k); });
+}
 
 std::string vec_str(const Vec& v) {
   std::ostringstream s;
@@ -92,7 +117,7 @@ struct Robot {
 
   // workspace
   Mat Jc, Jtmp, tmpA, tmpB, full_P, full_D, full_G, pass_P, pass_D, pass_G;
-  Vec c, vt, acc, gam, zero_v, fd_h, fd_v, fd_b, tr_b, bias_p;
+  Vec c, vt, acc, gam, zero_v, fd_h, fd_v, fd_b, fd_rhs, tr_b, bias_p;
   Mat fd_MS, fd_Mr;
   Eigen::PartialPivLU<Mat> fd_lu;
   // closure solver workspaces (no allocation per tick)
@@ -101,7 +126,7 @@ struct Robot {
   Eigen::JacobiSVD<Mat> tg_svd;
   // momentum/remaining workspaces
   Mat Sdot;
-  Vec sd_e, sd_bp, sd_bm;
+  Vec sd_e, sd_bp, sd_bm, bl_u, bl_w;
 
   Robot(const std::string& txt, int n_, const int* ind_, int npas, const int* pas_, int npairs,
         const int* pairs_, const double* damping_, int nf, const int* fric_, int nii,
@@ -260,7 +285,7 @@ struct Robot {
 
   // Robot._at
   void at(const Vec& q) {
-    if (!q.allFinite()) throw Failure{BAD_INPUT, "non-finite q " + vec_str(q)};
+    if (!q.allFinite()) throw Failure{NONFINITE, "q holds non-finite values " + vec_str(q)};
     if (q == aq) return;
     if (!closed) {
       for (int j = 0; j < n; ++j) ax[ind[j]] = q[j];
@@ -320,8 +345,9 @@ struct Robot {
   void regressor(const Vec& dq, const Vec& phi1, const Vec& phi2, Eigen::Ref<Mat> Y) {
     const Index ni = ii.size();
     const double c = 1.0 / std::sqrt(8.0), r2 = std::sqrt(2.0);
-    tree_regressor(c * (dq + phi2), phi1, tmpA);
-    tree_regressor(r2 * c * (dq - phi2), phi1, tmpB);
+    balance(dq, phi2, bl_u, bl_w);
+    tree_regressor(c * (bl_u + bl_w), phi1, tmpA);
+    tree_regressor(r2 * c * (bl_u - bl_w), phi1, tmpB);
     Y.leftCols(ni) = 2.0 * tmpA - tmpB;
     friction_columns(dq, Y.rightCols(fi.size()));
   }
@@ -376,9 +402,10 @@ struct Robot {
       sd_e.setZero(n);
       for (int i = 0; i < n; ++i) {
         sd_e[i] = 1.0;
-        vt.noalias() = aS * (dq + sd_e);
+        balance(dq, sd_e, bl_u, bl_w);
+        vt.noalias() = aS * (bl_u + bl_w);
         bias(vt, sd_bp);
-        vt.noalias() = aS * (dq - sd_e);
+        vt.noalias() = aS * (bl_u - bl_w);
         bias(vt, sd_bm);
         sd_e[i] = 0.0;
         Sdot.col(i) = 0.25 * (sd_bp - sd_bm);
@@ -411,21 +438,44 @@ struct Robot {
     fd_lu.compute(fd_Mr);
   }
 
+  // M_r ddq = tau - h, with Robot.forward_dynamics's checks: a non-finite right-hand side is an
+  // overflow of the inputs, a non-finite solution a singular M_r
+  void solve_dynamics(const Vec& tau, Vec& ddq) {
+    fd_rhs = tau - fd_h;
+    if (!fd_rhs.allFinite())
+      throw Failure{NONFINITE, "forward_dynamics: tau - C dq - g - F is not finite at q=" +
+                                   vec_str(aq) + ": the inputs overflow double precision"};
+    ddq = fd_lu.solve(fd_rhs);
+    if (!ddq.allFinite())
+      throw Failure{SINGULAR, "the reduced inertia matrix M(q) is singular at q=" + vec_str(aq) +
+                                  ": some joint moves no mass or inertia (check the URDF's "
+                                  "<inertial> elements)"};
+  }
+
   // reduced forward dynamics: M_r ddq = tau - h
   void forward_dynamics(const Vec& q, const Vec& dq, const Vec& tau, Vec& ddq) {
     dynamics_terms(q, dq);
-    ddq = fd_lu.solve(tau - fd_h);
+    solve_dynamics(tau, ddq);
   }
 
   // the same for two torques at one state (the logged acceleration and RK4's first stage)
   void forward_dynamics2(const Vec& q, const Vec& dq, const Vec& tau1, const Vec& tau2, Vec& a1, Vec& a2) {
     dynamics_terms(q, dq);
-    a1 = fd_lu.solve(tau1 - fd_h);
-    a2 = fd_lu.solve(tau2 - fd_h);
+    solve_dynamics(tau1, a1);
+    solve_dynamics(tau2, a2);
+  }
+
+  void check_frame(int fid) const {
+    if (fid < 0 || fid >= model.nframes) {
+      std::ostringstream s;
+      s << "frame id " << fid << " is not in the model (ids 0.." << model.nframes - 1 << ")";
+      throw Failure{UNKNOWN_FRAME, s.str()};
+    }
   }
 
   // (3, n) linear part of the world-aligned frame Jacobian, reduced
   void frame_jacobian3(const Vec& q, int fid, Mat& J3) {
+    check_frame(fid);
     at(q);
     Jtmp.setZero();
     pinocchio::computeFrameJacobian(model, data, ax, fid, pinocchio::LOCAL_WORLD_ALIGNED, Jtmp);
@@ -675,7 +725,7 @@ int guarded(F&& f) {
     return e.code;
   } catch (const std::exception& e) {
     g_error = e.what();
-    return BAD_INPUT;
+    return INTERNAL;
   }
 }
 
@@ -804,25 +854,33 @@ void clic_ctrl_theta(void* h, double* theta) {
   Eigen::Map<Vec>(theta, c->p) = c->theta;
 }
 
-// The sampled-data loop of clic.sim.Simulator.run for a CLIC controller.
-//   desired: (ticks, 3n) q_d, dq_d, ddq_d at every tick
-//   f_tick:  (ticks, 3) f_e at every tick; f_stage: (ticks - 1, substeps, 3, 3) f_e at the
-//            RK4 stage times t + j h + {0, h/2, h}, exactly as the Python loop evaluates them;
+// The sampled-data loop of clic.sim.Simulator.run for a CLIC controller, ticks k0 .. k0 + count
+// - 1 of a run of `ticks` ticks (the caller runs it in chunks: progress, Ctrl-C, bounded memory;
+// the controller is reset at k0 = 0). Chunk-local arrays, row i for tick k0 + i:
+//   desired: (count, 3n) q_d, dq_d, ddq_d
+//   f_tick:  (count, 3) f_e at every tick; f_stage: (count, substeps, 3, 3) f_e at the RK4
+//            stage times t + j h + {0, h/2, h}, exactly as the Python loop evaluates them;
 //            both null: no force
 //   limit:   (n) torque limit or null
-//   out:     (ticks, 3n) q, dq, ddq; u_out, tau_out: (ticks, n); telem: (ticks, 4n + 2p + 2)
-// Returns the number of ticks completed in *done; a nonzero status stops the loop.
-int clic_simulate(void* plant_h, void* ctrl_h, int ticks, double dt, int substeps,
-                  const double* q0, const double* dq0, const double* desired,
+//   out:     (count, 3n) q, dq, ddq; u_out, tau_out: (count, n); telem: (count, 4n + 2p + 2)
+//   q_io, dq_io: the state at tick k0 in, at tick k0 + count out; u_prev_io: the torque held
+//            before tick k0 in (ignored at k0 = 0), the last one out.
+// done[0]: the rows written; done[1]: the tick being computed when a nonzero status stopped the
+// loop (the tick whose row was written last if the failure came in its RK4 period).
+int clic_simulate(void* plant_h, void* ctrl_h, int k0, int count, int ticks, double dt, int substeps,
+                  double* q_io, double* dq_io, double* u_prev_io, const double* desired,
                   const double* f_tick, const double* f_stage, int fid, const double* limit, double* out,
                   double* u_out, double* tau_out, double* telem, int* done) {
   auto* P = static_cast<Robot*>(plant_h);
   auto* C = static_cast<Clic*>(ctrl_h);
   const int n = P->n, tw = 4 * n + 2 * C->p + 2;
   const double h = dt / substeps;
-  *done = 0;
+  done[0] = 0;
+  done[1] = k0;
   return guarded([&] {
-    Vec q = MapVec(q0, n), dq = MapVec(dq0, n), u, u_prev, ddq, a1, tau_e(n), tau_s(n);
+    if (f_tick) P->check_frame(fid);
+    Vec q = MapVec(q_io, n), dq = MapVec(dq_io, n), u, u_prev = MapVec(u_prev_io, n), ddq, a1,
+        tau_e(n), tau_s(n);
     Vec in(6 * n), q2, v2, q3, v3, q4, v4, k1a, k2a, k3a, k4a;
     Mat J3;
     // tau_e = J(q)^T f at the force frame (zero without a force)
@@ -834,10 +892,12 @@ int clic_simulate(void* plant_h, void* ctrl_h, int ticks, double dt, int substep
       P->frame_jacobian3(qq, fid, J3);
       out_tau.noalias() = J3.transpose() * Eigen::Map<const Eigen::Vector3d>(f);
     };
-    for (int k = 0; k < ticks; ++k) {
+    for (int i = 0; i < count; ++i) {
+      const int k = k0 + i;
       const double t = k * dt;
-      tau_at(q, f_tick ? f_tick + 3L * k : nullptr, tau_e);
-      in << q, dq, tau_e, MapVec(desired + 3L * n * k, 3 * n);
+      done[1] = k;
+      tau_at(q, f_tick ? f_tick + 3L * i : nullptr, tau_e);
+      in << q, dq, tau_e, MapVec(desired + 3L * n * i, 3 * n);
       if (k == 0) C->reset(t, q, dq, tau_e, in.segment(3 * n, n), in.segment(4 * n, n), in.segment(5 * n, n));
       C->theta_logged = C->theta;
       C->step(t, q, dq, tau_e, in.segment(3 * n, n), in.segment(4 * n, n), in.segment(5 * n, n), u);
@@ -850,16 +910,16 @@ int clic_simulate(void* plant_h, void* ctrl_h, int ticks, double dt, int substep
       // the logged acceleration (previous torque still held) and RK4's first stage share M, h
       P->forward_dynamics2(q, dq, (k == 0 ? u : u_prev) + tau_e, u + tau_e, ddq, a1);
       u_prev = u;
-      Eigen::Map<Vec>(out + 3L * n * k, n) = q;
-      Eigen::Map<Vec>(out + 3L * n * k + n, n) = dq;
-      Eigen::Map<Vec>(out + 3L * n * k + 2 * n, n) = ddq;
-      Eigen::Map<Vec>(u_out + (long)n * k, n) = u;
-      Eigen::Map<Vec>(tau_out + (long)n * k, n) = tau_e;
-      C->telemetry(telem + (long)tw * k);
-      *done = k + 1;
+      Eigen::Map<Vec>(out + 3L * n * i, n) = q;
+      Eigen::Map<Vec>(out + 3L * n * i + n, n) = dq;
+      Eigen::Map<Vec>(out + 3L * n * i + 2 * n, n) = ddq;
+      Eigen::Map<Vec>(u_out + (long)n * i, n) = u;
+      Eigen::Map<Vec>(tau_out + (long)n * i, n) = tau_e;
+      C->telemetry(telem + (long)tw * i);
+      done[0] = i + 1;
       if (k == ticks - 1) break;
       for (int j = 0; j < substeps; ++j) {  // Simulator._rk4
-        const double* fs = f_stage ? f_stage + 9L * (substeps * (long)k + j) : nullptr;
+        const double* fs = f_stage ? f_stage + 9L * (substeps * (long)i + j) : nullptr;
         if (j == 0) {
           k1a = a1;
         } else {
@@ -887,6 +947,9 @@ int clic_simulate(void* plant_h, void* ctrl_h, int ticks, double dt, int substep
         throw Failure{DIVERGED, s.str()};
       }
     }
+    Eigen::Map<Vec>(q_io, n) = q;
+    Eigen::Map<Vec>(dq_io, n) = dq;
+    Eigen::Map<Vec>(u_prev_io, n) = u_prev;
   });
 }
 

@@ -12,14 +12,30 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import AssemblyError, NonFiniteError
+from ..errors import (
+    AssemblyError,
+    ClicError,
+    FrameNotFoundError,
+    NonFiniteError,
+    SimulationError,
+    SingularInertiaError,
+)
 from ..model import Robot
-from ..validation import as_vector
+from ..validation import as_vector, finite_output
 from .build import library
 
-__all__ = ["NativeRobot", "check"]
+__all__ = ["KernelError", "NativeRobot", "check"]
 
-_ASSEMBLY, _NONFINITE_U, _DIVERGED, _BAD_INPUT = 1, 2, 3, 4
+
+class KernelError(ClicError, RuntimeError):
+    """The compiled kernel failed in a way the Python reference cannot (a bug: please report)."""
+
+
+# the kernel's status codes (kernel.cpp, enum Status) and the errors they stand for
+_ERRORS: dict[int, type[ClicError]] = {
+    1: AssemblyError, 2: SimulationError, 3: SimulationError, 4: NonFiniteError,
+    5: SingularInertiaError, 6: FrameNotFoundError, 7: KernelError,
+}
 
 
 def _ints(values: ArrayLike) -> NDArray[np.intc]:
@@ -37,11 +53,10 @@ def check(status: int) -> None:
     if status == 0:
         return
     msg = library().clic_last_error().decode()
-    if status == _ASSEMBLY:
-        raise AssemblyError(msg)
-    if status == _BAD_INPUT and "non-finite" in msg:
-        raise NonFiniteError(msg)
-    raise RuntimeError(f"native kernel: {msg} (status {status})")
+    error = _ERRORS.get(status)
+    if error is None:
+        raise KernelError(f"native kernel: {msg} (unknown status {status})")
+    raise error(msg)
 
 
 class NativeRobot:
@@ -99,6 +114,9 @@ class NativeRobot:
         check(self._lib.clic_robot_regressors(
             self.handle, ptr(q), ptr(dq), ptr(phi1), ptr(phi2), ptr(self._Y),
             ptr(self._Yp) if with_W else None, ptr(self._Yo) if with_W else None))
+        for name, out in (("regressor", self._Y), ("momentum_regressor", self._Yp),
+                          ("remaining_regressor", self._Yo))[:3 if with_W else 1]:
+            finite_output(name, out, q, dq)
 
     def regressors(self, q: ArrayLike, dq: ArrayLike, phi1: ArrayLike, phi2: ArrayLike
                    ) -> tuple[NDArray, NDArray, NDArray]:
@@ -118,11 +136,18 @@ class NativeRobot:
         check(self._lib.clic_robot_full_configuration(self.handle, ptr(q), ptr(x), ptr(S)))
         return x, S
 
-    def frame_jacobian3(self, q: ArrayLike, frame_id: int) -> NDArray[np.float64]:
-        """(3, n) linear rows of the world-aligned Jacobian of a frame (by Pinocchio id)."""
+    def frame_jacobian3(self, q: ArrayLike, frame: str | int) -> NDArray[np.float64]:
+        """(3, n) linear rows of the world-aligned Jacobian of a frame (name or Pinocchio id).
+
+        Raises:
+            FrameNotFoundError: for an unknown name or an id out of range, as
+                :meth:`Robot.frame_jacobian` (the kernel checks the id too).
+
+        """
+        fid = self.robot.frame_id(frame)
         q = self._vec("q", q)
         out = np.empty((3, self.n))
-        check(self._lib.clic_robot_frame_jacobian3(self.handle, ptr(q), int(frame_id), ptr(out)))
+        check(self._lib.clic_robot_frame_jacobian3(self.handle, ptr(q), fid, ptr(out)))
         return out
 
     def forward_dynamics(self, q: ArrayLike, dq: ArrayLike, tau: ArrayLike) -> NDArray[np.float64]:
