@@ -26,6 +26,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from .closure import Assembly, ClosureSet
+from .consistency import check_massless, check_physical, check_readers, read_reference
 from .errors import AssemblyError, FrameNotFoundError, SingularInertiaError, UrdfError
 from .regressor import BaseParameters, Parametrisation, compute_base_parameters
 from .urdf import RobotSource, UrdfDocument, parse_urdf, resolve_robot
@@ -75,6 +76,7 @@ def load_robot(
     name_or_path: str | os.PathLike[str],
     *,
     locked_joints: list[str] | None = None,
+    check_inertia: bool = True,
 ) -> Robot:
     """Load a robot by name (``"five_bar"``, ``"panda"``, ``"ur5"``, ...) or URDF path.
 
@@ -82,9 +84,15 @@ def load_robot(
         name_or_path: a name of :func:`clic.urdf.known_robots` or a path to a URDF file.
         locked_joints: joints to lock at zero (added to the robot's default, e.g. Panda's
             fingers).
+        check_inertia: refuse physically impossible inertias and massless joints
+            (:mod:`clic.consistency`); False loads them anyway.
+
+    Raises:
+        UrdfNotFoundError, UrdfError, ClosureError: see :class:`Robot`.
 
     """
-    return Robot(resolve_robot(name_or_path), locked_joints=locked_joints)
+    return Robot(resolve_robot(name_or_path), locked_joints=locked_joints,
+                 check_inertia=check_inertia)
 
 
 class Robot:
@@ -93,6 +101,12 @@ class Robot:
     Args:
         source: a :class:`~clic.urdf.RobotSource`, a robot name or a URDF path.
         locked_joints: joints locked at their zero position (removed from the model).
+        check_inertia: refuse physically impossible inertias and massless joints.
+
+    Raises:
+        UrdfError: a malformed or unsafe URDF, one that Pinocchio reads differently from the
+            file, non-finite numbers, a zero joint axis, or (``check_inertia``) a physically
+            impossible body or a joint that moves no mass (:mod:`clic.consistency`).
 
     Attributes:
         n: number of independent coordinates.
@@ -107,14 +121,17 @@ class Robot:
         source: RobotSource | str | os.PathLike[str],
         *,
         locked_joints: list[str] | None = None,
+        check_inertia: bool = True,
     ) -> None:
         if not isinstance(source, RobotSource):
             source = resolve_robot(source)
         self.source = source
         self.locked_joints = list(locked_joints or [])
+        self.check_inertia = bool(check_inertia)
         self.doc: UrdfDocument = parse_urdf(source.path)
         self.name = source.name
-        model = self._build_tree(self.doc, [*source.locked_joints, *(locked_joints or [])])
+        model = self._build_tree(self.doc, [*source.locked_joints, *(locked_joints or [])],
+                                 self.check_inertia)
         movable = list(model.names)[1:]
         actuated = [j for j in self.doc.actuated if j in movable] or movable
         idx = {name: model.joints[model.getJointId(name)].idx_v for name in movable}
@@ -161,6 +178,8 @@ class Robot:
             self._asm = self._seed_assembly(x0)
         self.q_ref = self._asm.q.copy()
         self._ref_asm = self._asm
+        if self.check_inertia:
+            check_massless(self.mass_matrix(self.q_ref), self.joint_names, self.name)
         self.pi = self._full_parameters()
         self.full_parameter_names = self._full_parameter_names()
         self.base: BaseParameters = self._identify_base()
@@ -171,7 +190,9 @@ class Robot:
     # -- construction ----------------------------------------------------------------------
 
     @staticmethod
-    def _build_tree(doc: UrdfDocument, locked: list[str]) -> pin.Model:
+    def _build_tree(doc: UrdfDocument, locked: list[str], check_inertia: bool) -> pin.Model:
+        reference = read_reference(doc)  # yourdfpy: the independent reader
+        check_physical(doc, reference, check_inertia)
         try:
             model = pin.buildModelFromXML(doc.xml)
         except Exception as exc:  # urdfdom reports through RuntimeError/ValueError
@@ -184,6 +205,7 @@ class Robot:
                     f"nq={jm.nq}, nv={jm.nv}; clic handles fixed-base robots with revolute and "
                     "prismatic joints"
                 )
+        check_readers(doc, reference, model)
         unknown = [j for j in locked if not model.existJointName(j)]
         if unknown:
             raise UrdfError(
@@ -554,7 +576,7 @@ class Robot:
 
     def clone(self) -> Robot:
         """A new, independent instance of the same robot (own pin.Data and assembly state)."""
-        return Robot(self.source, locked_joints=self.locked_joints)
+        return Robot(self.source, locked_joints=self.locked_joints, check_inertia=self.check_inertia)
 
     def __repr__(self) -> str:
         closures = [c.name for c in self.doc.constraints]
