@@ -41,6 +41,8 @@ CONTINUATION_STEP = 0.1
 # continuation would take millions of steps)
 MAX_JUMP = 1e3
 _SEED = 20260101
+#: movable joints beyond which a robot is refused (see compute_base_parameters' cost)
+MAX_JOINTS = 256
 # [rad/s] velocity pairs up to this size are polarised as given; larger ones are balanced first
 # (see balanced): 2^8, so that every run at physical speeds keeps today's exact arithmetic
 POLARISATION_BALANCE = 2.0**8
@@ -197,6 +199,11 @@ class Robot:
             model = pin.buildModelFromXML(doc.xml)
         except Exception as exc:  # urdfdom reports through RuntimeError/ValueError
             raise UrdfError(f"{doc.path}: Pinocchio could not read the URDF ({exc})") from None
+        if model.nv > MAX_JOINTS:
+            raise UrdfError(
+                f"{doc.path}: {model.nv} movable joints; clic supports up to {MAX_JOINTS}: "
+                "identifying the base parameters grows as the cube of the joint count (200 "
+                "joints take about 10 s and 1 GB); lock joints you do not control")
         for j in range(1, model.njoints):
             jm = model.joints[j]
             if jm.nq != 1 or jm.nv != 1:
@@ -262,8 +269,9 @@ class Robot:
     def _identify_base(self) -> BaseParameters:
         rng = np.random.default_rng(_SEED)
         p = self.pi.size
-        rows = []
         states = int(np.ceil(3 * p / self.n)) + 10
+        stack = np.empty((states * self.n, p))  # filled in place: no list of blocks to join
+        rows = 0
         half = 1.0  # postures the closures cannot reach are skipped
         span = np.where(self.upper > self.lower, np.minimum(self.upper - self.lower, 2 * half), 2 * half)
         for _ in range(states):
@@ -274,8 +282,9 @@ class Robot:
             except AssemblyError:
                 continue
             dq, phi1, phi2 = rng.standard_normal((3, self.n))
-            rows.append(self._slotine_li(q, dq, phi1, phi2))
-        return compute_base_parameters(np.vstack(rows), self.full_parameter_names)
+            stack[rows:rows + self.n] = self._slotine_li(q, dq, phi1, phi2)
+            rows += self.n
+        return compute_base_parameters(stack[:rows], self.full_parameter_names)
 
     # -- kinematics of the closed chain ------------------------------------------------------
 

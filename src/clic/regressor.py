@@ -56,6 +56,11 @@ def compute_base_parameters(
 ) -> BaseParameters:
     """Base parameters from a regressor stacked over many random states.
 
+    A pivoted QR of the column-scaled stack (its R only) ranks the columns; a least-squares
+    fit gives the combinations. Both cost O(rows p^2) with rows ~ 3p: the bulk of loading a
+    long chain (100 joints 1.5 s, 200 joints 10 s and 1 GB here), hence
+    :data:`clic.model.MAX_JOINTS`.
+
     Args:
         Y_stack: (rows, p) full regressor stacked over states.
         full_names: the p full parameter names.
@@ -69,12 +74,15 @@ def compute_base_parameters(
     # BASE_RANK_RTOL x the largest norm are zeroed first (their parameter is not identifiable).
     norms = np.linalg.norm(Y_stack, axis=0)
     live = norms > BASE_RANK_RTOL * (norms.max() if norms.size else 0.0)
-    scaled = np.where(live, Y_stack / np.where(live, norms, 1.0), 0.0)
-    _, R, piv = scipy.linalg.qr(scaled, mode="economic", pivoting=True)
+    scaled = Y_stack / np.where(live, norms, 1.0)
+    scaled[:, ~live] = 0.0
+    R, piv = scipy.linalg.qr(scaled, mode="r", pivoting=True, overwrite_a=True, check_finite=False)
+    del scaled
     diag = np.abs(np.diag(R))
     r = int(np.sum(diag > BASE_RANK_RTOL * diag[0])) if diag.size and diag[0] > 0 else 0
     indep, dep = piv[:r], piv[r:]
-    # K from a least-squares fit on the unscaled columns: Y_D = Y_I K
+    # K from a least-squares fit on the unscaled columns, Y_D = Y_I K: its minimum-norm
+    # solution stays small where the base columns are nearly dependent (R11^-1 R12 does not)
     K = (np.linalg.lstsq(Y_stack[:, indep], Y_stack[:, dep], rcond=None)[0]
          if dep.size else np.zeros((r, 0)))
     K[np.abs(K) < _K_CLEAN] = 0.0
@@ -90,7 +98,10 @@ def compute_base_parameters(
             c = row[j]
             terms.append(full_names[j] if abs(c - 1) < 1e-12 else f"{c:.4g}*{full_names[j]}")
         names.append(" + ".join(terms).replace("+ -", "- "))
-    err = float(np.max(np.abs(Y_stack - Y_stack[:, indep] @ B))) if Y_stack.size else 0.0
+    err = 0.0
+    for rows in range(0, Y_stack.shape[0], 512):  # in blocks: no second copy of the stack
+        block = Y_stack[rows:rows + 512]
+        err = max(err, float(np.max(np.abs(block - block[:, indep] @ B))))
     return BaseParameters(indep, B, tuple(names), err)
 
 
