@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 from clic.errors import ClicError
+from clic.files import check_output_file, write_text
 from clic.scenarios import CONTROLLERS, generic_scenario, paper_case, run
 
 
@@ -77,6 +78,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="also write the paper-style figure of the same run")
     p.add_argument("--no-wait", action="store_true",
                    help="write, print the URL and exit instead of serving until Ctrl-C")
+    p.add_argument("--log-every", type=_positive(int, "--log-every"), default=1, metavar="K",
+                   help="keep every K-th tick of the run (default 1); the animation shows --fps "
+                        "frames per second anyway, the metrics use every tick")
     args = p.parse_args(argv)
     for opt, suffix in (("save", ".html"), ("plot", ".png")):
         path = getattr(args, opt)
@@ -84,35 +88,60 @@ def main(argv: list[str] | None = None) -> int:
             p.error(f"--{opt} must end in {suffix}, got {str(path)!r}")
     try:
         from clic_viz.animation import animate
+        from clic_viz.scene import check_meshes
         from clic_viz.server import meshcat_server
     except ImportError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     try:
+        # everything that can be refused is checked before the simulation runs
+        for path, what in ((args.save, "--save"), (args.plot, "--plot")):
+            if path is not None:
+                check_output_file(path, what)
         if args.robot == "five_bar":
             scenario = paper_case(args.case)
         else:
             scenario = generic_scenario(args.robot, frame=args.frame)
+        robot = scenario.load_robot()
+        check_meshes(robot)
         duration = args.duration or scenario.duration
         print(f"{scenario.name}: {CONTROLLERS[args.controller]} at {args.rate:g} Hz, "
               f"{duration:g} s on {scenario.robot}, force at {scenario.frame}")
-        result = run(scenario, args.controller, args.rate, duration=duration, progress=_bar)
+        result = run(scenario, args.controller, args.rate, duration=duration, progress=_bar,
+                     log_every=args.log_every)
     except ClicError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"\nerror: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("\ninterrupted", file=sys.stderr)
+        return 130
     m = result.metrics()
     print(f"max |e| over the last 2 s {m['e_max_last2s']:.4f} N m, T_e = {m['T_e']}, "
           f"final relative parameter error {m['theta_rel_error']:.3f}")
+    # Ctrl-C, a plain kill and a closed terminal end the run; the server is stopped by
+    # meshcat_server() (and dies with this process if it is killed outright)
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, signal.default_int_handler)
+    try:
+        return _show(args, result, robot, animate, meshcat_server)
+    except KeyboardInterrupt:
+        print("\nstopping the Meshcat server", flush=True)
+        return 0
+    except ClicError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _show(args: argparse.Namespace, result, robot, animate, meshcat_server) -> int:  # type: ignore[no-untyped-def]
+    """Figure, Meshcat scene, saved page, then serve until Ctrl-C (unless --no-wait)."""
     if args.plot:
         from clic_viz.figures import paper_figure
 
         print(f"wrote {paper_figure(result, args.plot)}")
-    robot = scenario.load_robot()
     with meshcat_server() as vis:
         animate(result, robot, vis, fps=args.fps, speed=args.speed, force_scale=args.force_scale)
         if args.save:
-            args.save.parent.mkdir(parents=True, exist_ok=True)
-            args.save.write_text(vis.static_html())
+            write_text(args.save, vis.static_html())
             print(f"wrote {args.save} (self-contained, open it in any browser)")
         url = vis.url()
         print(f"Meshcat: {url}  (Animations panel: play / pause / scrub)")
@@ -124,15 +153,8 @@ def main(argv: list[str] | None = None) -> int:
 
             webbrowser.open(url, new=2)
         print("serving; press Ctrl-C to stop", flush=True)
-        # Ctrl-C (and a plain kill) end the wait; the server is stopped by meshcat_server().
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-        signal.signal(signal.SIGTERM, signal.default_int_handler)
-        try:
-            while True:
-                time.sleep(1.0)
-        except KeyboardInterrupt:
-            print("\nstopping the Meshcat server", flush=True)
-    return 0
+        while True:
+            time.sleep(1.0)
 
 
 if __name__ == "__main__":

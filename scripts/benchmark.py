@@ -18,6 +18,8 @@ import sys
 from pathlib import Path
 
 from clic.benchmark import run_benchmarks
+from clic.errors import ClicError
+from clic.files import check_output_file, write_text
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -36,6 +38,12 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.reps < 10 or args.sim_duration <= 0:
         p.error("--reps must be >= 10 and --sim-duration > 0")
+    if args.json is not None:
+        try:
+            check_output_file(args.json, "--json")
+        except ClicError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
     if args.robots is not None:
         from clic.benchmark import robot_summary
 
@@ -51,7 +59,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"{r['theta_rel_error_start']:.2f} -> {r['theta_rel_error_end']:.3f} | "
                   f"{r['e_max_last1s']:.4f} | {r['tick_median_us']:.0f} |", flush=True)
         if args.json:
-            args.json.write_text(json.dumps(rows, indent=2))
+            write_text(args.json, json.dumps(rows, indent=2))
         return 0
     res = run_benchmarks(args.reps, args.sim_duration, python=not args.no_python,
                          log=lambda s: print(s, file=sys.stderr))
@@ -62,8 +70,7 @@ def main(argv: list[str] | None = None) -> int:
             text = f"{val:>14.3f}" if isinstance(val, float) else f"{val!s:>14}"
             print(f"{group + '.' + key:<42}{text}")
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(res, indent=2))
+        write_text(args.json, json.dumps(res, indent=2))
         print(f"\nwrote {args.json}")
     return 0
 

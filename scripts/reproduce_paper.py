@@ -12,12 +12,14 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 from pathlib import Path
 
 from clic.errors import ClicError
+from clic.files import check_output_dir
 from clic.report import run_key
-from clic.reproduction import FIGURES, default_specs, run_batch
+from clic.reproduction import FIGURES, BatchInterrupted, default_specs, run_batch
 from clic.scenarios import CONTROLLERS
 from clic.sim import Result
 
@@ -27,7 +29,10 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter,
                                 epilog=__doc__.split("\n\n", 1)[1])
-    p.add_argument("--out", default="out/paper", help="output folder (default: out/paper)")
+    p.add_argument("--out", default="out/paper",
+                   help="output folder (default: out/paper); an earlier batch's metrics.json, "
+                        "report.md and figures there are replaced, its other .npz files are "
+                        "left alone (metrics.json lists this batch's runs)")
     p.add_argument("--rate", type=int, action="append", metavar="HZ",
                    help="control rate [Hz], repeatable (default: 1000 and 10000)")
     p.add_argument("--case", type=int, action="append", choices=(1, 2),
@@ -40,6 +45,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
                    help="parallel runs (default: %(default)s)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--log-every", type=int, default=1, metavar="K",
+                   help="keep every K-th tick in the .npz files (default 1: every tick); the "
+                        "metrics are computed on every tick regardless")
     args = p.parse_args(argv)
     rates = args.rate or [1000, 10000]
     if any(r <= 0 for r in rates):
@@ -48,10 +56,22 @@ def main(argv: list[str] | None = None) -> int:
         p.error("--duration must be > 0 seconds")
     if args.jobs < 1:
         p.error("--jobs must be >= 1")
+    if args.log_every < 1:
+        p.error("--log-every must be >= 1")
     specs = default_specs(rates, args.case, args.controller)
-    print(f"{len(specs)} runs into {args.out} ({args.jobs} at a time)")
+    # SIGTERM stops the batch as Ctrl-C does (workers stopped, metrics.json left incomplete)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
-        metrics = run_batch(specs, args.out, args.duration, args.jobs)
+        check_output_dir(args.out, "--out")
+        print(f"{len(specs)} runs into {args.out} ({args.jobs} at a time)", flush=True)
+        metrics = run_batch(specs, args.out, args.duration, args.jobs, log_every=args.log_every,
+                            log=lambda line: print(line, flush=True))
+    except BatchInterrupted as exc:
+        print(f"\n{exc}", file=sys.stderr)
+        return 130
+    except KeyboardInterrupt:
+        print("\ninterrupted before the first run", file=sys.stderr)
+        return 130
     except ClicError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -2,7 +2,8 @@
 
 Used by ``scripts/validate_model.py`` so that users can check their own URDF robots:
 
-* every robot: the regressor identity ``Y theta == inverse_dynamics`` (Pinocchio RNEA of the
+* every robot: the URDF as Pinocchio read it against yourdfpy's reading of the same text
+  (:mod:`clic.consistency`), the regressor identity ``Y theta == inverse_dynamics`` (Pinocchio RNEA of the
   tree with the closure's acceleration bias), the reduced inertia against CRBA, the momentum
   and remaining regressors against d/dt(M dq) + ..., skew symmetry of M' - 2C;
 * robots with loop closures: forward dynamics against Pinocchio's constraint dynamics of the
@@ -18,6 +19,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from .consistency import READER_TOL, compare_readers, read_reference
 from .errors import AssemblyError
 from .model import Robot
 
@@ -151,7 +153,10 @@ def run_checks(robot: Robot, count: int = 100, seed: int = 1) -> list[Check]:
                 np.max(np.abs(robot.momentum_regressor(q, dq) @ T - paper.momentum_regressor(q, dq))),
                 np.max(np.abs(robot.remaining_regressor(q, dq) @ T - paper.remaining_regressor(q, dq))))
     rel = 1.0 / scale_tau
+    readers = compare_readers(read_reference(robot.doc), pin.buildModelFromXML(robot.doc.xml))
     rows = [
+        Check("URDF read by Pinocchio [rel]", "yourdfpy: poses, axes, body inertias",
+              readers.error, READER_TOL),
         Check("Y(q,dq,ddq,dq) theta, Y theta", "RNEA (+ closure bias), M phi1 + C phi2 + g + F [rel]",
               err["id"] * rel, 1e-9),
         Check("Y(q,0,e_i,0) theta - g", "CRBA of the tree, S^T M S", err["crba"], 1e-10),

@@ -7,19 +7,22 @@ runs, saves and reports.
 from __future__ import annotations
 
 import json
+import multiprocessing
 import os
+import signal
 import sys
 import time
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
+from .files import check_output_dir, remove_stale_temporaries, write_text
 from .paper import PAPER_THETA
+from .process import die_with_parent
 from .report import evaluate_claims, render_report, run_key
 from .scenarios import paper_case, run
 
-__all__ = ["DEFAULT_RUNS", "FIGURES", "RunSpec", "default_specs", "run_batch"]
+__all__ = ["DEFAULT_RUNS", "FIGURES", "BatchInterrupted", "RunSpec", "default_specs", "run_batch"]
 
 #: (case, controller) of every run behind Figs 2-8, plus the computed-torque ideal
 DEFAULT_RUNS: tuple[tuple[int, str], ...] = (
@@ -38,11 +41,30 @@ RunSpec = tuple[int, str, int]  # case, controller, rate [Hz]; controller "clic_
 VARIANTS: tuple[tuple[int, str], ...] = ((1, "clic_exact0"), (2, "clic_exact0"))
 
 METRICS_SCHEMA = {
-    "schema": "clic.reproduce_paper/1",
+    "schema": "clic.reproduce_paper/2",
+    "complete": "true once every planned run is done and report.md is written; false while "
+                "the batch runs and after an interruption (then 'missing' lists what is not done)",
     "runs": "run key 'case{N}_{controller}_{rate}' -> metrics (see clic.metrics) + wall_time_s "
             "+ file (the .npz) + params",
-    "claims": "list of {claim, criterion, rate_hz, measured, holds}",
+    "claims": "list of {claim, criterion, rate_hz, measured, holds} (empty until complete)",
 }
+#: files of a batch in its output folder besides the .npz (replaced by every batch)
+BATCH_FILES = ("metrics.json", "report.md", *(f"fig{n}.png" for n in FIGURES))
+
+
+class BatchInterrupted(KeyboardInterrupt):
+    """Ctrl-C (or SIGTERM) stopped a batch; the finished runs are kept and listed.
+
+    Attributes:
+        done: runs finished.
+        total: runs planned.
+
+    """
+
+    def __init__(self, done: int, total: int, out: Path) -> None:
+        super().__init__(f"interrupted: {done} of {total} runs finished and kept in {out}; "
+                         "metrics.json says complete: false")
+        self.done, self.total = done, total
 
 
 def default_specs(rates: Iterable[int], cases: Iterable[int] | None = None,
@@ -57,21 +79,26 @@ def default_specs(rates: Iterable[int], cases: Iterable[int] | None = None,
     return [(c, n, int(r)) for r in rates for c, n in pairs]
 
 
-def _one(spec: RunSpec, out: str, duration: float | None, show: bool) -> tuple[str, dict[str, Any]]:
+def _one(spec: RunSpec, out: str, duration: float | None, show: bool, batch: str,
+         log_every: int = 1) -> tuple[str, dict[str, Any]]:
     case, ctrl, rate = spec
     key = run_key(case, ctrl, rate)
     progress = _bar(key) if show else None
-    start = time.perf_counter()
     scenario = paper_case(case)
     if ctrl == "clic_exact0":
         scenario.theta_hat0 = PAPER_THETA.copy()
-    result = run(scenario, ctrl.removesuffix("_exact0"), rate, duration=duration, progress=progress)
+    result = run(scenario, ctrl.removesuffix("_exact0"), rate, duration=duration, progress=progress,
+                 log_every=log_every)
     result.params["variant"] = "theta_hat(0) = theta" if ctrl == "clic_exact0" else None
-    wall = time.perf_counter() - start
+    result.params["batch"] = batch
     path = result.save(Path(out) / f"{key}.npz")
     metrics = result.metrics()
-    metrics.update(wall_time_s=wall, file=path.name, params=result.params)
+    metrics.update(wall_time_s=result.params["wall_time_s"], file=path.name, params=result.params)
     return key, metrics
+
+
+def _one_star(args: tuple) -> tuple[str, dict[str, Any]]:
+    return _one(*args)
 
 
 def _bar(label: str) -> Callable[[float], None]:
@@ -84,33 +111,88 @@ def _bar(label: str) -> Callable[[float], None]:
     return show
 
 
+def _worker_init(parent: int) -> None:
+    """Batch workers: Ctrl-C is the parent's to handle, and they die with it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    die_with_parent(parent)
+
+
+class _BatchFile:
+    """metrics.json of the batch, rewritten atomically after every finished run."""
+
+    def __init__(self, out: Path, keys: list[str], duration: float | None) -> None:
+        self.path = out / "metrics.json"
+        self.keys, self.duration = keys, duration
+        self.batch = f"{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}"
+        self.started = time.strftime("%Y-%m-%d %H:%M:%S")
+        self.runs: dict[str, dict[str, Any]] = {}
+        self.write(complete=False, claims=[])
+
+    def write(self, complete: bool, claims: list[dict[str, Any]]) -> None:
+        missing = [k for k in self.keys if k not in self.runs]
+        write_text(self.path, json.dumps(
+            {**METRICS_SCHEMA, "complete": complete, "batch": self.batch, "started": self.started,
+             "duration": self.duration, "planned": self.keys, "missing": missing,
+             "runs": self.runs, "claims": claims}, indent=2))
+
+
 def run_batch(specs: list[RunSpec], out: str | os.PathLike[str], duration: float | None = None,
-              jobs: int = 1, log: Callable[[str], None] = print) -> dict[str, dict[str, Any]]:
-    """Run ``specs``, write one ``.npz`` each, ``metrics.json`` and ``report.md`` in ``out``."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    results: dict[str, dict[str, Any]] = {}
+              jobs: int = 1, log: Callable[[str], None] = print,
+              log_every: int = 1) -> dict[str, dict[str, Any]]:
+    """Run ``specs``, write one ``.npz`` each, ``metrics.json`` and ``report.md`` in ``out``.
+
+    Every file is written atomically. ``metrics.json`` is written before the first run
+    (``complete: false``) and after each one, so it always describes this batch; the files of
+    an earlier batch (``report.md``, the figures) are removed first. Ctrl-C cancels the
+    runs not started, stops the workers and raises :class:`BatchInterrupted`.
+
+    Raises:
+        OutputPathError: if ``out`` cannot be written (checked before anything runs).
+        BatchInterrupted: on Ctrl-C or SIGTERM.
+
+    """
+    out = check_output_dir(out, "--out")
+    remove_stale_temporaries(out)
+    for name in BATCH_FILES[1:]:
+        (out / name).unlink(missing_ok=True)
+    keys = [run_key(*s) for s in specs]
+    book = _BatchFile(out, keys, duration)
 
     def done(key: str, m: dict[str, Any]) -> None:
-        results[key] = m
+        book.runs[key] = m
+        book.write(complete=False, claims=[])
         log(f"{key:<26} {m['wall_time_s']:7.1f} s   max|e| last 2 s {m['e_max_last2s']:.4f}   "
             f"T_e {m['T_e'] if m['T_e'] is not None else '-'}")
 
-    if jobs <= 1:
-        for spec in specs:
-            done(*_one(spec, str(out), duration, show=sys.stderr.isatty()))
-    else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = [pool.submit(_one, s, str(out), duration, False) for s in specs]
-            for fut in as_completed(futures):
-                done(*fut.result())
+    tasks = [(s, str(out), duration, False, book.batch, log_every) for s in specs]
+    try:
+        if jobs <= 1:
+            for spec in specs:
+                done(*_one(spec, str(out), duration, sys.stderr.isatty(), book.batch, log_every))
+        else:
+            # workers are born ignoring SIGINT (an ignored signal stays ignored across exec):
+            # the terminal's Ctrl-C reaches the whole process group, and only we handle it
+            previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+            try:
+                pool = multiprocessing.get_context("spawn").Pool(
+                    jobs, initializer=_worker_init, initargs=(os.getpid(),))
+            finally:
+                signal.signal(signal.SIGINT, previous)
+            try:
+                for key, m in pool.imap_unordered(_one_star, tasks):
+                    done(key, m)
+                pool.close()
+            finally:
+                pool.terminate()  # on Ctrl-C: the queued runs are dropped, the workers killed
+                pool.join()
+    except KeyboardInterrupt:
+        raise BatchInterrupted(len(book.runs), len(specs), out) from None
     rates = sorted({s[2] for s in specs})
-    flat = {k: {kk: vv for kk, vv in v.items() if kk != "params"} for k, v in results.items()}
+    flat = {k: {kk: vv for kk, vv in v.items() if kk != "params"} for k, v in book.runs.items()}
     claims = evaluate_claims(flat, rates)
-    (out / "metrics.json").write_text(json.dumps(
-        {**METRICS_SCHEMA, "runs": results, "claims": [c.__dict__ for c in claims]}, indent=2))
-    (out / "report.md").write_text(render_report(claims, flat, _notes(flat, rates, duration)))
-    return results
+    write_text(out / "report.md", render_report(claims, flat, _notes(flat, rates, duration)))
+    book.write(complete=True, claims=[c.__dict__ for c in claims])
+    return book.runs
 
 
 def _notes(m: dict[str, dict[str, Any]], rates: list[int], duration: float | None) -> list[str]:

@@ -6,6 +6,8 @@ interface; this wrapper makes tornado listen on the loopback address as well.
 
 from __future__ import annotations
 
+import os
+
 import tornado.web
 
 _listen = tornado.web.Application.listen
@@ -20,4 +22,8 @@ tornado.web.Application.listen = _loopback_listen  # type: ignore[method-assign]
 if __name__ == "__main__":
     from meshcat.servers.zmqserver import main
 
+    from clic.process import die_with_parent
+
+    # a SIGKILL or SIGHUP of the script must not leave the server listening
+    die_with_parent(int(os.environ.get("CLIC_PARENT_PID", os.getppid())))
     main()

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from clic.files import write_with
 from clic.sim import Result
 
 from ._deps import require
@@ -61,8 +62,7 @@ def paper_figure(result: Result, path: str | os.PathLike[str], title: str | None
     ax.grid(alpha=0.3)
     p = result.params
     fig.suptitle(title or f"{p.get('scenario', '')} {p.get('controller')} at {p.get('rate_hz')} Hz")
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=90)
-    plt.close(fig)
-    return out
+    try:
+        return write_with(path, lambda tmp: fig.savefig(tmp, dpi=90))  # atomic
+    finally:
+        plt.close(fig)

@@ -13,16 +13,76 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+from lxml import etree
 from numpy.typing import NDArray
 
+from clic.errors import UrdfError
 from clic.model import Robot
 
 from ._deps import require
 
-__all__ = ["Arrow", "RobotGeometry", "HIDDEN"]
+__all__ = ["Arrow", "HIDDEN", "RobotGeometry", "check_meshes", "resolved_urdf"]
 
 #: pose that puts an object out of sight (animation frames cannot toggle visibility reliably)
 HIDDEN = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, -100.0], [0, 0, 0, 1.0]])
+
+
+def _mesh_roots(robot: Robot) -> list[Path]:
+    """The folders meshes may come from: the URDF's own folder and the package folders."""
+    roots = [Path(d).resolve() for d in robot.source.package_dirs]
+    if robot.doc.path is not None:
+        roots.insert(0, Path(robot.doc.path).resolve().parent)
+    return roots
+
+
+def _resolve_mesh(name: str, robot: Robot, roots: list[Path], link: str) -> Path:
+    """The file a ``<mesh filename>`` names, inside the allowed folders, or a UrdfError."""
+    base = Path(robot.doc.path).resolve().parent if robot.doc.path is not None else None
+    if name.startswith("package://"):
+        rest = name[len("package://"):]
+        candidates = [Path(d) / rest for d in robot.source.package_dirs]
+    elif name.startswith("file://"):
+        candidates = [Path(name[len("file://"):])]
+    elif Path(name).is_absolute() or base is None:
+        candidates = [Path(name)]
+    else:
+        candidates = [base / name]
+    found = [c.resolve() for c in candidates if c.is_file()]
+    if not found:
+        looked = ", ".join(str(c) for c in candidates) or "no package folder"
+        raise UrdfError(f"link {link!r}: mesh {name!r} does not exist (looked for {looked}); fix "
+                        "the path or install the package that holds it")
+    for real in found:
+        if any(real.is_relative_to(root) for root in roots):
+            return real
+    raise UrdfError(
+        f"link {link!r}: mesh {name!r} resolves to {found[0]}, outside the URDF's folder and the "
+        f"package folders ({', '.join(map(str, roots)) or 'none'}); clic reads meshes only from "
+        "there (a saved page would embed the file)")
+
+
+def resolved_urdf(robot: Robot) -> str:
+    """The robot's URDF text with every visual mesh checked and named by its absolute path.
+
+    Pinocchio then reads exactly the files checked here, and nothing outside the URDF's
+    folder and the package folders (``../../../etc/...`` or a symlink out is refused).
+
+    Raises:
+        UrdfError: for a mesh that does not exist or lies outside those folders.
+
+    """
+    root = etree.fromstring(robot.doc.xml.encode())
+    roots = _mesh_roots(robot)
+    for link in root.findall("link"):
+        for mesh in link.findall("visual/geometry/mesh"):
+            name = mesh.get("filename", "")
+            mesh.set("filename", str(_resolve_mesh(name, robot, roots, link.get("name", "?"))))
+    return etree.tostring(root, encoding="unicode")
+
+
+def check_meshes(robot: Robot) -> None:
+    """Check every visual mesh of ``robot`` before any work (see :func:`resolved_urdf`)."""
+    resolved_urdf(robot)
 
 
 def _rgb(color: NDArray) -> int:
@@ -52,7 +112,7 @@ class RobotGeometry:
                  color: tuple[float, float, float] | None = None) -> None:
         g = require("meshcat.geometry")
         self.robot, self.vis = robot, vis
-        gm = pin.buildGeomFromUrdfString(robot.model, robot.doc.xml, pin.GeometryType.VISUAL,
+        gm = pin.buildGeomFromUrdfString(robot.model, resolved_urdf(robot), pin.GeometryType.VISUAL,
                                          package_dirs=list(robot.source.package_dirs))
         self.data = robot.model.createData()
         self.items: list[_Visual] = []

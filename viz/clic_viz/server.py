@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import os
 import subprocess
 import sys
 import time
@@ -18,7 +19,8 @@ _START_TIMEOUT = 30.0  # [s]
 def _start() -> tuple[subprocess.Popen[str], str, str]:
     """Start the server process; return it with its ZMQ and web URLs."""
     proc = subprocess.Popen([sys.executable, "-u", "-m", "clic_viz._server_main"],
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+                            env={**os.environ, "CLIC_PARENT_PID": str(os.getpid())})
     urls: dict[str, str] = {}
     deadline = time.monotonic() + _START_TIMEOUT
     assert proc.stdout is not None
