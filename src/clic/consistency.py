@@ -8,7 +8,8 @@ Two kinds of defects load silently otherwise:
   joints move no mass (a singular M). Pinocchio accepts them and computes with them (a negative
   mass gave M[0, 0] = -1e93). :func:`check_physical` refuses them, naming the link or joint
   and the fix; ``load_robot(..., check_inertia=False)`` skips the inertia checks for users who
-  know what they do (a zero axis and non-finite numbers are always refused).
+  know what they do (a zero axis, a negative mass, which Pinocchio cannot even represent, and
+  non-finite numbers are always refused).
 * **A parse that disagrees with the file.** urdfdom (inside Pinocchio) prints "Could not parse
   inertial element" for a NaN or inf and drops that link's inertia, then goes on. yourdfpy is
   an independent reader of the same text: :func:`compare_readers` rebuilds from its reading
@@ -96,13 +97,15 @@ def check_physical(doc: UrdfDocument, reference, check_inertia: bool = True) -> 
             raise UrdfError(f"{where}: link {link.name!r} has non-finite numbers in <inertial> "
                             f"(mass {mass}, inertia {inertia.ravel().tolist()}); give finite "
                             "numbers (urdfdom would drop this link's inertia silently)")
+        if mass < 0:  # always: Pinocchio's model garbles it (its centre of mass at 1e30 m)
+            raise UrdfError(f"{where}: link {link.name!r} has a negative mass {mass:g} kg, which "
+                            "Pinocchio cannot represent (check_inertia=False does not help); "
+                            "fix the URDF")
         if check_inertia:
             _check_body(where, link.name, mass, inertia)
 
 
 def _check_body(where: str, link: str, mass: float, inertia: NDArray[np.float64]) -> None:
-    if mass < 0:
-        raise UrdfError(f"{where}: link {link!r} has a negative mass {mass:g} kg; {_FIX}")
     moments = np.sort(np.linalg.eigvalsh(0.5 * (inertia + inertia.T)))
     scale = max(float(moments[-1]), 0.0)
     if moments[0] < -INERTIA_RTOL * scale or (scale == 0.0 and moments[0] < 0):
@@ -210,10 +213,13 @@ def compare_readers(reference, model: pin.Model) -> ReaderComparison:  # type: i
              f"placement of joint {joint.name!r}")
         axis = T[:3, :3] @ np.asarray([1.0, 0, 0] if joint.axis is None else joint.axis, dtype=float)
         axis = axis / np.linalg.norm(axis)
-        col = data.J[:, model.joints[jid].idx_v]
+        col = np.reshape(data.J, (6, model.nv))[:, model.joints[jid].idx_v]  # (6,) when nv = 1
         got = col[3:] if joint.type in ("revolute", "continuous") else col[:3]
         note(float(np.max(np.abs(got - axis))), f"axis of joint {joint.name!r}")
-    expected = [pin.Inertia.Zero() for _ in range(model.njoints)]
+    # each joint body's mass m, first moment h = m c and rotational inertia about the joint
+    # origin I_o, summed over the links fixed to it (linear in the links' values, so no
+    # validity check can get in the way of comparing what was read)
+    want = {jid: [0.0, np.zeros(3), np.zeros((3, 3))] for jid in range(1, model.njoints)}
     for link in robot.links:
         jid = body_of.get(link.name, 0)
         if jid == 0 or link.inertial is None:
@@ -223,18 +229,22 @@ def compare_readers(reference, model: pin.Model) -> ReaderComparison:  # type: i
         inertia = np.asarray(inertial.inertia if inertial.inertia is not None else np.zeros((3, 3)),
                              dtype=float)
         origin = np.asarray(inertial.origin if inertial.origin is not None else np.eye(4), dtype=float)
-        in_joint = data.oMi[jid].inverse() * pin.SE3(poses[link.name] @ origin)
-        body = pin.Inertia(mass, np.zeros(3), 0.5 * (inertia + inertia.T))
-        expected[jid] += in_joint.act(body)
-    for jid in range(1, model.njoints):
-        got, want = model.inertias[jid], expected[jid]
-        m = max(abs(want.mass), 1e-12)
-        errs = [abs(got.mass - want.mass) / m,
-                float(np.max(np.abs(got.mass * got.lever - want.mass * want.lever))) / (m * size),
-                float(np.max(np.abs(got.inertia - want.inertia)))
-                / max(float(np.max(np.abs(want.inertia))), m * size**2)]
+        T = data.oMi[jid].inverse().homogeneous @ poses[link.name] @ origin
+        R, c = T[:3, :3], T[:3, 3]
+        acc = want[jid]
+        acc[0] += mass
+        acc[1] = acc[1] + mass * c
+        acc[2] = acc[2] + R @ (0.5 * (inertia + inertia.T)) @ R.T + mass * (c @ c * np.eye(3) - np.outer(c, c))
+    for jid, (m, h, I_o) in want.items():
+        got = model.inertias[jid]
+        lever = np.asarray(got.lever)
+        got_h = got.mass * lever
+        got_I = np.asarray(got.inertia) + got.mass * (lever @ lever * np.eye(3) - np.outer(lever, lever))
+        scale = max(abs(m), 1e-12)
+        errs = [abs(got.mass - m) / scale, float(np.max(np.abs(got_h - h))) / (scale * size),
+                float(np.max(np.abs(got_I - I_o))) / max(float(np.max(np.abs(I_o))), scale * size**2)]
         note(max(errs), f"inertia of the body of joint {model.names[jid]!r} "
-                        f"(mass {got.mass:.6g} read by Pinocchio, {want.mass:.6g} by yourdfpy)")
+                        f"(mass {got.mass:.6g} read by Pinocchio, {m:.6g} by yourdfpy)")
     return worst
 
 

@@ -186,6 +186,7 @@ def run_batch(specs: list[RunSpec], out: str | os.PathLike[str], duration: float
                 pool.terminate()  # on Ctrl-C: the queued runs are dropped, the workers killed
                 pool.join()
     except KeyboardInterrupt:
+        remove_stale_temporaries(out)  # what a killed worker was writing
         raise BatchInterrupted(len(book.runs), len(specs), out) from None
     rates = sorted({s[2] for s in specs})
     flat = {k: {kk: vv for kk, vv in v.items() if kk != "params"} for k, v in book.runs.items()}

@@ -199,7 +199,12 @@ class Result:
             raise bad(f"member {name!r} claims {info.file_size} bytes from {info.compress_size}: "
                       "the archive is corrupt")
         with archive.open(info) as fh:
-            shape, fortran, dtype = _npy_header(fh)
+            try:
+                shape, fortran, dtype = _npy_header(fh)
+            except zipfile.BadZipFile:
+                raise
+            except Exception as exc:  # numpy's header parser raises ValueError, TokenError, ...
+                raise bad(f"member {name!r} has an unreadable array header ({exc})") from None
             offset = fh.tell()
         if fortran or dtype.hasobject:
             raise bad(f"member {name!r} is not a plain C-ordered array")

@@ -39,6 +39,8 @@ __all__ = [
 ]
 
 CONSTRAINT_TYPES = ("revolute", "spherical", "fixed")
+#: [bytes] larger files are refused before they are read (a humanoid's URDF is ~100 kB)
+MAX_URDF_BYTES = 64 << 20
 
 
 @dataclass(frozen=True)
@@ -243,19 +245,25 @@ def parse_urdf(source: str | os.PathLike[str], *, is_xml: bool = False) -> UrdfD
         path = Path(os.fspath(source))
         if not path.is_file():
             raise UrdfNotFoundError(f"URDF file {str(path)!r} does not exist: check the path")
+        size = path.stat().st_size
+        if size > MAX_URDF_BYTES:
+            raise UrdfError(f"{path}: {size / 2**20:.0f} MB is not a URDF (clic reads files up to "
+                            f"{MAX_URDF_BYTES >> 20} MB; meshes live in files of their own)")
         raw = path.read_bytes()
         label = str(path)
+    dtd = (f"{label}: DTDs and entity declarations are not allowed in URDF files (they can "
+           "read local files); remove the <!DOCTYPE ...> block")
     # Refuse DTDs before parsing: entities are how XML reads local files or the network.
     upper = raw.upper()
     if b"<!DOCTYPE" in upper or b"<!ENTITY" in upper:
-        raise UrdfError(
-            f"{label}: DTDs and entity declarations are not allowed in URDF files "
-            "(they can read local files); remove the <!DOCTYPE ...> block"
-        )
+        raise UrdfError(dtd)
     try:
         root = etree.fromstring(raw, _PARSER)
     except etree.XMLSyntaxError as exc:
         raise UrdfError(f"{label}: malformed XML ({exc}); fix the file") from None
+    info = root.getroottree().docinfo
+    if info.doctype or info.internalDTD is not None:  # a DTD in another encoding (UTF-16, ...)
+        raise UrdfError(dtd)
     if root.tag != "robot":
         raise UrdfError(f"{label}: root element is <{root.tag}>, a URDF needs <robot>")
     links = [el.get("name", "") for el in root.findall("link")]

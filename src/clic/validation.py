@@ -20,7 +20,8 @@ def as_vector(name: str, value: ArrayLike, n: int) -> NDArray[np.float64]:
     """
     if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (n,):
         # fast path (the control loop): a NaN or inf anywhere makes the dot product non-finite
-        dot = float(value @ value)
+        with np.errstate(over="ignore"):  # 1e200 squared: not finite here, checked below
+            dot = float(value @ value)
         if dot == dot and dot != np.inf:
             return value
     arr = np.asarray(value, dtype=float)
