@@ -18,10 +18,9 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
-from builders import chain, write
-from tolerances import EXACT
 
 import clic
+from builders import chain, write
 from clic.checks import run_checks
 from clic.errors import (
     FrameNotFoundError,
@@ -37,6 +36,7 @@ from clic.native.robot import NativeRobot
 from clic.scenarios import generic_scenario, make_controller, paper_case, run
 from clic.sim import Result, Simulator
 from clic.urdf import MAX_URDF_BYTES, bundled_urdf_dir, example_robot_data_dir
+from tolerances import EXACT
 
 ROOT = Path(__file__).resolve().parents[1]
 BACKENDS = ("python", "native")

@@ -144,8 +144,9 @@ class ClosureSet:
     def gamma(self, model: pin.Model, data: pin.Data) -> NDArray[np.float64]:
         """Acceleration bias dJc dx; needs ``forwardKinematics(x, v, 0)``."""
         lwa, acc = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED, pin.getFrameClassicalAcceleration
-        return np.concatenate([acc(model, data, fp, lwa).linear - acc(model, data, fc, lwa).linear
-                               for fp, fc in self.pairs])
+        with np.errstate(invalid="ignore", over="ignore"):  # overflow: the caller's check reports it
+            return np.concatenate([acc(model, data, fp, lwa).linear - acc(model, data, fc, lwa).linear
+                                   for fp, fc in self.pairs])
 
     # -- solving -------------------------------------------------------------------------------
 

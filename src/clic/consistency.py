@@ -234,7 +234,8 @@ def compare_readers(reference, model: pin.Model) -> ReaderComparison:  # type: i
         acc = want[jid]
         acc[0] += mass
         acc[1] = acc[1] + mass * c
-        acc[2] = acc[2] + R @ (0.5 * (inertia + inertia.T)) @ R.T + mass * (c @ c * np.eye(3) - np.outer(c, c))
+        shift = mass * (c @ c * np.eye(3) - np.outer(c, c))  # parallel axes
+        acc[2] = acc[2] + R @ (0.5 * (inertia + inertia.T)) @ R.T + shift
     for jid, (m, h, I_o) in want.items():
         got = model.inertias[jid]
         lever = np.asarray(got.lever)

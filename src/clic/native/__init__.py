@@ -15,6 +15,7 @@ from ..errors import InvalidGainError, NativeUnavailableError
 __all__ = ["BACKENDS", "available", "use_native"]
 
 BACKENDS = ("auto", "native", "python")
+_warned = False  # the fallback warning was given
 
 
 @lru_cache(maxsize=1)
@@ -51,6 +52,9 @@ def use_native(backend: str) -> bool:
         return True
     if backend == "native":
         raise NativeUnavailableError(why)
-    warnings.warn(f"clic: the compiled kernel is unavailable, using the Python backend ({why})",
-                  RuntimeWarning, stacklevel=2)
+    global _warned
+    if not _warned:  # once per process, however many objects resolve "auto"
+        _warned = True
+        warnings.warn(f"clic: the compiled kernel is unavailable, using the Python backend ({why})",
+                      RuntimeWarning, stacklevel=2)
     return False

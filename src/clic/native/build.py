@@ -139,7 +139,7 @@ def _describe_exit(code: int) -> str:
     return f"the compiler exited with status {code}"
 
 
-def _kill_group(proc: subprocess.Popen[str]) -> None:
+def _kill_group(proc: subprocess.Popen[bytes]) -> None:
     """Kill the compiler's whole process group (cc1plus outlives a killed driver)."""
     with contextlib.suppress(ProcessLookupError, PermissionError):
         os.killpg(proc.pid, signal.SIGKILL)
@@ -151,14 +151,19 @@ def _compile(out: Path, cache: Path) -> None:
     """Run the compiler into ``out``; raise NativeUnavailableError with the reason on failure."""
     build_tmp = Path(tempfile.mkdtemp(prefix="clic-build-", dir=cache))
     env = {**os.environ, "TMPDIR": str(build_tmp)}
+    log = build_tmp / "compiler.log"
     try:
-        proc = subprocess.Popen(_command(out), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                text=True, env=env, start_new_session=True)
+        # output to a file, not a pipe: a killed driver's orphans (cc1plus) would hold a pipe
+        # open, and we would wait on it instead of killing them
+        with open(log, "w") as sink:
+            proc = subprocess.Popen(_command(out), stdout=sink, stderr=subprocess.STDOUT,
+                                    env=env, start_new_session=True)
         try:
-            output, _ = proc.communicate()
+            proc.wait()
         except BaseException:  # Ctrl-C while compiling: stop the whole group, then go on
             _kill_group(proc)
             raise
+        output = log.read_text(errors="replace")
         if proc.returncode != 0:
             _kill_group(proc)
             tail = "\n".join(output.splitlines()[-15:])
