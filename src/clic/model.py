@@ -59,13 +59,21 @@ def balanced(u: NDArray[np.float64], w: NDArray[np.float64]) -> tuple[NDArray, N
     relative error at rounding level. Pairs below POLARISATION_BALANCE are returned as given;
     a zero operand gives Gamma = 0, so both are returned as zeros.
     """
-    nu, nw = float(np.max(np.abs(u))), float(np.max(np.abs(w)))
+    nu, nw = float(np.abs(u).max()), float(np.abs(w).max())
     if max(nu, nw) <= POLARISATION_BALANCE:
         return u, w
     if nu == 0.0 or nw == 0.0:
         return np.zeros_like(u), np.zeros_like(w)
     k = round(0.5 * (math.log2(nu) - math.log2(nw)))
     return np.ldexp(u, -k), np.ldexp(w, k)
+
+
+def balanced_with_units(dq: NDArray[np.float64], eye: NDArray[np.float64]
+                        ) -> list[tuple[NDArray, NDArray]]:
+    """:func:`balanced` (dq, e_i) for every row e_i of ``eye`` (one size test for all of them)."""
+    if float(np.abs(dq).max()) <= POLARISATION_BALANCE:
+        return [(dq, e) for e in eye]
+    return [balanced(dq, e) for e in eye]
 
 
 def singular_inertia_message(q: NDArray[np.float64]) -> str:
@@ -425,9 +433,8 @@ class Robot:
         q, dq = self._check("q", q), self._check("dq", dq)
         asm = self._at(q)
         C = np.empty((self.n, self.n))
-        zero, eye = self._zeros_n, self._eye_n
-        for i in range(self.n):
-            u, w = balanced(dq, eye[i])
+        zero = self._zeros_n
+        for i, (u, w) in enumerate(balanced_with_units(dq, self._eye_n)):
             C[:, i] = 0.25 * (self._rnea(asm, u + w, zero) - self._rnea(asm, u - w, zero))
         return finite_output("coriolis_matrix", C, q, dq)
 
@@ -553,10 +560,9 @@ class Robot:
         """
         q, dq = self._check("q", q), self._check("dq", dq)
         asm, ii = self._at(q), self._ii
-        zero, eye = self._zeros_n, self._eye_n
+        zero = self._zeros_n
         Y = self._gravity_regressor(asm, ii).copy()
-        for i in range(self.n):
-            u, w = balanced(dq, eye[i])
+        for i, (u, w) in enumerate(balanced_with_units(dq, self._eye_n)):
             Ce = (self._tree_regressor(asm, u + w, zero, ii)
                   - self._tree_regressor(asm, u - w, zero, ii))
             Y[i] -= 0.25 * (dq @ Ce)

@@ -7,7 +7,24 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import InvalidGainError, NonFiniteError, ShapeError
 
-__all__ = ["as_matrix", "as_vector", "finite_output", "positive", "positive_gain"]
+__all__ = ["all_finite", "as_matrix", "as_vector", "finite_output", "positive", "positive_gain"]
+
+
+_F64 = np.dtype(np.float64)
+
+
+def all_finite(*arrays: NDArray[np.float64]) -> bool:
+    """Whether every entry of these small float arrays is finite (fast: one Python sum).
+
+    A NaN or an infinity makes the sum NaN or infinite; a sum that overflows from finite
+    entries (beyond 1e307) is checked entry by entry.
+    """
+    total = 0.0
+    for a in arrays:
+        total += sum(a.tolist())
+    if total - total == 0.0:
+        return True
+    return all(bool(np.all(np.isfinite(a))) for a in arrays)
 
 
 def as_vector(name: str, value: ArrayLike, n: int) -> NDArray[np.float64]:
@@ -18,11 +35,8 @@ def as_vector(name: str, value: ArrayLike, n: int) -> NDArray[np.float64]:
         NonFiniteError: if an entry is NaN or infinite.
 
     """
-    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (n,):
-        # fast path (the control loop): a NaN or inf anywhere makes the dot product non-finite
-        with np.errstate(over="ignore"):  # 1e200 squared: not finite here, checked below
-            dot = float(value @ value)
-        if dot == dot and dot != np.inf:
+    if type(value) is np.ndarray and value.dtype is _F64 and value.shape == (n,):
+        if all_finite(value):  # the control loop's fast path
             return value
     arr = np.asarray(value, dtype=float)
     if arr.ndim == 0 or arr.reshape(-1).size != n or arr.ndim > 1 and arr.squeeze().ndim > 1:
@@ -73,7 +87,7 @@ def finite_output(what: str, value: NDArray[np.float64], q: NDArray[np.float64],
         NonFiniteError: if an entry of ``value`` is NaN or infinite.
 
     """
-    total = float(np.sum(value))
+    total = float(value.sum())
     if total - total == 0.0 or np.all(np.isfinite(value)):  # the sum alone may overflow
         return value
     speed = "" if dq is None else f", max |dq| = {float(np.max(np.abs(dq))):.3g}"

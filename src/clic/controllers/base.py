@@ -20,7 +20,9 @@ from ..impedance import ImpedanceModel, ReferenceGenerator
 from ..model import Robot
 from ..regressor import Parametrisation
 from ..trajectory import Desired, Trajectory
-from ..validation import as_vector, positive
+from ..validation import all_finite, as_vector, positive
+
+_F64 = np.dtype(np.float64)
 
 __all__ = ["Controller", "ImpedanceController", "RegressorModel"]
 
@@ -92,6 +94,12 @@ class ImpedanceController(Controller):
 
         """
         n = self.robot.n
+        f64 = _F64
+        if (type(q) is np.ndarray and type(dq) is np.ndarray and type(tau_e) is np.ndarray
+                and q.shape == dq.shape == tau_e.shape == (n,)
+                and q.dtype is f64 and dq.dtype is f64 and tau_e.dtype is f64
+                and all_finite(q, dq, tau_e)):  # the control loop's fast path
+            return q, dq, tau_e
         return as_vector("q", q, n), as_vector("dq", dq, n), as_vector("tau_e", tau_e, n)
 
     def use_compiled_model(self, model: RegressorModel) -> None:
