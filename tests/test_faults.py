@@ -580,3 +580,47 @@ def test_saving_is_atomic(tmp_path, monkeypatch):
         result.save(path)
     assert path.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.npz"]
+
+
+class _BadForce:
+    """The paper's force, but NaN (or of the wrong shape) from t_bad on."""
+
+    def __init__(self, t_bad: float, shape: bool = False) -> None:
+        self.t_bad, self.shape = t_bad, shape
+
+    def __call__(self, t: float) -> np.ndarray:
+        from clic.forces import PaperForce
+
+        f = PaperForce()(t)
+        if t >= self.t_bad:
+            return np.zeros(2) if self.shape else np.full(3, np.nan)
+        return f
+
+
+@pytest.mark.parametrize("shape", [False, True])
+def test_a_bad_force_profile_fails_at_the_same_tick_on_both_backends(shape):
+    sc = paper_case(1)
+    sc.force = _BadForce(1.2345, shape)
+    errors = []
+    for backend in BACKENDS:
+        with pytest.raises(SimulationError) as exc:
+            run(sc, "clic", 1000, duration=3.0, backend=backend)
+        errors.append(str(exc.value))
+    # the RK4 stage at t + h of the tick at 1.234 s meets the NaN first; a wrong shape is
+    # met when the force is sampled (the compiled loop samples a chunk ahead)
+    if shape:
+        assert all("shape (2,)" in e for e in errors), errors
+    else:
+        assert all("failed at t=1.2340 s" in e for e in errors), errors
+
+
+def test_sum_of_sines_is_checked():
+    from clic.trajectory import SumOfSines
+
+    ones = np.ones((2, 2))
+    with pytest.raises(NonFiniteError):
+        SumOfSines(np.array([np.nan, 0.0]), ones, ones, ones)
+    with pytest.raises(InvalidGainError):
+        SumOfSines(np.zeros(2), ones, -ones, ones)
+    with pytest.raises(ShapeError):
+        SumOfSines(np.zeros(3), ones, ones, ones)

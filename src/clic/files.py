@@ -47,6 +47,22 @@ def _commit(tmp: Path, path: Path) -> None:
 
 
 @contextlib.contextmanager
+def _replacing(path: Path) -> Iterator[Path]:
+    """A temporary path next to ``path``, renamed over it when the block succeeds."""
+    _make_parent(path)
+    tmp = _temp_name(path)
+    try:
+        yield tmp
+        _commit(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise OutputPathError(f"cannot write {path} ({exc.strerror or exc})") from None
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+@contextlib.contextmanager
 def atomic_write(path: str | os.PathLike[str], mode: str = "wb") -> Iterator[IO]:
     """Open a temporary file next to ``path``; on success it replaces ``path`` atomically.
 
@@ -57,19 +73,8 @@ def atomic_write(path: str | os.PathLike[str], mode: str = "wb") -> Iterator[IO]
         OutputPathError: if the folder cannot be created or written.
 
     """
-    path = Path(path)
-    _make_parent(path)
-    tmp = _temp_name(path)
-    try:
-        with open(tmp, mode) as fh:
-            yield fh
-        _commit(tmp, path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise OutputPathError(f"cannot write {path} ({exc.strerror or exc})") from None
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    with _replacing(Path(path)) as tmp, open(tmp, mode) as fh:
+        yield fh
 
 
 def write_text(path: str | os.PathLike[str], text: str) -> Path:
@@ -86,17 +91,8 @@ def write_with(path: str | os.PathLike[str], writer: Callable[[Path], object]) -
     temporary path keeps the final suffix.
     """
     path = Path(path)
-    _make_parent(path)
-    tmp = _temp_name(path)
-    try:
+    with _replacing(path) as tmp:
         writer(tmp)
-        _commit(tmp, path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise OutputPathError(f"cannot write {path} ({exc.strerror or exc})") from None
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
     return path
 
 

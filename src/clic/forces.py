@@ -8,6 +8,8 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from .errors import ShapeError
+
 __all__ = ["ForceProfile", "PaperForce", "ScaledPaperForce", "sample_forces"]
 
 
@@ -28,8 +30,14 @@ def sample_forces(force: ForceProfile, t: NDArray[np.float64]) -> NDArray[np.flo
     vectorised = getattr(force, "sample", None)
     if vectorised is not None:
         return vectorised(t)
-    flat = [np.asarray(force(float(tk)), dtype=float) for tk in t.ravel()]
-    return np.array(flat).reshape(*t.shape, 3)
+    out = np.empty((t.size, 3))
+    for k, tk in enumerate(t.ravel()):
+        f = np.asarray(force(float(tk)), dtype=float)
+        if f.shape != (3,):
+            raise ShapeError(f"the force profile returned shape {f.shape} at t={tk:.4f} s, "
+                             "expected (3,) [N]")
+        out[k] = f
+    return out.reshape(*t.shape, 3)
 
 
 def paper_magnitudes(t: NDArray[np.float64]) -> NDArray[np.float64]:

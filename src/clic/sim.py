@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .controllers.base import Controller
-from .errors import ClicError, InvalidGainError, ShapeError, SimulationError
+from .errors import ClicError, InvalidGainError, NonFiniteError, ShapeError, SimulationError
 from .forces import ForceProfile
 from .guard import DivergenceGuard, GuardBounds
 from .impedance import ImpedanceModel
@@ -36,7 +36,7 @@ from .native import use_native
 from .result import REQUIRED, Result
 from .validation import as_vector, positive
 
-__all__ = ["CHUNK_TICKS", "REQUIRED", "Result", "Simulator"]
+__all__ = ["CHUNK_TICKS", "REQUIRED", "Result", "Simulator", "check_force"]
 
 #: ticks per chunk of the loop (log decimation, metrics, guard, progress, Ctrl-C)
 CHUNK_TICKS = 1000
@@ -138,6 +138,7 @@ class Simulator:
         if self.force is None:
             return np.zeros(self.plant.n), np.zeros(3)
         f = np.asarray(self.force(t), dtype=float)
+        check_force(f, (3,))
         if self.native_plant is not None:
             return self.native_plant.frame_jacobian3(q, self.frame_id).T @ f, f
         return self.plant.frame_jacobian(q, self.frame_id)[:3].T @ f, f
@@ -268,6 +269,14 @@ class Simulator:
                   "metrics": recorder.metrics.result(T_e),
                   "wall_time_s": time.perf_counter() - wall}
         return Result(series, theta_true, params)
+
+
+def check_force(f: NDArray[np.float64], shape: tuple[int, ...]) -> None:
+    """Refuse a force profile's output of the wrong shape or with NaN/inf in it."""
+    if f.shape != shape:
+        raise ShapeError(f"the force profile returned shape {f.shape}, expected {shape[-1:]} [N]")
+    if not np.all(np.isfinite(f)):
+        raise NonFiniteError(f"the force profile returned non-finite values {f[~np.isfinite(f)][:3]}")
 
 
 def _torque_limit(value: ArrayLike, n: int) -> NDArray[np.float64]:

@@ -9,6 +9,8 @@ from typing import NamedTuple, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from .errors import InvalidGainError, NonFiniteError, ShapeError
+
 __all__ = ["Desired", "PaperTrajectory", "SumOfSines", "Trajectory", "sample"]
 
 
@@ -66,6 +68,17 @@ class SumOfSines:
         return int(self.center.size)
 
     def __post_init__(self) -> None:
+        center = np.asarray(self.center, dtype=float)
+        shapes = {name: np.shape(getattr(self, name)) for name in ("amplitude", "period", "phase")}
+        if center.ndim != 1 or len(set(shapes.values())) != 1 or len(shapes["period"]) != 2 \
+                or shapes["period"][0] != center.size:
+            raise ShapeError(f"center has shape {center.shape} and amplitude/period/phase have "
+                             f"{shapes}: give (n,) and three (n, K) arrays")
+        for name in ("center", "amplitude", "period", "phase"):
+            if not np.all(np.isfinite(np.asarray(getattr(self, name), dtype=float))):
+                raise NonFiniteError(f"SumOfSines.{name} holds non-finite values")
+        if np.any(np.asarray(self.period, dtype=float) <= 0):
+            raise InvalidGainError(f"SumOfSines.period={self.period} must be > 0")
         # per call: one sin, one cos and one matrix product [q - center; dq; ddq] = G [s; c]
         amp = np.asarray(self.amplitude, dtype=float)
         w = 2 * np.pi / np.asarray(self.period, dtype=float)

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import ClicError
+from ..errors import ClicError, ShapeError
 from ..forces import sample_forces
 from ..trajectory import sample
 from .controller import NativeCLIC, telemetry_of
@@ -69,8 +69,32 @@ def run_native(sim: Simulator, plant: NativeRobot, q0: NDArray, dq0: NDArray, ti
     for k0 in range(0, ticks, CHUNK_TICKS):
         count = min(CHUNK_TICKS, ticks - k0)
         t = (k0 + np.arange(count)) * dt
-        desired = np.ascontiguousarray(np.hstack(sample(ctrl.trajectory, t)), dtype=float)
-        f_tick, f_stage = _forces(sim, t, ticks)
+        # what the user supplies is checked before it crosses into the kernel: the chunk stops
+        # before the first tick with a non-finite input, which then fails as in the Python loop
+        try:
+            desired = np.ascontiguousarray(np.hstack(sample(ctrl.trajectory, t)), dtype=float)
+            if desired.shape != (count, 3 * n):
+                raise ShapeError(f"the desired trajectory has shape {desired.shape}, expected "
+                                 f"{(count, 3 * n)}")
+            f_tick, f_stage = _forces(sim, t, ticks)
+            if f_tick is not None and f_tick.shape != (count, 3):
+                raise ShapeError(f"the force profile returned shape {f_tick.shape[1:]} per "
+                                 "instant, expected (3,) [N]")
+        except ClicError as exc:
+            raise sim.failure(k0 * dt, str(exc)) from exc
+        rows_ok = [np.isfinite(desired).all(axis=1)]
+        if f_tick is not None and f_stage is not None:
+            rows_ok += [np.isfinite(f_tick).all(axis=1),
+                        np.isfinite(f_stage.reshape(count, -1)).all(axis=1)]
+        good = np.logical_and.reduce(rows_ok)
+        bad = None if good.all() else int(np.argmin(good))
+        if bad == 0:
+            raise sim.failure(k0 * dt, "the desired motion or the force profile is not finite "
+                                       "at this tick")
+        count = count if bad is None else bad
+        t, desired = t[:count], desired[:count]
+        if f_tick is not None and f_stage is not None:
+            f_tick, f_stage = np.ascontiguousarray(f_tick[:count]), np.ascontiguousarray(f_stage[:count])
         out = np.zeros((count, 3 * n))
         u, tau_e = np.zeros((count, n)), np.zeros((count, n))
         tel = np.zeros((count, 4 * n + 2 * p + 2))
@@ -94,6 +118,9 @@ def run_native(sim: Simulator, plant: NativeRobot, q0: NDArray, dq0: NDArray, ti
                                 series["dq_d"], series["ddq_d"], tau_e)
         series.update(telemetry_of(tel, n, p))
         recorder.add(k0, series)
+        if bad is not None:
+            raise sim.failure((k0 + bad) * dt, "the desired motion or the force profile is not "
+                                               "finite at this tick")
         if progress is not None:
             progress((k0 + count) / ticks)
     ctrl._tel[:] = tel[-1]
