@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -11,11 +13,35 @@ from clic.paper import PaperFiveBar
 
 @pytest.fixture(scope="session", autouse=True)
 def native_kernel() -> None:
-    """Build the compiled kernel once, before any test (the scripts' subprocesses then find it
-    in the cache instead of compiling under their own timeouts)."""
-    from clic.native.build import library
+    """The compiled kernel is built when clic is installed; a run without it would test half of
+    clic silently, so it stops the session, unless CLIC_DISABLE_NATIVE=1 says so on purpose
+    (then the native half of every backend-parametrised test is skipped)."""
+    from clic.errors import NativeUnavailableError
+    from clic.native import kernel
 
-    library()
+    try:
+        kernel()
+    except NativeUnavailableError as exc:
+        if os.environ.get("CLIC_DISABLE_NATIVE") != "1":
+            pytest.exit(f"clic's compiled kernel is not usable: {exc}", returncode=3)
+
+
+def _native_available() -> bool:
+    from clic.native import available
+
+    return available()
+
+
+#: both backends, for the tests that must hold on each (the compiled one skipped only when
+#: the kernel is disabled on purpose, see native_kernel)
+BACKENDS = ["python", pytest.param("native", marks=pytest.mark.skipif(
+    not _native_available(), reason="CLIC_DISABLE_NATIVE=1: no compiled kernel"))]
+
+
+@pytest.fixture(params=BACKENDS)
+def backend(request: pytest.FixtureRequest) -> str:
+    """The backend a test runs on: "python" (the reference) and "native" (compiled)."""
+    return str(request.param)
 
 
 @pytest.fixture(scope="session")

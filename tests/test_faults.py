@@ -137,16 +137,18 @@ def test_unknown_frame_on_both_backends_is_an_error_not_a_crash(frame):
 
 
 def test_kernel_checks_frame_ids_itself():
-    """Past the Python check, the kernel refuses a bad id with its own status (no crash)."""
+    """Past the Python check, the kernel refuses a bad id with the same error (no crash)."""
     proc = _py("""
         import numpy as np, clic
-        from clic.native.robot import NativeRobot, ptr
+        from clic.native.robot import NativeRobot
         nat = NativeRobot(clic.load_robot("five_bar"))
-        q, out = np.array([0.1, 0.2]), np.empty((3, 2))
         for fid in (-1, -2, 10**8, 1000):
-            print(nat._lib.clic_robot_frame_jacobian3(nat.handle, ptr(q), fid, ptr(out)))
+            try:
+                nat.state.frame_jacobian3(np.array([0.1, 0.2]), fid)
+            except clic.FrameNotFoundError as exc:
+                print("FrameNotFoundError")
         """)
-    assert proc.stdout.split() == ["6"] * 4, proc.stdout + proc.stderr
+    assert proc.stdout.split() == ["FrameNotFoundError"] * 4, proc.stdout + proc.stderr
 
 
 def test_singular_inertia_is_the_same_error_on_both_backends(tmp_path):

@@ -18,29 +18,17 @@ import sys
 import tempfile
 import textwrap
 import time
+import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from builders import chain, write
-from clic.native.build import library_path
+from clic.native import kernel
 from clic.sim import Result
 
 ROOT = Path(__file__).resolve().parents[1]
-FAKE_CXX = """#!/bin/sh
-# a stand-in for g++: FAKE_MODE = copy (the real kernel), fail, die (SIGKILL itself, leaving a
-# child that plays cc1plus and a temporary file), hang (with such a child)
-if [ "$1" = "--version" ]; then echo "fake-g++ 1.0"; exit 0; fi
-out=""; prev=""
-for a in "$@"; do [ "$prev" = "-o" ] && out="$a"; prev="$a"; done
-case "$FAKE_MODE" in
-  copy) cp "$REAL_KERNEL" "$out" ;;
-  fail) echo "kernel.cpp:1:1: error: fake compiler error" >&2; exit 1 ;;
-  die) sleep 300 & echo $! > "$CHILD_PID"; echo junk > "$TMPDIR/ccFAKE.s"; kill -9 $$ ;;
-  hang) sleep 300 & echo $! > "$CHILD_PID"; echo junk > "$TMPDIR/ccFAKE.s"; wait ;;
-esac
-"""
 RUN_SHORT = """
 import warnings
 from clic.scenarios import paper_case, run
@@ -49,7 +37,17 @@ with warnings.catch_warnings(record=True) as caught:
     res = run(paper_case(1), "clic", duration=0.05)
 print("backend", res.params["backend"])
 for w in caught:
-    print("WARNING", w.message)
+    print("WARNING", w.message, "@", w.filename)
+"""
+# the kernel file the interpreter is handed instead of the installed one
+SWAP_KERNEL = """
+import importlib.util as util
+real = util.find_spec
+def find_spec(name, *args, **kwargs):
+    if name == "clic.native._kernel":
+        return util.spec_from_file_location(name, {path!r})
+    return real(name, *args, **kwargs)
+util.find_spec = find_spec
 """
 
 
@@ -58,132 +56,82 @@ def _alive(pid: int) -> bool:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
-    return Path(f"/proc/{pid}/stat").exists() and Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
+    stat_file = Path(f"/proc/{pid}/stat")
+    return stat_file.exists() and stat_file.read_text().split()[2] != "Z"
 
 
-def _py(code: str, env: dict[str, str], timeout: float = 300, **kw) -> subprocess.CompletedProcess:  # type: ignore[no-untyped-def]
+def _py(code: str, env: dict[str, str] | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
     proc = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True,
-                          text=True, timeout=timeout, cwd=ROOT, env={**os.environ, **env}, **kw)
+                          text=True, timeout=timeout, cwd=ROOT, env={**os.environ, **(env or {})})
     assert proc.returncode >= 0, f"killed by signal {-proc.returncode}: {proc.stderr[-2000:]}"
     return proc
 
 
-@pytest.fixture
-def fake_cxx(tmp_path) -> dict[str, str]:
-    """Environment for a kernel cache in tmp_path built by the fake compiler."""
-    cxx = tmp_path / "fake-g++"
-    cxx.write_text(FAKE_CXX)
-    cxx.chmod(0o755)
-    cache = tmp_path / "cache"
-    return {"CXX": str(cxx), "CLIC_NATIVE_DIR": str(cache), "REAL_KERNEL": str(library_path()),
-            "CHILD_PID": str(tmp_path / "child.pid"), "FAKE_MODE": "copy"}
+def _warnings(proc: subprocess.CompletedProcess) -> list[str]:
+    return [line for line in proc.stdout.splitlines() if line.startswith("WARNING")]
 
 
-def _kernel_in(cache: Path) -> Path:
-    (lib,) = cache.glob("clic_kernel_*.so")
-    return lib
-
-
-# -- severe 2: a kernel that cannot be loaded is rebuilt, or refused with one warning --------
+# -- severe 2: a kernel that cannot be loaded is refused with one warning, never mapped -------
 
 @pytest.mark.parametrize("damage", ["truncated", "empty", "random bytes", "foreign ELF"])
-def test_damaged_cached_kernel_is_rebuilt_never_mapped(fake_cxx, damage):
-    first = _py(RUN_SHORT, fake_cxx)
-    assert "backend native" in first.stdout, first.stderr
-    lib = _kernel_in(Path(fake_cxx["CLIC_NATIVE_DIR"]))
-    data = lib.read_bytes()
+def test_damaged_kernel_falls_back_with_one_warning_never_a_signal(tmp_path, damage):
+    installed = Path(kernel().__file__)
+    data = installed.read_bytes()
+    bad = tmp_path / installed.name
     foreign = next(Path("/usr/lib").rglob("libz.so*"), None) or Path(sys.executable)
-    lib.write_bytes({"truncated": data[: len(data) // 3], "empty": b"",
+    bad.write_bytes({"truncated": data[: len(data) // 3], "empty": b"",
                      "random bytes": os.urandom(400_000),
                      "foreign ELF": foreign.read_bytes()}[damage])
-    proc = _py(RUN_SHORT, fake_cxx)
-    assert "backend native" in proc.stdout, proc.stdout + proc.stderr
-    assert "is damaged (its SHA-256 does not match); rebuilding it" in proc.stderr
-    assert lib.read_bytes() == data
+    proc = _py(SWAP_KERNEL.format(path=str(bad)) + RUN_SHORT)
+    assert "backend python" in proc.stdout, proc.stdout + proc.stderr
+    warnings = _warnings(proc)
+    assert len(warnings) == 1, proc.stdout
+    why = "is damaged (not a whole library" if damage != "foreign ELF" else "does not load"
+    assert why in warnings[0] and "reinstall clic" in warnings[0], warnings
+    assert warnings[0].endswith("@ <string>"), "the warning must point at the user's call"
+    native = _py(SWAP_KERNEL.format(path=str(bad)) + """
+from clic.native import use_native
+from clic.errors import NativeUnavailableError
+try:
+    use_native("native")
+except NativeUnavailableError as exc:
+    print("refused:", exc)
+""")
+    assert "refused: the compiled kernel" in native.stdout, native.stdout + native.stderr
 
 
-@pytest.mark.parametrize("damage", ["truncated", "foreign ELF"])
-def test_damaged_kernel_that_cannot_be_rebuilt_falls_back_with_one_warning(fake_cxx, damage):
-    _py(RUN_SHORT, fake_cxx)
-    lib = _kernel_in(Path(fake_cxx["CLIC_NATIVE_DIR"]))
-    data = lib.read_bytes()
-    lib.write_bytes(data[: len(data) // 3] if damage == "truncated"
-                    else Path(sys.executable).read_bytes())
-    env = {**fake_cxx, "FAKE_MODE": "fail"}
-    proc = _py(RUN_SHORT, env)
-    assert "backend python" in proc.stdout, proc.stderr
-    warnings = [line for line in proc.stdout.splitlines() if line.startswith("WARNING")]
-    assert len(warnings) == 1 and "fake compiler error" in proc.stdout, proc.stdout
-    native = _py("""
-        from clic.native import use_native
-        from clic.errors import NativeUnavailableError
-        try:
-            use_native("native")
-        except NativeUnavailableError as exc:
-            print("refused:", exc)
-        """, env)
-    assert "refused: the kernel failed to build earlier" in native.stdout, native.stdout
+def test_whole_installed_kernel_passes_the_elf_check():
+    from clic.native import elf_is_whole
+
+    assert elf_is_whole(Path(kernel().__file__))
 
 
-def test_killed_compiler_leaves_nothing_running_and_is_remembered(fake_cxx, tmp_path):
-    env = {**fake_cxx, "FAKE_MODE": "die"}
-    code = """
-        from clic.native.build import library_path
-        from clic.errors import NativeUnavailableError
-        try:
-            library_path()
-        except NativeUnavailableError as exc:
-            print("refused:", exc)
-        """
-    proc = _py(code, env)
-    assert "the compiler was killed by SIGKILL (out of memory?" in proc.stdout, proc.stdout
-    child = int((tmp_path / "child.pid").read_text())
-    time.sleep(0.2)
-    assert not _alive(child), "the compiler's child (cc1plus) outlived it"
-    cache = Path(env["CLIC_NATIVE_DIR"])
-    assert not list(cache.glob("clic-build-*")), "the compiler's temporary files are left"
-    assert not list(cache.glob(".clic_kernel_*")), "the half-written library is left"
-    assert len(list(cache.glob("*.failed"))) == 1
-    again = _py(code, env, timeout=30)  # remembered: no second compile
-    assert "failed to build earlier (compiling kernel.cpp failed: the compiler was killed" in again.stdout
-    assert "CLIC_NATIVE_REBUILD=1" in again.stdout
-    retry = _py("from clic.native.build import library_path; print('built', library_path())",
-                {**env, "FAKE_MODE": "copy", "CLIC_NATIVE_REBUILD": "1"})
-    assert "built" in retry.stdout, retry.stdout + retry.stderr
-    assert not list(cache.glob("*.failed"))
+def test_kernel_built_for_another_pin_is_refused():
+    proc = _py("import pinocchio; pinocchio.__version__ = '9.9.9'\n" + RUN_SHORT)
+    assert "backend python" in proc.stdout
+    (warning,) = _warnings(proc)
+    assert "built against pin 4.1.0 but pin 9.9.9 is installed" in warning
 
 
-def test_ctrl_c_while_compiling_stops_the_compiler_group(fake_cxx, tmp_path):
-    env = {**fake_cxx, "FAKE_MODE": "hang"}
-    proc = subprocess.Popen([sys.executable, "-c", "from clic.native.build import library_path;"
-                             " library_path()"], cwd=ROOT, env={**os.environ, **env},
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    pid_file = tmp_path / "child.pid"
-    deadline = time.monotonic() + 60
-    while not pid_file.exists() and time.monotonic() < deadline:
-        time.sleep(0.1)
-    child = int(pid_file.read_text())
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=30)
-    # an uncaught KeyboardInterrupt ends Python by SIGINT, as it should; no other signal
-    assert proc.returncode in (1, -signal.SIGINT) and "KeyboardInterrupt" in err, err
-    time.sleep(0.2)
-    assert not _alive(child)
-    cache = Path(env["CLIC_NATIVE_DIR"])
-    assert not list(cache.glob("*.failed")), "an interruption is not a failed build"
-    assert not list(cache.glob("clic-build-*"))
+def test_disabled_kernel_is_one_warning():
+    proc = _py(RUN_SHORT, {"CLIC_DISABLE_NATIVE": "1"})
+    assert "backend python" in proc.stdout
+    (warning,) = _warnings(proc)
+    assert "CLIC_DISABLE_NATIVE=1" in warning
 
 
-@pytest.mark.parametrize("where", ["a file", "under a file"])
-def test_unusable_cache_folder_falls_back_with_one_warning(tmp_path, where):
-    afile = tmp_path / "afile"
-    afile.write_text("x")
-    cache = afile if where == "a file" else afile / "sub"
-    proc = _py(RUN_SHORT, {"CLIC_NATIVE_DIR": str(cache)})
-    assert "backend python" in proc.stdout, proc.stderr
-    warnings = [line for line in proc.stdout.splitlines() if line.startswith("WARNING")]
-    assert len(warnings) == 1 and "CLIC_NATIVE_DIR" in warnings[0], warnings
-    assert "Traceback" not in proc.stderr
+@pytest.mark.slow
+def test_install_without_a_compiler_is_pure_python(tmp_path):
+    """The wheel build falls back to pure Python when the kernel cannot be compiled."""
+    env = {**os.environ, "CXX": str(tmp_path / "no-such-c++"), "CC": str(tmp_path / "no-such-cc")}
+    proc = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-w", str(tmp_path),
+                           str(ROOT)], capture_output=True, text=True, timeout=1800, env=env)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    wheels = list(tmp_path.glob("clic-*.whl"))
+    assert len(wheels) == 1 and wheels[0].name.endswith("-py3-none-any.whl"), wheels
+    names = zipfile.ZipFile(wheels[0]).namelist()
+    assert "clic/urdf/five_bar.urdf" in names and "clic_viz/animation.py" in names
+    assert not [n for n in names if n.endswith(".so")]
 
 
 def _unprivileged(cmd: list[str]) -> list[str]:
@@ -205,19 +153,6 @@ def shared_dir():  # type: ignore[no-untyped-def]
         if sub.is_dir():
             sub.chmod(0o755)
     shutil.rmtree(folder, ignore_errors=True)
-
-
-def test_read_only_empty_cache_falls_back_with_one_warning(shared_dir):
-    cache = shared_dir / "ro"
-    cache.mkdir(mode=0o555)
-    cache.chmod(0o555)
-    env = {**os.environ, "CLIC_NATIVE_DIR": str(cache)}
-    proc = subprocess.run(_unprivileged([sys.executable, "-c", RUN_SHORT]), capture_output=True,
-                          text=True, timeout=300, cwd=ROOT, env=env)
-    assert proc.returncode == 0, proc.stderr
-    assert "backend python" in proc.stdout, proc.stdout + proc.stderr
-    warnings = [line for line in proc.stdout.splitlines() if line.startswith("WARNING")]
-    assert len(warnings) == 1 and "cannot be written" in warnings[0], warnings
 
 
 # -- severe 4: interrupted and killed batches leave nothing that claims to be complete --------

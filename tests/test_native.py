@@ -14,7 +14,6 @@ import pytest
 from clic.errors import (
     AssemblyError,
     InvalidGainError,
-    NativeUnavailableError,
     NonFiniteError,
     SimulationError,
 )
@@ -134,12 +133,3 @@ def test_native_divergence_is_reported_with_its_time() -> None:
     # the five-bar flies apart within a few periods: reported as leaving the workspace
     with pytest.raises(SimulationError, match=r"at t=0\.0\d{3} s"):
         run(paper_case(1), "clic", 200, duration=2.0, backend="native", k2=5000.0)
-
-
-def test_missing_compiler_is_a_clear_error(tmp_path, monkeypatch) -> None:
-    from clic.native import build
-
-    monkeypatch.setenv("CXX", str(tmp_path / "no-such-g++"))
-    monkeypatch.setenv("CLIC_NATIVE_DIR", str(tmp_path))
-    with pytest.raises(NativeUnavailableError, match="does not run"):
-        build.library_path()

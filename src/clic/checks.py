@@ -62,11 +62,11 @@ def constraint_dynamics(robot: Robot, q: NDArray, dq: NDArray, tau: NDArray,
     x = robot.full_configuration(q)
     v = robot.tangent_map(q) @ dq
     tau_tree = np.zeros(model.nv)
-    tau_tree[robot._ind] = tau
+    tau_tree[robot.independent] = tau
     tau_tree -= robot.damping * v
     prox = pin.ProximalSettings(1e-12, mu, 200)
     ddx = pin.constraintDynamics(model, data, x, v, tau_tree, cmodels, cdatas, prox)
-    return np.array(ddx)[robot._ind]
+    return np.array(ddx)[robot.independent]
 
 
 def _states(robot: Robot, count: int, seed: int) -> list[tuple[NDArray, ...]]:

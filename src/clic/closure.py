@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 from .errors import AssemblyError, ClosureError
 from .urdf import ConstraintSpec
 
-__all__ = ["Assembly", "ClosureSet"]
+__all__ = ["Assembly", "ClosureSet", "continuation"]
 
 # [m] lever between the points that pin a revolute or fixed cut's orientation
 _LEVER = 0.1
@@ -39,6 +39,13 @@ TANGENT_FILTER_RTOL = 1e-2
 RESIDUAL_TOL = 1e-13
 # [m] residual beyond which the mechanism is declared impossible to assemble
 ASSEMBLY_FAIL_TOL = 1e-9
+# Newton iterations of one solve
+MAX_NEWTON = 30
+# [rad or m] largest step of the continuation that keeps the closure solver on its branch
+CONTINUATION_STEP = 0.1
+# [rad or m] a jump from the last assembled posture beyond which the state has diverged (the
+# continuation would take millions of steps)
+MAX_JUMP = 1e3
 
 
 @dataclass
@@ -190,7 +197,7 @@ class ClosureSet:
         q: NDArray[np.float64],
         x_guess: NDArray[np.float64],
         S_prev: NDArray[np.float64] | None,
-        max_iter: int = 30,
+        max_iter: int = MAX_NEWTON,
     ) -> Assembly:
         """Newton on the passive joints from ``x_guess`` with the independent ones set to q.
 
@@ -231,3 +238,31 @@ class ClosureSet:
             f"residual {res:.3g} m after Newton; the configuration is outside the mechanism's "
             "workspace (or the constraint's two points can never coincide)"
         )
+
+
+def continuation(closures: ClosureSet, model: pin.Model, data: pin.Data, asm: Assembly,
+                 q: NDArray[np.float64]) -> Assembly:
+    """The assembly at q, reached from ``asm`` in steps of at most CONTINUATION_STEP.
+
+    Each step's guess is the previous solution moved along its tangent map, which keeps the
+    solver on the assembly branch it started on.
+
+    Raises:
+        AssemblyError: if q is more than MAX_JUMP from ``asm`` (a diverged state) or a step
+            cannot be assembled.
+
+    """
+    delta = q - asm.q
+    jump = float(np.max(np.abs(delta)))
+    if not jump <= MAX_JUMP:
+        raise AssemblyError(
+            f"the closure cannot be assembled at q={np.array2string(q, precision=4)}: it is "
+            f"{jump:.3g} rad from the last assembled posture (more than {MAX_JUMP:g}); the "
+            "state has diverged")
+    steps = max(1, int(np.ceil(jump / CONTINUATION_STEP)))
+    q_start = asm.q
+    for k in range(1, steps + 1):
+        qk = q if k == steps else q_start + delta * (k / steps)
+        guess = asm.x + asm.S @ (qk - asm.q)
+        asm = closures.solve(model, data, qk, guess, asm.S)
+    return asm

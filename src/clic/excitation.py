@@ -24,7 +24,16 @@ from numpy.typing import NDArray
 from .errors import InvalidGainError
 from .validation import positive
 
-__all__ = ["Excitation", "SlidingWindow"]
+__all__ = ["TE_RULES", "Excitation", "SlidingWindow", "window_periods"]
+
+
+#: the rules that fix T_e (module docstring)
+TE_RULES = ("first", "max")
+
+
+def window_periods(dt: float, tau_d: float) -> int:
+    """Control periods in a window of tau_d seconds (at least one)."""
+    return max(1, int(round(positive("tau_d", tau_d) / positive("dt", dt))))
 
 
 class SlidingWindow:
@@ -40,7 +49,7 @@ class SlidingWindow:
 
     def __init__(self, n: int, p: int, dt: float, tau_d: float) -> None:
         self.dt = positive("dt", dt)
-        self.m = max(1, int(round(positive("tau_d", tau_d) / dt)))  # periods in the window
+        self.m = window_periods(dt, tau_d)
         self.W = np.zeros((self.m + 1, n, p))
         self.y = np.zeros((self.m + 1, n))
         self.count = 0  # samples pushed
@@ -103,7 +112,7 @@ class Excitation:
 
     def __init__(self, n: int, p: int, dt: float, tau_d: float, rho: float,
                  rule: str = "first", stride: int = 10) -> None:
-        if rule not in ("first", "max"):
+        if rule not in TE_RULES:
             raise InvalidGainError(f"rule={rule!r}: use 'first' or 'max'")
         if stride < 1:
             raise InvalidGainError(f"stride={stride} must be >= 1")

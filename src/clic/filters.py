@@ -11,12 +11,34 @@ The filter works on arrays of any shape (a whole regressor matrix at once).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numpy.typing import NDArray
 
 from .validation import positive
 
-__all__ = ["FirstOrder"]
+__all__ = ["FilterWeights", "FirstOrder", "first_order_weights"]
+
+
+class FilterWeights(NamedTuple):
+    """One period of x' = -a x + gain a u: x+ = decay x + b_zoh u (held), or + b0 u_k + b1 u_k+1."""
+
+    decay: float
+    b_zoh: float
+    b0: float
+    b1: float
+
+
+def first_order_weights(a: float, dt: float, gain: float = 1.0) -> FilterWeights:
+    """The exact discretisation of the low-pass a/(s + a) at period dt (see module doc)."""
+    a = positive("filter pole", a)
+    dt = positive("dt", dt)
+    decay = float(np.exp(-a * dt))
+    one = 1.0 - decay
+    # response to a unit ramp over one period, divided by the period
+    ramp = one - (1.0 - decay - a * dt * decay) / (a * dt)
+    return FilterWeights(decay, gain * one, gain * (one - ramp), gain * ramp)
 
 
 class FirstOrder:
@@ -31,15 +53,9 @@ class FirstOrder:
     """
 
     def __init__(self, a: float, dt: float, shape: tuple[int, ...], gain: float = 1.0) -> None:
-        a = positive("filter pole", a)
-        dt = positive("dt", dt)
-        self.decay = float(np.exp(-a * dt))
-        one = 1.0 - self.decay
-        # response to a unit ramp over one period, divided by the period (see module doc)
-        ramp = one - (1.0 - self.decay - a * dt * self.decay) / (a * dt)
-        self.b_zoh = gain * one
-        self.b0 = gain * (one - ramp)  # weight of u_k
-        self.b1 = gain * ramp          # weight of u_{k+1}
+        self.weights = w = first_order_weights(a, dt, gain)
+        self.decay, self.b_zoh = w.decay, w.b_zoh
+        self.b0, self.b1 = w.b0, w.b1  # weights of u_k and u_{k+1}
         self.x = np.zeros(shape)
 
     def zoh(self, u_held: NDArray[np.float64]) -> NDArray[np.float64]:

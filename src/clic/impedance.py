@@ -11,15 +11,16 @@ controller then tracks q_r, and ``e = Md dde1 + Bd de1 + Kd e1`` with e1 = q_r -
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import FactorisationError, InvalidGainError, ShapeError
-from .validation import as_vector
+from .validation import as_vector, positive
 
-__all__ = ["ImpedanceModel", "ReferenceGenerator"]
+__all__ = ["ImpedanceModel", "ReferenceGenerator", "ReferenceMatrices", "reference_matrices"]
 
 
 def _diag(name: str, value: ArrayLike, n: int | None) -> NDArray[np.float64]:
@@ -124,6 +125,27 @@ class ImpedanceModel:
         return f"ImpedanceModel(Md={self.md.tolist()}, Bd={self.bd.tolist()}, Kd={self.kd.tolist()})"
 
 
+class ReferenceMatrices(NamedTuple):
+    """One period of the reference system (8) with xi linear in between (first-order hold)."""
+
+    Phi: NDArray[np.float64]  # state transition
+    G0: NDArray[np.float64]  # gain on xi_k
+    G1: NDArray[np.float64]  # gain on xi_{k+1} - xi_k
+
+
+def reference_matrices(impedance: ImpedanceModel, dt: float) -> ReferenceMatrices:
+    """Exact discretisation of (8) at period dt, from the exponential of an augmented system."""
+    n = impedance.n
+    dt = positive("dt", dt)
+    B = np.vstack([np.zeros((n, n)), np.eye(n)])
+    aug = np.zeros((4 * n, 4 * n))
+    aug[:2 * n, :2 * n] = impedance.A * dt
+    aug[:2 * n, 2 * n:3 * n] = B * dt
+    aug[2 * n:3 * n, 3 * n:] = np.eye(n)
+    E = scipy.linalg.expm(aug)
+    return ReferenceMatrices(E[:2 * n, :2 * n], E[:2 * n, 2 * n:3 * n], E[:2 * n, 3 * n:])
+
+
 class ReferenceGenerator:
     """The generated reference q_r of Eq. (6), propagated exactly between control ticks.
 
@@ -139,16 +161,7 @@ class ReferenceGenerator:
 
     def __init__(self, impedance: ImpedanceModel, dt: float) -> None:
         n = impedance.n
-        A = impedance.A
-        B = np.vstack([np.zeros((n, n)), np.eye(n)])
-        aug = np.zeros((4 * n, 4 * n))
-        aug[:2 * n, :2 * n] = A * dt
-        aug[:2 * n, 2 * n:3 * n] = B * dt
-        aug[2 * n:3 * n, 3 * n:] = np.eye(n)
-        E = scipy.linalg.expm(aug)
-        self.Phi = E[:2 * n, :2 * n]
-        self.G0 = E[:2 * n, 2 * n:3 * n]  # gain on xi_k
-        self.G1 = E[:2 * n, 3 * n:]       # gain on (xi_{k+1} - xi_k)
+        self.Phi, self.G0, self.G1 = reference_matrices(impedance, dt)
         self.impedance = impedance
         self.n = n
         self.state = np.zeros(2 * n)

@@ -18,28 +18,25 @@ and regressor ignore it, so clic adds it (and its regressor columns) itself.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
+from functools import cached_property
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from .closure import Assembly, ClosureSet
+from .closure import Assembly, ClosureSet, continuation
 from .consistency import check_massless, check_physical, check_readers, read_reference
 from .errors import AssemblyError, FrameNotFoundError, SingularInertiaError, UrdfError
 from .regressor import BaseParameters, Parametrisation, compute_base_parameters
 from .urdf import RobotSource, UrdfDocument, parse_urdf, resolve_robot
 from .validation import as_vector, finite_output
 
-__all__ = ["Robot", "load_robot"]
+__all__ = ["DESCRIPTION_FIELDS", "Robot", "RobotModel", "load_robot"]
 
 _PARAM_SUFFIXES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
-# [rad or m] largest step of the continuation that keeps the closure solver on its branch
-CONTINUATION_STEP = 0.1
-# [rad or m] a jump from the last assembled posture beyond which the state has diverged (the
-# continuation would take millions of steps)
-MAX_JUMP = 1e3
 _SEED = 20260101
 #: movable joints beyond which a robot is refused (see compute_base_parameters' cost)
 MAX_JOINTS = 256
@@ -105,8 +102,14 @@ def load_robot(
                  check_inertia=check_inertia)
 
 
-class Robot:
-    """A fixed-base robot, with or without loop closures, in independent coordinates.
+class RobotModel:
+    """The immutable description of a fixed-base robot, with or without loop closures.
+
+    Everything that does not change while the robot moves: the URDF, the Pinocchio model, the
+    closures, the index sets, the limits, the base parameters. One description can be shared
+    by any number of :class:`Robot` states (as Pinocchio's ``Model`` by its ``Data``), which
+    :meth:`create_state` makes cheaply; nothing here changes after construction (do not write
+    into its arrays or into ``model``).
 
     Args:
         source: a :class:`~clic.urdf.RobotSource`, a robot name or a URDF path.
@@ -119,10 +122,20 @@ class Robot:
             impossible body or a joint that moves no mass (:mod:`clic.consistency`).
 
     Attributes:
-        n: number of independent coordinates.
-        joint_names: names of the independent joints.
-        theta: the true base-parameter vector (inertial combinations, then friction).
+        n: number of independent coordinates; nv: of tree velocities.
+        joint_names, passive_names: the independent (actuated) and passive joints.
+        independent, passive: their tree velocity indices.
+        identity: whether the tangent map S is the identity (a tree listed in tree order).
+        model: the Pinocchio tree (closure point frames added, locked joints removed).
+        closures: the :class:`~clic.closure.ClosureSet`, or None for a tree.
+        damping: [N m s/rad] viscous friction per tree velocity (URDF ``<dynamics damping>``).
+        lower, upper, velocity_limit, effort_limit: URDF limits of the independent joints.
+        friction_joints: tree velocities with a friction parameter.
+        reference_assembly: the :class:`~clic.closure.Assembly` every state starts from, at q_ref.
+        pi, full_parameter_names: the 10 inertial parameters per body, then friction.
         base: the :class:`~clic.regressor.BaseParameters` (``theta = base.B @ pi``).
+        inertial_columns, friction_columns: the base columns, split (tree regressor, friction).
+        theta: the true base-parameter vector.
 
     """
 
@@ -136,66 +149,113 @@ class Robot:
         if not isinstance(source, RobotSource):
             source = resolve_robot(source)
         self.source = source
-        self.locked_joints = list(locked_joints or [])
+        self.locked_joints = tuple(locked_joints or ())
         self.check_inertia = bool(check_inertia)
         self.doc: UrdfDocument = parse_urdf(source.path)
         self.name = source.name
-        model = self._build_tree(self.doc, [*source.locked_joints, *(locked_joints or [])],
+        model = self._build_tree(self.doc, [*source.locked_joints, *self.locked_joints],
                                  self.check_inertia)
         movable = list(model.names)[1:]
         actuated = [j for j in self.doc.actuated if j in movable] or movable
         idx = {name: model.joints[model.getJointId(name)].idx_v for name in movable}
         self.joint_names: list[str] = actuated
         self.passive_names: list[str] = [j for j in movable if j not in actuated]
-        independent = np.array([idx[j] for j in actuated], dtype=np.intp)
-        passive = np.array([idx[j] for j in self.passive_names], dtype=np.intp)
-        if passive.size and not self.doc.constraints:
+        self.independent = np.array([idx[j] for j in actuated], dtype=np.intp)
+        self.passive = np.array([idx[j] for j in self.passive_names], dtype=np.intp)
+        if self.passive.size and not self.doc.constraints:
             raise UrdfError(
                 f"{self.name}: joints {self.passive_names} have no <transmission> and no "
                 "<constraint> determines them; add transmissions for every joint, or lock them"
             )
         self.closures = (
-            ClosureSet(model, self.doc.constraints, independent, passive)
+            ClosureSet(model, self.doc.constraints, self.independent, self.passive)
             if self.doc.constraints else None
         )
         self.model = model
-        self.data = model.createData()
         self.n = len(actuated)
         self.nv = model.nv
-        self._ind, self._pas = independent, passive
         # S is the identity only for a tree whose actuated joints are listed in tree order;
         # transmissions in another order make it a permutation, which must be applied
-        self._identity = self.closures is None and np.array_equal(independent, np.arange(self.nv))
+        self.identity = self.closures is None and np.array_equal(self.independent, np.arange(self.nv))
         self.damping = np.array(model.damping, dtype=float)
-        self.model.armature[:] = 0.0  # the regressor has no armature term (DESIGN.md 3)
-        self.lower = np.array(model.lowerPositionLimit[independent], dtype=float)
-        self.upper = np.array(model.upperPositionLimit[independent], dtype=float)
+        self.model.armature[:] = 0.0  # the regressor has no armature term (docs/design.md 3)
+        ind = self.independent
+        self.lower = np.array(model.lowerPositionLimit[ind], dtype=float)
+        self.upper = np.array(model.upperPositionLimit[ind], dtype=float)
         # [rad/s or m/s], [N m or N] URDF <limit velocity, effort> (0 where the URDF gives none)
-        self.velocity_limit = np.array(model.velocityLimit[independent], dtype=float)
-        self.effort_limit = np.array(model.effortLimit[independent], dtype=float)
-        self._friction_joints = [
-            j for j in range(self.nv) if j in set(independent.tolist()) or self.damping[j] != 0
-        ]
-        self._zeros_v = np.zeros(self.nv)
-        self._zeros_n = np.zeros(self.n)
-        self._eye_n = np.eye(self.n)
-        self._tril = np.tril_indices(self.nv, -1)
+        self.velocity_limit = np.array(model.velocityLimit[ind], dtype=float)
+        self.effort_limit = np.array(model.effortLimit[ind], dtype=float)
+        actuated_v = set(ind.tolist())
+        self.friction_joints = np.array(
+            [j for j in range(self.nv) if j in actuated_v or self.damping[j] != 0], dtype=np.intp)
         x0 = pin.neutral(model)
         if self.closures is None:
-            S = np.eye(self.nv)[:, independent]
-            self._asm = Assembly(x0[independent].copy(), x0, S, np.zeros((0, 0)), 0.0, 0)
+            S = np.eye(self.nv)[:, ind]
+            asm = Assembly(x0[ind].copy(), x0, S, np.zeros((0, 0)), 0.0, 0)
         else:
-            self._asm = self._seed_assembly(x0)
-        self.q_ref = self._asm.q.copy()
-        self._ref_asm = self._asm
+            asm = self._seed_assembly(x0)
+        self.reference_assembly = asm
+        self.q_ref = asm.q.copy()
+        state = Robot(self)  # a state of the description built so far: for what follows
         if self.check_inertia:
-            check_massless(self.mass_matrix(self.q_ref), self.joint_names, self.name)
+            check_massless(state.mass_matrix(self.q_ref), self.joint_names, self.name)
         self.pi = self._full_parameters()
         self.full_parameter_names = self._full_parameter_names()
-        self.base: BaseParameters = self._identify_base()
-        self._base_columns()
+        self.base: BaseParameters = self._identify_base(state)
+        ind_b = self.base.independent
+        n_in = 10 * (self.model.njoints - 1)
+        self.inertial_columns = ind_b[ind_b < n_in]
+        self.friction_columns = ind_b[ind_b >= n_in] - n_in
         self.theta: NDArray[np.float64] = self.base.B @ self.pi
-        self._asm = self._ref_asm
+        for value in vars(self).values():
+            if isinstance(value, np.ndarray):
+                value.setflags(write=False)
+        self._frozen = True
+
+    def __setattr__(self, name: str, value: object) -> None:
+        if self.__dict__.get("_frozen"):
+            raise AttributeError(f"RobotModel is immutable: {name!r} cannot be set (create "
+                                 "another RobotModel, or set it on your Robot state)")
+        super().__setattr__(name, value)
+
+    def create_state(self) -> Robot:
+        """A new :class:`Robot` of this description (its own Pinocchio data and assembly)."""
+        return Robot(self)
+
+    @cached_property
+    def kernel_model(self) -> object:
+        """The compiled kernel's copy of this description (:mod:`clic.native`), made once.
+
+        Raises:
+            NativeUnavailableError: if the kernel is not installed here.
+
+        """
+        from .native.robot import kernel_model
+
+        return kernel_model(self)
+
+    def frame_id(self, frame: str | int) -> int:
+        """Pinocchio id of a frame given by name (or an id, checked).
+
+        Raises:
+            FrameNotFoundError: for an unknown name or an id out of range (lists the frames).
+
+        """
+        if isinstance(frame, (int, np.integer)) and not isinstance(frame, bool):
+            if 0 <= int(frame) < self.model.nframes:
+                return int(frame)
+        elif isinstance(frame, str) and self.model.existFrame(frame):
+            return int(self.model.getFrameId(frame))
+        known = sorted({f.name for f in self.model.frames} - {"universe"})
+        raise FrameNotFoundError(
+            f"frame {frame!r} is not in robot {self.name!r} (ids 0..{self.model.nframes - 1}); "
+            f"known frames: {', '.join(known)}")
+
+
+    @property
+    def frame_names(self) -> list[str]:
+        """Names of the model's frames (links, joints, tool frames, closure points)."""
+        return [f.name for f in self.model.frames]
 
     # -- construction ----------------------------------------------------------------------
 
@@ -241,22 +301,22 @@ class Robot:
         a slightly perturbed q; the tangent map found there seeds the continuation back.
         """
         assert self.closures is not None
-        q_ref = x0[self._ind].copy()
+        data = self.model.createData()
+        q_ref = x0[self.independent].copy()
         rng = np.random.default_rng(_SEED)
         delta = 0.05 * rng.uniform(0.5, 1.0, self.n) * rng.choice([-1.0, 1.0], self.n)
-        asm = self.closures.solve(self.model, self.data, q_ref + delta, x0, None)
-        if asm.rank < self._pas.size:
+        asm = self.closures.solve(self.model, data, q_ref + delta, x0, None)
+        if asm.rank < self.passive.size:
             raise UrdfError(
                 f"{self.name}: the closures do not determine the passive joints "
-                f"{self.passive_names} (closure Jacobian rank {asm.rank} < {self._pas.size}); "
+                f"{self.passive_names} (closure Jacobian rank {asm.rank} < {self.passive.size}); "
                 "add a transmission or a constraint"
             )
-        self._asm = asm
-        return self._assemble(q_ref)
+        return continuation(self.closures, self.model, data, asm, q_ref)
 
     def _full_parameters(self) -> NDArray[np.float64]:
         inertial = [self.model.inertias[j].toDynamicParameters() for j in range(1, self.model.njoints)]
-        friction = self.damping[self._friction_joints]
+        friction = self.damping[self.friction_joints]
         return np.concatenate([*inertial, friction])
 
     def _body_names(self) -> list[str]:
@@ -271,10 +331,10 @@ class Robot:
         names = [f"{s}_{b}" for b in self._body_names() for s in _PARAM_SUFFIXES]
         joint_of_v = {self.model.joints[j].idx_v: self.model.names[j]
                       for j in range(1, self.model.njoints)}
-        names += [f"kv_{joint_of_v[j]}" for j in self._friction_joints]
+        names += [f"kv_{joint_of_v[j]}" for j in self.friction_joints]
         return names
 
-    def _identify_base(self) -> BaseParameters:
+    def _identify_base(self, state: Robot) -> BaseParameters:
         rng = np.random.default_rng(_SEED)
         p = self.pi.size
         states = int(np.ceil(3 * p / self.n)) + 10
@@ -286,35 +346,90 @@ class Robot:
             q = self.q_ref + span * rng.uniform(-0.5, 0.5, self.n)
             q = np.where(self.upper > self.lower, np.clip(q, self.lower, self.upper), q)
             try:
-                self._at(q)
+                state.full_configuration(q)
             except AssemblyError:
                 continue
             dq, phi1, phi2 = rng.standard_normal((3, self.n))
-            stack[rows:rows + self.n] = self._slotine_li(q, dq, phi1, phi2)
+            stack[rows:rows + self.n] = state.regressor_full(q, dq, phi1, phi2)
             rows += self.n
         return compute_base_parameters(stack[:rows], self.full_parameter_names)
+
+    def __repr__(self) -> str:
+        closures = [c.name for c in self.doc.constraints]
+        base = self.__dict__.get("base")
+        return (
+            f"RobotModel({self.name!r}, n={self.n}, joints={self.joint_names}, "
+            f"passive={self.passive_names}, closures={closures}, "
+            f"base_parameters={base.rank if base is not None else '?'})"
+        )
+
+
+#: the description's fields a Robot state exposes as its own (read them, do not write them)
+DESCRIPTION_FIELDS = (
+    "source", "locked_joints", "check_inertia", "doc", "name", "model", "closures", "n", "nv",
+    "joint_names", "passive_names", "independent", "passive", "identity", "damping", "lower",
+    "upper", "velocity_limit", "effort_limit", "friction_joints", "reference_assembly", "q_ref",
+    "pi", "full_parameter_names", "base", "inertial_columns", "friction_columns", "theta",
+)
+
+
+class Robot:
+    """One state of a robot: its Pinocchio data, its closure assembly, and every query on them.
+
+    ``Robot(source)`` loads a new :class:`RobotModel` (as :func:`load_robot`); ``Robot(model)``
+    or ``model.create_state()`` makes another state of an existing description, sharing it.
+    Every field of the description (``n``, ``joint_names``, ``theta``, ``base``, ``model``,
+    ...) reads on the state as on the description. Two states never share mutable data, so
+    each thread or controller can own one.
+
+    Args:
+        source: a :class:`RobotModel` to share, or what :class:`RobotModel` takes.
+        locked_joints, check_inertia: see :class:`RobotModel` (for a new description).
+
+    """
+
+    def __init__(
+        self,
+        source: RobotModel | RobotSource | str | os.PathLike[str],
+        *,
+        locked_joints: list[str] | None = None,
+        check_inertia: bool = True,
+    ) -> None:
+        if isinstance(source, RobotModel):
+            if locked_joints or not check_inertia:
+                raise UrdfError("locked_joints and check_inertia belong to a new RobotModel, "
+                                "not to a state of an existing one")
+            description = source
+        else:
+            description = RobotModel(source, locked_joints=locked_joints,
+                                     check_inertia=check_inertia)
+        self.description = description
+        for name in DESCRIPTION_FIELDS:  # aliases (no copies) of what the description has so far
+            if name in description.__dict__:
+                self.__dict__[name] = description.__dict__[name]
+        self.data = description.model.createData()
+        self._asm = dataclasses.replace(description.reference_assembly, cache={})
+        self._zeros_v = np.zeros(self.nv)
+        self._zeros_n = np.zeros(self.n)
+        self._eye_n = np.eye(self.n)
+        self._tril = np.tril_indices(self.nv, -1)
+        self._ind, self._pas = description.independent, description.passive
+        self._identity = description.identity
+        self._friction_joints = description.friction_joints
+        self._ii = description.__dict__.get("inertial_columns", slice(None))
+        self._fi = description.__dict__.get("friction_columns", slice(None))
+
+    def create_state(self) -> Robot:
+        """Another state of the same description (see :meth:`RobotModel.create_state`)."""
+        return Robot(self.description)
 
     # -- kinematics of the closed chain ------------------------------------------------------
 
     def _assemble(self, q: NDArray[np.float64]) -> Assembly:
         """Solve the passive joints at q by continuation from the current assembly."""
-        asm = self._asm
         assert self.closures is not None
-        delta = q - asm.q
-        jump = float(np.max(np.abs(delta)))
-        if not jump <= MAX_JUMP:
-            raise AssemblyError(
-                f"the closure cannot be assembled at q={np.array2string(q, precision=4)}: it is "
-                f"{jump:.3g} rad from the last assembled posture (more than {MAX_JUMP:g}); the "
-                "state has diverged")
-        steps = max(1, int(np.ceil(jump / CONTINUATION_STEP)))
-        q_start = asm.q
-        for k in range(1, steps + 1):
-            qk = q if k == steps else q_start + delta * (k / steps)
-            guess = asm.x + asm.S @ (qk - asm.q)
-            asm = self.closures.solve(self.model, self.data, qk, guess, asm.S)
-        self._asm = asm
-        return asm
+        self._asm = continuation(self.closures, self.model, self.data, self._asm, q)
+        return self._asm
 
     def _at(self, q: NDArray[np.float64]) -> Assembly:
         asm = self._asm
@@ -339,27 +454,13 @@ class Robot:
         return as_vector(name, value, self.n)
 
     def frame_id(self, frame: str | int) -> int:
-        """Pinocchio id of a frame given by name (or an id, checked).
-
-        Raises:
-            FrameNotFoundError: for an unknown name or an id out of range (lists the frames).
-
-        """
-        if isinstance(frame, (int, np.integer)) and not isinstance(frame, bool):
-            if 0 <= int(frame) < self.model.nframes:
-                return int(frame)
-        elif isinstance(frame, str) and self.model.existFrame(frame):
-            return int(self.model.getFrameId(frame))
-        known = sorted({f.name for f in self.model.frames} - {"universe"})
-        raise FrameNotFoundError(
-            f"frame {frame!r} is not in robot {self.name!r} (ids 0..{self.model.nframes - 1}); "
-            f"known frames: {', '.join(known)}")
-
+        """Pinocchio id of a frame given by name (or an id, checked): see RobotModel.frame_id."""
+        return self.description.frame_id(frame)
 
     @property
     def frame_names(self) -> list[str]:
         """Names of the model's frames (links, joints, tool frames, closure points)."""
-        return [f.name for f in self.model.frames]
+        return self.description.frame_names
 
     def full_configuration(self, q: ArrayLike) -> NDArray[np.float64]:
         """Tree configuration x (all joints, passive ones solved) for independent q."""
@@ -527,13 +628,6 @@ class Robot:
         q, dq = self._check("q", q), self._check("dq", dq)
         return self._slotine_li(q, dq, self._check("phi1", phi1), self._check("phi2", phi2))
 
-    def _base_columns(self) -> None:
-        """Split the base columns into inertial (tree regressor) and friction ones."""
-        ind = self.base.independent
-        n_in = 10 * (self.model.njoints - 1)
-        self._ii = ind[ind < n_in]
-        self._fi = ind[ind >= n_in] - n_in
-
     def regressor(self, q: ArrayLike, dq: ArrayLike, phi1: ArrayLike, phi2: ArrayLike) -> NDArray:
         """Slotine-Li regressor on the base parameters, Eq. (2).
 
@@ -590,8 +684,11 @@ class Robot:
         return Parametrisation(T, labels, sol)
 
     def clone(self) -> Robot:
-        """A new, independent instance of the same robot (own pin.Data and assembly state)."""
-        return Robot(self.source, locked_joints=self.locked_joints, check_inertia=self.check_inertia)
+        """Another state of the same description: own Pinocchio data and assembly, shared model.
+
+        Cheap (no URDF parsing, no base-parameter identification): see :meth:`create_state`.
+        """
+        return Robot(self.description)
 
     def __repr__(self) -> str:
         closures = [c.name for c in self.doc.constraints]

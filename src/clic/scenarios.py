@@ -133,11 +133,11 @@ def make_controller(name: str, scenario: Scenario, robot: Robot, dt: float,
     kw: dict[str, Any] = {**scenario.gains.get(name, {}), **overrides}
     th0 = scenario.theta_hat0
     native = use_native(backend)
-    clic_class: type[CLIC] = CLIC
+    clic_class: Callable[..., Controller] = CLIC
     if name.startswith("clic") and native:
         from .native.controller import NativeCLIC
 
-        clic_class = NativeCLIC
+        clic_class = NativeCLIC  # the same arguments and gains, the tick compiled
     factories: dict[str, Callable[[], Controller]] = {
         "clic": lambda: clic_class(*args, th0, **kw),
         "clic_no_beta": lambda: clic_class(*args, th0, encourage=False, **kw),

@@ -24,7 +24,7 @@ from ..validation import all_finite, as_vector, positive
 
 _F64 = np.dtype(np.float64)
 
-__all__ = ["Controller", "ImpedanceController", "RegressorModel"]
+__all__ = ["Controller", "ImpedanceController", "ImpedanceSetup", "RegressorModel"]
 
 
 class RegressorModel(Protocol):
@@ -36,7 +36,14 @@ class RegressorModel(Protocol):
 
 
 class Controller(ABC):
-    """The protocol of a sampled-data controller."""
+    """The protocol of a sampled-data controller (Python or compiled).
+
+    Attributes:
+        name: short name, used in logs and errors.
+        telemetry: what the last tick chooses to log (name -> array).
+        desired: the desired motion at the last tick (impedance controllers).
+
+    """
 
     name: str = "controller"
     telemetry: dict[str, NDArray[np.float64] | float]
@@ -50,8 +57,8 @@ class Controller(ABC):
         """Control torque u [N m] for the period starting at t."""
 
 
-class ImpedanceController(Controller):
-    """Shared parts: desired trajectory, reference generator (6), parametrised regressor.
+class ImpedanceSetup(Controller):
+    """What every impedance controller holds, Python or compiled: the problem it solves.
 
     Args:
         robot: the controller's model (structure only; a separate instance from the plant's).
@@ -79,11 +86,8 @@ class ImpedanceController(Controller):
         self.p = self.par.size
         self.theta_hat0 = (np.zeros(self.p) if theta_hat0 is None
                            else as_vector("theta_hat0", theta_hat0, self.p).copy())
-        self.theta_hat = self.theta_hat0.copy()
-        self.reference = ReferenceGenerator(impedance, dt)
         self.desired: Desired = trajectory(0.0)
         self.telemetry = {}
-        self._compiled: RegressorModel | None = None
 
     def measured(self, q: ArrayLike, dq: ArrayLike, tau_e: ArrayLike
                  ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
@@ -101,6 +105,25 @@ class ImpedanceController(Controller):
                 and all_finite(q, dq, tau_e)):  # the control loop's fast path
             return q, dq, tau_e
         return as_vector("q", q, n), as_vector("dq", dq, n), as_vector("tau_e", tau_e, n)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(robot={self.robot.name!r}, {self.impedance}, dt={self.dt})"
+
+
+class ImpedanceController(ImpedanceSetup):
+    """The Python controllers' shared parts: reference generator (6), parametrised regressor.
+
+    Args: as :class:`ImpedanceSetup`.
+
+    """
+
+    def __init__(self, robot: Robot, impedance: ImpedanceModel, trajectory: Trajectory, dt: float,
+                 parametrisation: Parametrisation | None = None,
+                 theta_hat0: ArrayLike | None = None) -> None:
+        super().__init__(robot, impedance, trajectory, dt, parametrisation, theta_hat0)
+        self.theta_hat = self.theta_hat0.copy()
+        self.reference = ReferenceGenerator(impedance, dt)
+        self._compiled: RegressorModel | None = None
 
     def use_compiled_model(self, model: RegressorModel) -> None:
         """Evaluate the regressor with ``model`` instead of the Python model.
@@ -130,6 +153,3 @@ class ImpedanceController(Controller):
         values.setdefault("e2", (ref.dq_r - dq) + (ref.q_r - q))
         self.telemetry = {"q_r": ref.q_r.copy(), "dq_r": ref.dq_r.copy(),
                           "theta_hat": self.theta_hat.copy(), **values}
-
-    def __repr__(self) -> str:
-        return f"{type(self).__name__}(robot={self.robot.name!r}, {self.impedance}, dt={self.dt})"

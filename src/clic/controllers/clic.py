@@ -22,11 +22,14 @@ uses the held torque exactly (ZOH) and the sampled tau_e with a first-order hold
 
 from __future__ import annotations
 
+from dataclasses import dataclass, fields, replace
+
 import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
-from ..excitation import Excitation
+from ..errors import InvalidGainError
+from ..excitation import TE_RULES, Excitation
 from ..filters import FirstOrder
 from ..impedance import ImpedanceModel
 from ..model import Robot
@@ -35,7 +38,7 @@ from ..trajectory import Trajectory
 from ..validation import positive, positive_gain
 from .base import ImpedanceController
 
-__all__ = ["CLIC", "beta"]
+__all__ = ["CLIC", "CLICGains", "beta", "clic_gains"]
 
 
 def beta(e2: NDArray[np.float64], tau_e: NDArray[np.float64], eps: float) -> NDArray[np.float64]:
@@ -47,14 +50,13 @@ def beta(e2: NDArray[np.float64], tau_e: NDArray[np.float64], eps: float) -> NDA
     return (1.0 - np.tanh(s / eps)) * tau_e if s >= 0.0 else tau_e.copy()
 
 
-class CLIC(ImpedanceController):
-    """Composite-learning impedance control, Eqs. (12), (13), (21).
+@dataclass(frozen=True)
+class CLICGains:
+    """The gains of CLIC, checked once: what the Python and the compiled controller both take.
 
-    Args:
-        robot, impedance, trajectory, dt, parametrisation, theta_hat0: see
-            :class:`~clic.controllers.base.ImpedanceController`.
+    Attributes:
         k1: [1/s] gain of e2 = de1 + k1 e1.
-        k2: [N m s/rad] feedback gain (scalar or one per joint).
+        k2: [N m s/rad] feedback gain, one per joint (a scalar is broadcast by :meth:`checked`).
         gamma: learning rate.
         k_p: weight of the prediction error (0: composite-free adaptation).
         eps: [N m rad/s] width of the transition zone of beta.
@@ -67,29 +69,84 @@ class CLIC(ImpedanceController):
 
     """
 
-    name = "clic"
+    k1: float = 1.0
+    k2: ArrayLike = 2.0
+    gamma: float = 2.0
+    k_p: float = 4.0
+    eps: float = 0.01
+    alpha: float = 1.0
+    tau_d: float = 4.0
+    rho: float = 0.01
+    encourage: bool = True
+    te_rule: str = "first"
+
+    def checked(self, n: int) -> CLICGains:
+        """The same gains validated for n joints (k2 as a read-only vector of n entries).
+
+        Raises:
+            InvalidGainError: for a gain out of its range or an unknown T_e rule.
+
+        """
+        if self.te_rule not in TE_RULES:
+            raise InvalidGainError(f"te_rule={self.te_rule!r}: use one of {', '.join(TE_RULES)}")
+        k2 = positive_gain("k2", self.k2, n)
+        k2.setflags(write=False)
+        return replace(self, k1=positive("k1", self.k1), k2=k2, gamma=positive("gamma", self.gamma),
+                       k_p=positive("k_p", self.k_p, allow_zero=True), eps=positive("eps", self.eps),
+                       alpha=positive("alpha", self.alpha), tau_d=positive("tau_d", self.tau_d),
+                       rho=positive("rho", self.rho), encourage=bool(self.encourage))
+
+    @property
+    def name(self) -> str:
+        """``clic``, ``clic_no_beta`` (no encouragement term) or ``clic_kp0`` (k_p = 0)."""
+        if not self.encourage:
+            return "clic_no_beta"
+        return "clic_kp0" if self.k_p == 0.0 else "clic"
+
+
+_GAIN_NAMES = frozenset(f.name for f in fields(CLICGains))
+
+
+def clic_gains(n: int, gains: CLICGains | None, overrides: dict[str, object]) -> CLICGains:
+    """``gains`` (default :class:`CLICGains`) with keyword ``overrides``, checked for n joints.
+
+    Raises:
+        InvalidGainError: for an unknown gain name or a gain out of its range.
+
+    """
+    base = gains or CLICGains()
+    unknown = sorted(set(overrides) - _GAIN_NAMES)
+    if unknown:
+        raise InvalidGainError(f"unknown CLIC gains {unknown}; the gains are "
+                               f"{', '.join(f.name for f in fields(CLICGains))}")
+    return replace(base, **overrides).checked(n)  # type: ignore[arg-type]
+
+
+class CLIC(ImpedanceController):
+    """Composite-learning impedance control, Eqs. (12), (13), (21).
+
+    Args:
+        robot, impedance, trajectory, dt, parametrisation, theta_hat0: see
+            :class:`~clic.controllers.base.ImpedanceSetup`.
+        gains: the :class:`CLICGains` (default: the paper's); keyword arguments (``gamma=...``)
+            override single gains.
+
+    Attributes:
+        gains: the checked :class:`CLICGains`.
+
+    """
 
     def __init__(self, robot: Robot, impedance: ImpedanceModel, trajectory: Trajectory, dt: float,
                  parametrisation: Parametrisation | None = None,
-                 theta_hat0: ArrayLike | None = None, *, k1: float = 1.0, k2: ArrayLike = 2.0,
-                 gamma: float = 2.0, k_p: float = 4.0, eps: float = 0.01, alpha: float = 1.0,
-                 tau_d: float = 4.0, rho: float = 0.01, encourage: bool = True,
-                 te_rule: str = "first") -> None:
+                 theta_hat0: ArrayLike | None = None, gains: CLICGains | None = None,
+                 **overrides: object) -> None:
         super().__init__(robot, impedance, trajectory, dt, parametrisation, theta_hat0)
-        self.k1, self.k2 = positive("k1", k1), positive_gain("k2", k2, robot.n)
-        self.gamma = positive("gamma", gamma)
-        self.k_p = positive("k_p", k_p, allow_zero=True)
-        self.eps, self.alpha = positive("eps", eps), positive("alpha", alpha)
-        self.tau_d, self.rho = positive("tau_d", tau_d), positive("rho", rho)
-        self.encourage, self.te_rule = bool(encourage), te_rule
+        self.gains = g = clic_gains(robot.n, gains, overrides)
+        self.name = g.name
         n, p = robot.n, self.p
-        self._lp_Z = FirstOrder(self.alpha, dt, (n, p))
-        self._lp_y = FirstOrder(self.alpha, dt, (n,))
-        self.excitation = Excitation(n, p, dt, self.tau_d, self.rho, te_rule)
-        if not encourage:
-            self.name = "clic_no_beta"
-        elif self.k_p == 0.0:
-            self.name = "clic_kp0"
+        self._lp_Z = FirstOrder(g.alpha, dt, (n, p))
+        self._lp_y = FirstOrder(g.alpha, dt, (n,))
+        self.excitation = Excitation(n, p, dt, g.tau_d, g.rho, g.te_rule)
 
     @property
     def T_e(self) -> float | None:
@@ -100,16 +157,17 @@ class CLIC(ImpedanceController):
         T = self.par.T
         Yp = self.robot.momentum_regressor(q, dq) @ T
         Yo = self.robot.remaining_regressor(q, dq) @ T
-        return Yp, Yo - self.alpha * Yp
+        return Yp, Yo - self.gains.alpha * Yp
 
     def reset(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> None:
         """Start at t with q_r = q, dq_r = dq and all filters at rest (W(t) = 0, y(t) = 0)."""
         q, dq, tau_e = self.measured(q, dq, tau_e)
         self.theta_hat = self.theta_hat0.copy()
         self._reference(t, tau_e, True, q, dq)
-        self.excitation = Excitation(self.robot.n, self.p, self.dt, self.tau_d, self.rho, self.te_rule)
+        g = self.gains
+        self.excitation = Excitation(self.robot.n, self.p, self.dt, g.tau_d, g.rho, g.te_rule)
         Yp, Z = self._regressors_for_W(q, dq)
-        self._lp_Z.x = -self.alpha * Yp  # phi * d/dt(Y_p) starts from zero with Y_p(0) != 0
+        self._lp_Z.x = -self.gains.alpha * Yp  # phi * d/dt(Y_p) starts from zero with Y_p(0) != 0
         self._lp_y.x = np.zeros(self.robot.n)
         self._Z, self._tau_e, self._u = Z, tau_e.copy(), None
         self._lu_key: float | None = None
@@ -121,7 +179,7 @@ class CLIC(ImpedanceController):
             self._lp_y.zoh(self._u)
             self._lp_y.x += self._lp_y.b0 * self._tau_e + self._lp_y.b1 * tau_e
         self._Z, self._tau_e = Z, tau_e.copy()
-        W = self.alpha * Yp + self._lp_Z.x
+        W = self.gains.alpha * Yp + self._lp_Z.x
         self.excitation.push(t, W, self._lp_y.x)
 
     def step(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> NDArray[np.float64]:
@@ -131,10 +189,10 @@ class CLIC(ImpedanceController):
             self._reference(t, tau_e, False, q, dq)
         ref = self.reference
         e1, de1 = ref.q_r - q, ref.dq_r - dq
-        e2 = de1 + self.k1 * e1
-        Y = self.Y(q, dq, ref.ddq_r + self.k1 * de1, dq + e2)
-        b = beta(e2, tau_e, self.eps) if self.encourage else tau_e
-        u = self.k2 * e2 + Y @ self.theta_hat - b
+        e2 = de1 + self.gains.k1 * e1
+        Y = self.Y(q, dq, ref.ddq_r + self.gains.k1 * de1, dq + e2)
+        b = beta(e2, tau_e, self.gains.eps) if self.gains.encourage else tau_e
+        u = self.gains.k2 * e2 + Y @ self.theta_hat - b
         self._filters(t, q, dq, tau_e)
         ex = self.excitation
         e_p = ex.prediction_error(self.theta_hat)
@@ -151,10 +209,10 @@ class CLIC(ImpedanceController):
         needs dt gamma k_p lambda_max < 2, which a heavy arm's window breaks); its LU factors
         are computed once per Q_e.
         """
-        ex, step = self.excitation, self.dt * self.gamma
-        if ex.T_e is None or self.k_p == 0.0:
+        ex, step = self.excitation, self.dt * self.gains.gamma
+        if ex.T_e is None or self.gains.k_p == 0.0:
             return self.theta_hat + step * grad
         if self._lu_key != ex.T_e:
-            self._lu = scipy.linalg.lu_factor(np.eye(self.p) + step * self.k_p * ex.Q_e)
+            self._lu = scipy.linalg.lu_factor(np.eye(self.p) + step * self.gains.k_p * ex.Q_e)
             self._lu_key = ex.T_e
-        return scipy.linalg.lu_solve(self._lu, self.theta_hat + step * (grad + self.k_p * ex.N_e))
+        return scipy.linalg.lu_solve(self._lu, self.theta_hat + step * (grad + self.gains.k_p * ex.N_e))

@@ -11,24 +11,42 @@ Python handles signals, so Ctrl-C stops a run within one chunk's time.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import ClicError, ShapeError
-from ..forces import sample_forces
+from ..errors import ClicError, ShapeError, SimulationError
+from ..forces import ForceProfile, sample_forces
+from ..impedance import ImpedanceModel
+from ..recording import CHUNK_TICKS, Recorder
 from ..trajectory import sample
-from .controller import NativeCLIC, telemetry_of
-from .robot import NativeRobot, check, ptr
+from . import kernel
+from .controller import NativeCLIC, split_telemetry, telemetry_width
+from .robot import NativeRobot
 
-if TYPE_CHECKING:
-    from ..sim import Recorder, Simulator
-
-__all__ = ["run_native"]
+__all__ = ["LoopHost", "run_native"]
 
 
-def _forces(sim: Simulator, t: NDArray, ticks: int) -> tuple[NDArray | None, NDArray | None]:
+class LoopHost(Protocol):
+    """What the compiled loop reads of the simulator that drives it (clic.sim.Simulator)."""
+
+    controller: object
+    impedance: ImpedanceModel
+    force: ForceProfile | None
+    frame_id: int
+    dt: float
+    substeps: int
+    torque_limit: NDArray[np.float64] | None
+
+    def check_guard(self, k0: int, q: NDArray, dq: NDArray, u: NDArray) -> None:
+        """Raise if a logged row is outside the divergence guard."""
+
+    def failure(self, t: float, why: str) -> SimulationError:
+        """The error of a run that failed at time t."""
+
+
+def _forces(sim: LoopHost, t: NDArray, ticks: int) -> tuple[NDArray | None, NDArray | None]:
     """f_e at the ticks ``t`` and at their RK4 stage times t + j h + {0, h/2, h}.
 
     The run's last tick has no RK4 period: its stage rows stay zero (not evaluated).
@@ -44,7 +62,7 @@ def _forces(sim: Simulator, t: NDArray, ticks: int) -> tuple[NDArray | None, NDA
     return np.ascontiguousarray(sample_forces(sim.force, t)), stages
 
 
-def run_native(sim: Simulator, plant: NativeRobot, q0: NDArray, dq0: NDArray, ticks: int,
+def run_native(sim: LoopHost, plant: NativeRobot, q0: NDArray, dq0: NDArray, ticks: int,
                recorder: Recorder, progress: Callable[[float], None] | None) -> None:
     """Run ``ticks`` control periods in the kernel, chunk by chunk, into ``recorder``.
 
@@ -53,17 +71,15 @@ def run_native(sim: Simulator, plant: NativeRobot, q0: NDArray, dq0: NDArray, ti
             model outside its workspace (the message names the time, like the Python loop's).
 
     """
-    from ..sim import CHUNK_TICKS
-
     ctrl = sim.controller
     assert isinstance(ctrl, NativeCLIC)
     n, p, dt = plant.n, ctrl.p, sim.dt
-    lib = ctrl._lib
+    simulate = kernel().simulate
     limit = None if sim.torque_limit is None else np.ascontiguousarray(sim.torque_limit, dtype=float)
     q = np.array(q0, dtype=float)
     dq = np.array(dq0, dtype=float)
     u_prev = np.zeros(n)
-    done = np.zeros(2, dtype=np.intc)
+    done = np.zeros(2, dtype=np.int32)
     imp = sim.impedance
     tel = np.zeros(0)
     for k0 in range(0, ticks, CHUNK_TICKS):
@@ -97,32 +113,29 @@ def run_native(sim: Simulator, plant: NativeRobot, q0: NDArray, dq0: NDArray, ti
             f_tick, f_stage = np.ascontiguousarray(f_tick[:count]), np.ascontiguousarray(f_stage[:count])
         out = np.zeros((count, 3 * n))
         u, tau_e = np.zeros((count, n)), np.zeros((count, n))
-        tel = np.zeros((count, 4 * n + 2 * p + 2))
-        status = lib.clic_simulate(
-            plant.handle, ctrl.handle, k0, count, ticks, dt, sim.substeps, ptr(q), ptr(dq),
-            ptr(u_prev), ptr(desired), None if f_tick is None else ptr(f_tick),
-            None if f_stage is None else ptr(f_stage), sim.frame_id,
-            None if limit is None else ptr(limit), ptr(out), ptr(u), ptr(tau_e), ptr(tel), ptr(done))
+        tel = np.zeros((count, telemetry_width(n, p)))
+        try:
+            simulate(plant.state, ctrl.kernel, k0, count, ticks, dt, sim.substeps, sim.frame_id,
+                     q, dq, u_prev, desired, f_tick, f_stage, limit, out, u, tau_e, tel, done)
+            failed = None
+        except ClicError as exc:
+            failed = exc
         rows = int(done[0])
         sim.check_guard(k0, out[:rows, :n], out[:rows, n:2 * n], u[:rows])  # the first violation wins
-        if status:
-            t_fail = int(done[1]) * dt
-            try:
-                check(status)
-            except ClicError as exc:
-                raise sim.failure(t_fail, str(exc)) from exc
+        if failed is not None:
+            raise sim.failure(int(done[1]) * dt, str(failed)) from failed
         series = {"t": t, "q": out[:, :n], "dq": out[:, n:2 * n], "ddq": out[:, 2 * n:], "u": u,
                   "tau_e": tau_e, "f_e": np.zeros((count, 3)) if f_tick is None else f_tick,
                   "q_d": desired[:, :n], "dq_d": desired[:, n:2 * n], "ddq_d": desired[:, 2 * n:]}
         series["e"] = imp.error(series["q"], series["dq"], series["ddq"], series["q_d"],
                                 series["dq_d"], series["ddq_d"], tau_e)
-        series.update(telemetry_of(tel, n, p))
+        telemetry = split_telemetry(tel, n, p)
+        telemetry.pop("T_e")
+        series.update(telemetry)
         recorder.add(k0, series)
         if bad is not None:
             raise sim.failure((k0 + bad) * dt, "the desired motion or the force profile is not "
                                                "finite at this tick")
         if progress is not None:
             progress((k0 + count) / ticks)
-    ctrl._tel[:] = tel[-1]
-    ctrl._stepped = True
-    ctrl.desired = ctrl.trajectory(float((ticks - 1) * dt))
+    ctrl.finish_run(float((ticks - 1) * dt), tel[-1])

@@ -1,0 +1,220 @@
+// The CLIC controller: clic.controllers.clic.CLIC with clic.impedance.ReferenceGenerator,
+// clic.filters.FirstOrder and clic.excitation.{SlidingWindow, Excitation}.
+#include <Eigen/Eigenvalues>
+
+#include <cmath>
+#include <limits>
+
+#include "kernel.hpp"
+
+namespace clic {
+
+const std::vector<Field> TELEMETRY = {
+    {"q_r", 'n', Field::Q_R}, {"dq_r", 'n', Field::DQ_R}, {"theta_hat", 'p', Field::THETA_HAT},
+    {"e2", 'n', Field::E2}, {"beta", 'n', Field::BETA}, {"e_p", 'p', Field::E_P},
+    {"lambda_min", '1', Field::LAMBDA_MIN}, {"T_e", '1', Field::T_E}};
+
+static int field_size(const Field& f, int n, int p) {
+  return f.size == 'n' ? n : f.size == 'p' ? p : 1;
+}
+
+int telemetry_width(int n, int p) {
+  int w = 0;
+  for (const auto& f : TELEMETRY) w += field_size(f, n, p);
+  return w;
+}
+
+Clic::Clic(Robot* robot, ClicConstants constants)
+    : r(robot), n(robot->n), p((int)constants.T.cols()), pb(robot->M.pb), k(std::move(constants)) {
+  if (k.T.rows() != pb || k.k2.size() != n || k.md.size() != n || k.bd.size() != n ||
+      k.kd.size() != n || k.theta0.size() != p || k.Phi.rows() != 2 * n || k.Phi.cols() != 2 * n ||
+      k.G0.rows() != 2 * n || k.G0.cols() != n || k.G1.rows() != 2 * n || k.G1.cols() != n ||
+      k.m < 1 || k.stride < 1)
+    throw std::invalid_argument("kernel CLIC: constants of the wrong size");
+  T_identity = pb == p && k.T.isIdentity(0.0);
+  Wbuf.assign(k.m + 1, Mat::Zero(n, p));
+  ybuf.assign(k.m + 1, Vec::Zero(n));
+  Yb.resize(n, pb); Ypb.resize(n, pb); Yob.resize(n, pb);
+  reset_state();
+}
+
+void Clic::reset_state() {
+  theta = k.theta0;
+  theta_logged = theta;
+  count = 0; ticks = 0; has_Te = false; Te = 0.0; lambda_min = 0.0; lambda_e = 0.0;
+  SQ = Mat::Zero(p, p); Q = SQ; Ffirst = SQ; Qe = SQ; F_new = SQ;
+  SN = Vec::Zero(p); N = SN; Gfirst = SN; Ne = SN; G_new = SN;
+  for (auto& w : Wbuf) w.setZero();
+  for (auto& y : ybuf) y.setZero();
+  lu_valid = false;
+  has_u = false;
+  e2 = Vec::Zero(n); beta = Vec::Zero(n); e_p = Vec::Zero(p);
+  state = Vec::Zero(2 * n);
+}
+
+Vec Clic::xi_of(const Vec& qd, const Vec& dqd, const Vec& ddqd, const Vec& tau_e) const {
+  return ddqd + (k.bd.cwiseProduct(dqd) + k.kd.cwiseProduct(qd) + tau_e).cwiseQuotient(k.md);
+}
+
+// CLIC._regressors_for_W: Y_p T and Z = (Y_o - alpha Y_p) T
+void Clic::regressors_for_W(const Vec& dq) {
+  r->momentum_remaining(dq, Ypb, Yob);
+  if (T_identity) {
+    Yp = Ypb;
+    Z = Yob - k.alpha * Ypb;
+  } else {
+    Yp.noalias() = Ypb * k.T;
+    Z.noalias() = (Yob - k.alpha * Ypb) * k.T;
+  }
+}
+
+void Clic::reset(const Vec& q, const Vec& dq, const Vec& tau_e, const Vec& qd, const Vec& dqd,
+                 const Vec& ddqd) {
+  reset_state();
+  state << q, dq;
+  xi = xi_of(qd, dqd, ddqd, tau_e);
+  r->at(q);
+  regressors_for_W(dq);
+  lpZ = -k.alpha * Yp;
+  lpy = Vec::Zero(n);
+  Zprev = Z;
+  tau_prev = tau_e;
+}
+
+// SlidingWindow.push. Q, SQ, F are symmetric: only their lower triangles are kept (rank-n
+// updates); Q_e is stored whole when it is frozen.
+void Clic::window_push(const Mat& Wk, const Vec& yk) {
+  const int slots = k.m + 1;
+  const int slot = (int)(count % slots);
+  F_new.setZero();
+  F_new.selfadjointView<Eigen::Lower>().rankUpdate(Wk.transpose());
+  G_new.noalias() = Wk.transpose() * yk;
+  if (count > k.m) {
+    SQ.triangularView<Eigen::Lower>() -= Ffirst;
+    SN -= Gfirst;
+  }
+  Wbuf[slot] = Wk;
+  ybuf[slot] = yk;
+  SQ.triangularView<Eigen::Lower>() += F_new;
+  SN += G_new;
+  count += 1;
+  if (count % slots == 0) {  // once per window: exact sums
+    SQ.setZero();
+    SN.setZero();
+    for (int j = 0; j < slots; ++j) {
+      SQ.selfadjointView<Eigen::Lower>().rankUpdate(Wbuf[j].transpose());
+      SN.noalias() += Wbuf[j].transpose() * ybuf[j];
+    }
+  }
+  if (count == 1) {
+    Ffirst = F_new;
+    Gfirst = G_new;
+    Q.setZero();
+    N.setZero();
+    return;
+  }
+  if (count > k.m) {
+    const int first = (int)(count % slots);
+    Ffirst.setZero();
+    Ffirst.selfadjointView<Eigen::Lower>().rankUpdate(Wbuf[first].transpose());
+    Gfirst.noalias() = Wbuf[first].transpose() * ybuf[first];
+  }
+  Q.triangularView<Eigen::Lower>() = k.dt * (SQ - 0.5 * (Ffirst + F_new));
+  N = k.dt * (SN - 0.5 * (Gfirst + G_new));
+}
+
+// Excitation.push
+void Clic::excitation_push(double t, const Mat& Wk, const Vec& yk) {
+  window_push(Wk, yk);
+  ticks += 1;
+  const bool full = count > k.m;
+  const bool searching = !has_Te || k.rule_max;
+  if (!(searching && full) && (ticks % k.stride)) return;
+  Eigen::SelfAdjointEigenSolver<Mat> es(Q, Eigen::EigenvaluesOnly);
+  lambda_min = es.eigenvalues()[0];
+  if (full && lambda_min >= k.rho && (!has_Te || (k.rule_max && lambda_min > lambda_e))) {
+    has_Te = true;
+    Te = t;
+    Qe = Q.selfadjointView<Eigen::Lower>();
+    Ne = N;
+    lambda_e = lambda_min;
+  }
+}
+
+void Clic::step(double t, const Vec& q, const Vec& dq, const Vec& tau_e, const Vec& qd,
+                const Vec& dqd, const Vec& ddqd, Vec& u) {
+  theta_logged = theta;  // the log holds the estimate before this tick's update
+  if (has_u) {  // ReferenceGenerator.advance
+    Vec xi_next = xi_of(qd, dqd, ddqd, tau_e);
+    state = k.Phi * state + k.G0 * xi + k.G1 * (xi_next - xi);
+    xi = xi_next;
+  }
+  const Vec q_r = state.head(n), dq_r = state.tail(n);
+  const Vec ddq_r = xi - (k.kd.cwiseProduct(q_r) + k.bd.cwiseProduct(dq_r)).cwiseQuotient(k.md);
+  const Vec e1 = q_r - q, de1 = dq_r - dq;
+  e2 = de1 + k.k1 * e1;
+  r->at(q);
+  r->regressor(dq, ddq_r + k.k1 * de1, dq + e2, Yb);
+  if (T_identity) Y = Yb; else Y.noalias() = Yb * k.T;
+  if (k.encourage) {
+    const double s = e2.dot(tau_e);
+    beta = s >= 0.0 ? Vec((1.0 - std::tanh(s / k.eps)) * tau_e) : tau_e;
+  } else {
+    beta = tau_e;
+  }
+  u = k.k2.cwiseProduct(e2) + Y * theta - beta;
+  // CLIC._filters
+  regressors_for_W(dq);
+  if (has_u) {
+    lpZ *= k.decay;
+    lpZ += k.b0 * Zprev + k.b1 * Z;
+    lpy *= k.decay;
+    lpy += k.b_zoh * u_prev;
+    lpy += k.b0 * tau_prev + k.b1 * tau_e;
+  }
+  Zprev = Z;
+  tau_prev = tau_e;
+  W = k.alpha * Yp + lpZ;
+  excitation_push(t, W, lpy);
+  if (has_Te) e_p = Ne - Qe * theta; else e_p.setZero();
+  // CLIC._update
+  const double stp = k.dt * k.gamma;
+  const Vec grad = Y.transpose() * e2;
+  if (!has_Te || k.kp == 0.0) {
+    theta += stp * grad;
+  } else {
+    if (!lu_valid || lu_key != Te) {
+      lu.compute(Mat::Identity(p, p) + stp * k.kp * Qe);
+      lu_valid = true;
+      lu_key = Te;
+    }
+    theta = lu.solve(theta + stp * (grad + k.kp * Ne));
+  }
+  u_prev = u;
+  has_u = true;
+}
+
+void Clic::set_theta(const Vec& theta_new) {
+  if (theta_new.size() != p) throw std::invalid_argument("theta_hat of the wrong size");
+  if (!theta_new.allFinite()) throw NonFiniteError("theta_hat holds non-finite values");
+  theta = theta_new;
+}
+
+// one telemetry row, in the order of TELEMETRY
+void Clic::telemetry(double* out) const {
+  for (const auto& f : TELEMETRY) {
+    switch (f.id) {
+      case Field::Q_R: Eigen::Map<Vec>(out, n) = state.head(n); break;
+      case Field::DQ_R: Eigen::Map<Vec>(out, n) = state.tail(n); break;
+      case Field::THETA_HAT: Eigen::Map<Vec>(out, p) = theta_logged; break;
+      case Field::E2: Eigen::Map<Vec>(out, n) = e2; break;
+      case Field::BETA: Eigen::Map<Vec>(out, n) = beta; break;
+      case Field::E_P: Eigen::Map<Vec>(out, p) = e_p; break;
+      case Field::LAMBDA_MIN: *out = lambda_min; break;
+      case Field::T_E: *out = has_Te ? Te : std::numeric_limits<double>::quiet_NaN(); break;
+    }
+    out += field_size(f, n, p);
+  }
+}
+
+}  // namespace clic

@@ -1,0 +1,231 @@
+// clic's compiled kernel: the robot model, the CLIC tick and the sampled-data loop in C++.
+//
+// The same mathematics as the Python reference implementation, line for line:
+//   Model      <-> clic.model.RobotModel (the immutable description: Pinocchio model, index
+//                  sets, closure point frames, base columns, tolerances, reference assembly)
+//   Robot      <-> clic.model.Robot (one user's state: Pinocchio data and the assembly; the
+//                  tangent map, acceleration bias, polarised Slotine-Li / momentum / remaining
+//                  regressors and forward dynamics computed with it)
+//   Clic       <-> clic.controllers.clic.CLIC with clic.impedance.ReferenceGenerator,
+//                  clic.filters.FirstOrder and clic.excitation.{SlidingWindow, Excitation}
+//   simulate   <-> clic.sim.Simulator.run (RK4, torque held, f_e at every stage), by chunks
+// Every constant (tolerances, matrix exponentials, filter weights, base columns, ...) is
+// computed in Python and handed over; this code only does the per-tick arithmetic.
+// tests/test_native.py checks it against the Python implementation to 1e-10.
+//
+// Files: kernel.hpp (this), pin_*.cpp (the Pinocchio algorithms, one heavy template family per
+// file so that no compiler process needs more than ~2 GB), robot.cpp, controller.cpp, loop.cpp,
+// bindings.cpp (the nanobind module clic.native._kernel, which turns the exceptions below into
+// clic's Python errors).
+#pragma once
+
+#include <pinocchio/multibody/data.hpp>
+#include <pinocchio/multibody/model.hpp>
+
+#include <Eigen/LU>
+#include <Eigen/SVD>
+
+#include <memory>
+#include <stdexcept>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace clic {
+
+using Eigen::Index;
+using Mat = Eigen::MatrixXd;
+using Vec = Eigen::VectorXd;
+using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+using Matrix6x = pinocchio::Data::Matrix6x;
+
+// -- errors: each becomes the clic.errors class of the same name in bindings.cpp ------------
+struct AssemblyError : std::runtime_error { using std::runtime_error::runtime_error; };
+struct NonFiniteError : std::runtime_error { using std::runtime_error::runtime_error; };
+struct SingularInertiaError : std::runtime_error { using std::runtime_error::runtime_error; };
+struct FrameNotFoundError : std::runtime_error { using std::runtime_error::runtime_error; };
+struct SimulationError : std::runtime_error { using std::runtime_error::runtime_error; };
+
+std::string vec_str(const Vec& v);
+
+// -- the Pinocchio algorithms used, compiled apart (pin_*.cpp) --------------------------------
+namespace pin {
+void forward_kinematics(const pinocchio::Model& m, pinocchio::Data& d, const Vec& q);
+void forward_kinematics(const pinocchio::Model& m, pinocchio::Data& d, const Vec& q, const Vec& v,
+                        const Vec& a);
+void update_frame_placements(const pinocchio::Model& m, pinocchio::Data& d);
+void joint_jacobians(const pinocchio::Model& m, pinocchio::Data& d, const Vec& q);
+void joint_jacobians_time_variation(const pinocchio::Model& m, pinocchio::Data& d, const Vec& q,
+                                    const Vec& v);
+// world-aligned frame Jacobian from the joint Jacobians already computed
+void frame_jacobian_lwa(const pinocchio::Model& m, pinocchio::Data& d, int frame, Matrix6x& J);
+// world-aligned frame Jacobian computed from q (computeFrameJacobian)
+void compute_frame_jacobian_lwa(const pinocchio::Model& m, pinocchio::Data& d, const Vec& q,
+                                int frame, Matrix6x& J);
+Eigen::Vector3d frame_classical_acceleration_lwa(const pinocchio::Model& m, pinocchio::Data& d,
+                                                 int frame);
+void crba(const pinocchio::Model& m, pinocchio::Data& d, const Vec& q);
+const Vec& rnea(const pinocchio::Model& m, pinocchio::Data& d, const Vec& q, const Vec& v,
+                const Vec& a);
+const Mat& joint_torque_regressor(const pinocchio::Model& m, pinocchio::Data& d, const Vec& q,
+                                  const Vec& v, const Vec& a);
+Eigen::Matrix<double, 6, 10> body_regressor(const pinocchio::Motion& v, const pinocchio::Motion& a);
+pinocchio::Model model_from_string(const std::string& text);
+}  // namespace pin
+
+// -- the numerical settings of clic.closure and clic.model, handed over at construction ------
+struct Tolerances {
+  double singular_rtol, tangent_filter_rtol, residual_tol, assembly_fail_tol;
+  double continuation_step, max_jump, polarisation_balance;
+  int max_newton;
+};
+
+// -- the immutable description (clic.model.RobotModel) ------------------------------------
+struct Model {
+  pinocchio::Model model;
+  int n = 0, nv = 0, pb = 0;
+  std::vector<int> ind, pas;                // tree velocity indices
+  std::vector<std::pair<int, int>> pairs;   // closure point frames (parent, child)
+  bool closed = false, identity = false;    // identity: a tree with S = I
+  Vec damping;
+  std::vector<int> fric;                    // friction joints (tree indices)
+  std::vector<int> ii, fi;                  // base columns: inertial, friction
+  Tolerances tol;
+  // the reference assembly every new state starts from
+  Vec q0, x0;
+  Mat S0, Jpf0;
+
+  Model(const std::string& text, int n, std::vector<int> ind, std::vector<int> pas,
+        std::vector<std::pair<int, int>> pairs, const Vec& damping, std::vector<int> fric,
+        std::vector<int> ii, std::vector<int> fi, const Tolerances& tol, const Vec& q0,
+        const Vec& x0, const Mat& S0, const Mat& Jpf0);
+  void check_frame(int fid) const;
+};
+
+// -- one user's state and the per-tick model quantities (clic.model.Robot) ------------------
+struct Robot {
+  std::shared_ptr<const Model> mp;
+  const Model& M;
+  const pinocchio::Model& model;
+  pinocchio::Data data;
+  const int n, nv;
+
+  // assembly (clic.closure.Assembly)
+  Vec aq, ax;
+  Mat aS, aJpf;
+
+  // workspace
+  Mat Jc, tmpA, tmpB, full_P, full_D, full_G, pass_P, pass_D, pass_G;
+  Matrix6x Jtmp;
+  Vec c, vt, acc, gam, zero_v, fd_h, fd_v, fd_b, fd_rhs, tr_b, bias_p;
+  Mat fd_MS, fd_Mr;
+  Eigen::PartialPivLU<Mat> fd_lu;
+  Mat tg_Jp, tg_Jq, tg_Sp, tg_Sprev, sv_S, sv_Jpf, sv_Jpt, as_S, as_Jpf;
+  Vec tg_inv, tg_f, sv_x, sv_step, as_delta, as_start, as_qk, as_guess, as_x;
+  Eigen::JacobiSVD<Mat> tg_svd;
+  Mat Sdot;
+  Vec sd_e, sd_bp, sd_bm, bl_u, bl_w;
+
+  explicit Robot(std::shared_ptr<const Model> model);
+
+  void residual();
+  void jacobian();
+  void tangent(const Mat& S_prev, Mat& S, Mat& Jpf, Mat& Jpt);
+  void solve(const Vec& q, const Vec& x_guess, const Mat& S_prev, Vec& x_out, Mat& S_out,
+             Mat& Jpf_out);
+  void assemble(const Vec& q);
+  void at(const Vec& q);
+  void bias(const Vec& v, Vec& b);
+  void balance(const Vec& u, const Vec& w, Vec& ub, Vec& wb) const;
+  void tree_regressor(const Vec& v, const Vec& a, Mat& out);
+  void friction_columns(const Vec& dq, Eigen::Ref<Mat> out);
+  void regressor(const Vec& dq, const Vec& phi1, const Vec& phi2, Eigen::Ref<Mat> Y);
+  void kinematic_pass(const Vec& v, Mat& P, Mat& D, Mat& G);
+  void momentum_remaining(const Vec& dq, Eigen::Ref<Mat> Yp, Eigen::Ref<Mat> Yo);
+  void dynamics_terms(const Vec& q, const Vec& dq);
+  void solve_dynamics(const Vec& tau, Vec& ddq);
+  void forward_dynamics(const Vec& q, const Vec& dq, const Vec& tau, Vec& ddq);
+  void forward_dynamics2(const Vec& q, const Vec& dq, const Vec& tau1, const Vec& tau2, Vec& a1,
+                         Vec& a2);
+  void frame_jacobian3(const Vec& q, int fid, Mat& J3);
+};
+
+// -- the record a CLIC tick logs: one definition, read by Python as clic.native._kernel.TELEMETRY
+// (name, size: 'n' joints, 'p' parameters or '1'), in this order in every telemetry row
+struct Field {
+  enum Id { Q_R, DQ_R, THETA_HAT, E2, BETA, E_P, LAMBDA_MIN, T_E };
+  const char* name;
+  char size;
+  Id id;
+};
+extern const std::vector<Field> TELEMETRY;
+int telemetry_width(int n, int p);
+
+// -- the CLIC controller (clic.controllers.clic.CLIC) ------------------------------------------
+struct ClicConstants {  // everything the Python side computes once
+  Mat T;                           // (pb, p) parametrisation
+  double k1, gamma, kp, eps, alpha, rho, dt;
+  Vec k2, md, bd, kd, theta0;
+  bool encourage, rule_max;
+  int stride, m;                   // lambda_min stride, window length in periods
+  Mat Phi, G0, G1;                 // reference generator (8)
+  double decay, b_zoh, b0, b1;     // first-order filter (15)
+};
+
+struct Clic {
+  Robot* r;
+  int n, p, pb;
+  ClicConstants k;
+  bool T_identity;
+  // reference generator
+  Vec state, xi;
+  // filters
+  Mat lpZ, Zprev;
+  Vec lpy, tau_prev, u_prev;
+  bool has_u = false;
+  // sliding window
+  std::vector<Mat> Wbuf;
+  std::vector<Vec> ybuf;
+  long count = 0;
+  Mat SQ, Ffirst, Q, F_new;
+  Vec SN, Gfirst, N, G_new;
+  // excitation
+  bool has_Te = false;
+  double Te = 0.0, lambda_min = 0.0, lambda_e = 0.0;
+  long ticks = 0;
+  Mat Qe;
+  Vec Ne;
+  bool lu_valid = false;
+  double lu_key = 0.0;
+  Eigen::PartialPivLU<Mat> lu;
+  // estimate and telemetry
+  Vec theta, theta_logged, e2, beta, e_p;
+  // workspace
+  Mat Yb, Ypb, Yob, Y, Yp, Z, W;
+
+  Clic(Robot* robot, ClicConstants constants);
+  void reset_state();
+  Vec xi_of(const Vec& qd, const Vec& dqd, const Vec& ddqd, const Vec& tau_e) const;
+  void regressors_for_W(const Vec& dq);
+  void reset(const Vec& q, const Vec& dq, const Vec& tau_e, const Vec& qd, const Vec& dqd,
+             const Vec& ddqd);
+  void window_push(const Mat& Wk, const Vec& yk);
+  void excitation_push(double t, const Mat& Wk, const Vec& yk);
+  void step(double t, const Vec& q, const Vec& dq, const Vec& tau_e, const Vec& qd,
+            const Vec& dqd, const Vec& ddqd, Vec& u);
+  void set_theta(const Vec& theta_new);
+  void telemetry(double* out) const;
+};
+
+// -- the loop (loop.cpp): ticks k0 .. k0 + count - 1 of a run of `ticks` ticks ---------------
+struct ChunkIO {
+  int k0, count, ticks, substeps, fid;
+  double dt;
+  double *q, *dq, *u_prev;                             // state in and out
+  const double *desired, *f_tick, *f_stage, *limit;     // inputs (f_*, limit may be null)
+  double *out, *u_out, *tau_out, *telem;               // outputs
+  int* done;                                           // [rows written, tick being computed]
+};
+void simulate(Robot& plant, Clic& ctrl, const ChunkIO& io);
+
+}  // namespace clic
