@@ -21,7 +21,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-from functools import cached_property
 
 import numpy as np
 import pinocchio as pin
@@ -221,18 +220,6 @@ class RobotModel:
     def create_state(self) -> Robot:
         """A new :class:`Robot` of this description (its own Pinocchio data and assembly)."""
         return Robot(self)
-
-    @cached_property
-    def kernel_model(self) -> object:
-        """The compiled kernel's copy of this description (:mod:`clic.native`), made once.
-
-        Raises:
-            NativeUnavailableError: if the kernel is not installed here.
-
-        """
-        from .native.robot import kernel_model
-
-        return kernel_model(self)
 
     def frame_id(self, frame: str | int) -> int:
         """Pinocchio id of a frame given by name (or an id, checked).

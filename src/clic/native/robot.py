@@ -12,10 +12,20 @@ other.
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .. import closure
+from ..closure import (
+    ASSEMBLY_FAIL_TOL,
+    CONTINUATION_STEP,
+    MAX_JUMP,
+    MAX_NEWTON,
+    RESIDUAL_TOL,
+    SINGULAR_RTOL,
+    TANGENT_FILTER_RTOL,
+)
 from ..model import POLARISATION_BALANCE, Robot, RobotModel
 from ..validation import as_vector, finite_output
 from . import kernel
@@ -25,20 +35,30 @@ __all__ = ["NativeRobot", "kernel_model", "tolerances"]
 
 def tolerances() -> dict[str, float]:
     """The numerical settings of clic.closure and clic.model, as the kernel takes them."""
-    return {"singular_rtol": closure.SINGULAR_RTOL,
-            "tangent_filter_rtol": closure.TANGENT_FILTER_RTOL,
-            "residual_tol": closure.RESIDUAL_TOL, "assembly_fail_tol": closure.ASSEMBLY_FAIL_TOL,
-            "continuation_step": closure.CONTINUATION_STEP, "max_jump": closure.MAX_JUMP,
-            "polarisation_balance": POLARISATION_BALANCE, "max_newton": closure.MAX_NEWTON}
+    return {"singular_rtol": SINGULAR_RTOL, "tangent_filter_rtol": TANGENT_FILTER_RTOL,
+            "residual_tol": RESIDUAL_TOL, "assembly_fail_tol": ASSEMBLY_FAIL_TOL,
+            "continuation_step": CONTINUATION_STEP, "max_jump": MAX_JUMP,
+            "polarisation_balance": POLARISATION_BALANCE, "max_newton": MAX_NEWTON}
+
+
+#: the kernel's model of each description, made once and dropped with the description
+_KERNEL_MODELS: weakref.WeakKeyDictionary[RobotModel, object] = weakref.WeakKeyDictionary()
 
 
 def kernel_model(description: RobotModel) -> object:
-    """The kernel's ``Model`` of a description (use ``description.kernel_model``: made once).
+    """The kernel's ``Model`` of a description, made once per description and shared.
 
     Raises:
         NativeUnavailableError: if the kernel is not installed here.
 
     """
+    made = _KERNEL_MODELS.get(description)
+    if made is None:
+        made = _KERNEL_MODELS[description] = _make_kernel_model(description)
+    return made
+
+
+def _make_kernel_model(description: RobotModel) -> object:
     asm = description.reference_assembly
     pairs = description.closures.pairs if description.closures is not None else []
     jp = asm.Jp_pinv if asm.Jp_pinv.size else np.zeros((0, 0))
@@ -65,7 +85,7 @@ class NativeRobot:
         self.description = robot.description if isinstance(robot, Robot) else robot
         self.robot = robot
         self.n, self.nv = self.description.n, self.description.nv
-        self.state = kernel().Robot(self.description.kernel_model)
+        self.state = kernel().Robot(kernel_model(self.description))
 
     def _vec(self, name: str, value: ArrayLike) -> NDArray[np.float64]:
         return as_vector(name, value, self.n)
