@@ -1,66 +1,13 @@
 #!/usr/bin/env python
-"""Check a robot's dynamics and regressors against independent references, as a table.
+"""Check a robot's dynamics and regressors against independent references (see --help).
 
-Examples:
-    python scripts/validate_model.py                      # the paper's five-bar
-    python scripts/validate_model.py --robot panda
-    python scripts/validate_model.py --robot my_robot.urdf --lock gripper_joint
-
-For the five-bar the references include the paper's closed form (Eqs. 32-36); for every robot
-Pinocchio's RNEA/CRBA, and for closed chains Pinocchio's constraint dynamics of the full tree.
-Exits with status 1 if a check fails.
-
+The program is ``clic.cli.validate``, installed as the command ``clic-validate``; this file runs it from a
+checkout.
 """
 
-from __future__ import annotations
-
-import argparse
 import sys
 
-import clic
-from clic.checks import run_checks
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Parse the arguments, run, and return the exit status."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--robot", default="five_bar",
-                        help=f"robot name ({', '.join(clic.known_robots())}) or URDF path "
-                             "(default: five_bar)")
-    parser.add_argument("--lock", action="append", default=[], metavar="JOINT",
-                        help="lock a joint at zero (repeatable), e.g. a gripper's fingers")
-    parser.add_argument("--states", type=int, default=100,
-                        help="number of random states compared (default: 100)")
-    parser.add_argument("--params", action="store_true", help="also list the base parameters")
-    args = parser.parse_args(argv)
-    if args.states < 1:
-        parser.error("--states must be >= 1")
-    try:
-        robot = clic.load_robot(args.robot, locked_joints=args.lock)
-    except clic.ClicError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    n_fric = sum(1 for s in robot.base.names if s.startswith("kv_"))
-    print(robot)
-    print(f"independent joints: {robot.joint_names}   passive: {robot.passive_names or '-'}")
-    print(f"base parameters: {robot.base.rank} ({robot.base.rank - n_fric} inertial + "
-          f"{n_fric} friction) of {robot.pi.size} full")
-    rows = run_checks(robot, count=args.states)
-    w1 = max(len(r.quantity) for r in rows)
-    w2 = max(len(r.reference) for r in rows)
-    print(f"\n{'quantity':<{w1}}  {'reference':<{w2}}  {'max error':>10}  {'tol':>7}  ok")
-    print("-" * (w1 + w2 + 28))
-    for r in rows:
-        print(f"{r.quantity:<{w1}}  {r.reference:<{w2}}  {r.max_error:10.2e}  {r.tolerance:7.0e}  "
-              f"{'yes' if r.passed else 'NO'}")
-    if args.params:
-        print("\nbase parameters (true values):")
-        for name, value in zip(robot.base.names, robot.theta, strict=True):
-            print(f"  {value:+.6g}  {name}")
-    failed = [r for r in rows if not r.passed]
-    print(f"\n{len(rows) - len(failed)}/{len(rows)} checks passed on {args.states} random states")
-    return 1 if failed else 0
-
+from clic.cli.validate import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -25,7 +25,9 @@ def saved_page(tmp_path_factory) -> Path:
         [sys.executable, str(ROOT / "scripts" / "animate.py"), "--no-wait", "--save", str(out),
          "--duration", "3"], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
-    assert "http://127.0.0.1:" in proc.stdout
+    # --no-wait stops the server at once: no URL that leads nowhere, and no Meshcat banner
+    assert "http://" not in proc.stdout and "You can open the visualizer" not in proc.stdout
+    assert f"wrote {out}" in proc.stdout
     return out
 
 

@@ -70,3 +70,20 @@ def test_benchmark_smoke(tmp_path):
                        ("panda", "floor_median_us"), ("panda", "tick_median_us"),
                        ("case1_1khz", "realtime_factor"), ("case1_10khz", "realtime_factor")]:
         assert data[group][key] > 0
+
+
+@pytest.mark.parametrize("command", ["clic-validate", "clic-reproduce", "clic-bench", "clic-animate"])
+def test_entry_points_are_installed_and_answer_help(command):
+    import shutil
+
+    exe = shutil.which(command) or str(Path(sys.executable).parent / command)
+    proc = subprocess.run([exe, "--help"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and f"usage: {command}" in proc.stdout, proc.stderr
+
+
+def test_entry_point_runs_the_program():
+    import shutil
+
+    exe = shutil.which("clic-validate") or str(Path(sys.executable).parent / "clic-validate")
+    proc = subprocess.run([exe, "--states", "3"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0 and "12/12 checks passed" in proc.stdout, proc.stderr

@@ -19,6 +19,7 @@ from typing import Any
 from .files import check_output_dir, remove_stale_temporaries, write_text
 from .paper import PAPER_THETA
 from .process import die_with_parent
+from .progress import progress_bar
 from .report import evaluate_claims, render_report, run_key
 from .scenarios import paper_case, run
 
@@ -80,15 +81,15 @@ def default_specs(rates: Iterable[int], cases: Iterable[int] | None = None,
 
 
 def _one(spec: RunSpec, out: str, duration: float | None, show: bool, batch: str,
-         log_every: int = 1) -> tuple[str, dict[str, Any]]:
+         log_every: int = 1, backend: str = "auto") -> tuple[str, dict[str, Any]]:
     case, ctrl, rate = spec
     key = run_key(case, ctrl, rate)
-    progress = _bar(key) if show else None
     scenario = paper_case(case)
     if ctrl == "clic_exact0":
         scenario.theta_hat0 = PAPER_THETA.copy()
-    result = run(scenario, ctrl.removesuffix("_exact0"), rate, duration=duration, progress=progress,
-                 log_every=log_every)
+    with progress_bar(f"  {key:<24}", enabled=show) as progress:
+        result = run(scenario, ctrl.removesuffix("_exact0"), rate, duration=duration,
+                     progress=progress, log_every=log_every, backend=backend)
     result.params["variant"] = "theta_hat(0) = theta" if ctrl == "clic_exact0" else None
     result.params["batch"] = batch
     path = result.save(Path(out) / f"{key}.npz")
@@ -99,16 +100,6 @@ def _one(spec: RunSpec, out: str, duration: float | None, show: bool, batch: str
 
 def _one_star(args: tuple) -> tuple[str, dict[str, Any]]:
     return _one(*args)
-
-
-def _bar(label: str) -> Callable[[float], None]:
-    def show(frac: float) -> None:
-        n = int(30 * frac)
-        sys.stderr.write(f"\r  {label:<24} [{'#' * n}{'.' * (30 - n)}] {100 * frac:5.1f} %")
-        if frac >= 1.0:
-            sys.stderr.write("\r" + " " * 70 + "\r")
-        sys.stderr.flush()
-    return show
 
 
 def _worker_init(parent: int) -> None:
@@ -138,7 +129,7 @@ class _BatchFile:
 
 def run_batch(specs: list[RunSpec], out: str | os.PathLike[str], duration: float | None = None,
               jobs: int = 1, log: Callable[[str], None] = print,
-              log_every: int = 1) -> dict[str, dict[str, Any]]:
+              log_every: int = 1, backend: str = "auto") -> dict[str, dict[str, Any]]:
     """Run ``specs``, write one ``.npz`` each, ``metrics.json`` and ``report.md`` in ``out``.
 
     Every file is written atomically. ``metrics.json`` is written before the first run
@@ -164,11 +155,12 @@ def run_batch(specs: list[RunSpec], out: str | os.PathLike[str], duration: float
         log(f"{key:<26} {m['wall_time_s']:7.1f} s   max|e| last 2 s {m['e_max_last2s']:.4f}   "
             f"T_e {m['T_e'] if m['T_e'] is not None else '-'}")
 
-    tasks = [(s, str(out), duration, False, book.batch, log_every) for s in specs]
+    tasks = [(s, str(out), duration, False, book.batch, log_every, backend) for s in specs]
     try:
-        if jobs <= 1:
+        if jobs <= 1 or len(specs) == 1:
             for spec in specs:
-                done(*_one(spec, str(out), duration, sys.stderr.isatty(), book.batch, log_every))
+                done(*_one(spec, str(out), duration, sys.stderr.isatty(), book.batch, log_every,
+                           backend))
         else:
             # workers are born ignoring SIGINT (an ignored signal stays ignored across exec):
             # the terminal's Ctrl-C reaches the whole process group, and only we handle it

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import subprocess
 import sys
@@ -56,7 +57,8 @@ def meshcat_server() -> Iterator[object]:
     meshcat = require("meshcat")
     proc, zmq_url, web_url = _start()
     try:
-        vis = meshcat.Visualizer(zmq_url=zmq_url)
+        with contextlib.redirect_stdout(io.StringIO()):  # its own "You can open ..." lines
+            vis = meshcat.Visualizer(zmq_url=zmq_url)
         try:
             yield vis
         finally:

@@ -1,0 +1,52 @@
+"""The command-line programs and what they share.
+
+The programs: ``clic-validate``, ``clic-reproduce``, ``clic-bench`` (the viz layer adds
+``clic-animate``). What they share: argument types, the ``--backend`` option, the progress bar
+(:mod:`clic.progress`), and how a program ends (one line and exit status 2 for a refused input,
+130 for Ctrl-C).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable
+
+from ..errors import ClicError
+from ..native import BACKENDS
+from ..progress import progress_bar
+
+__all__ = ["add_backend", "positive", "progress_bar", "run_main"]
+
+
+def positive(kind: type, name: str) -> Callable[[str], object]:
+    """An argparse type: a number of ``kind`` that must be > 0 (the message names the option)."""
+    def parse(text: str) -> object:
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not value > 0:
+            raise argparse.ArgumentTypeError(f"{name} must be > 0, got {text!r}")
+        return value
+    return parse
+
+
+def add_backend(parser: argparse.ArgumentParser) -> None:
+    """The ``--backend`` option every simulating program takes."""
+    parser.add_argument("--backend", choices=BACKENDS, default="auto",
+                        help="auto (the compiled kernel when it is installed, else Python with a "
+                             "warning), native (compiled or an error) or python (the reference "
+                             "implementation); default auto")
+
+
+def run_main(main: Callable[[], int]) -> int:
+    """Call a program's body: a refused input is one line and status 2, Ctrl-C status 130."""
+    try:
+        return main()
+    except ClicError as exc:
+        print(f"\nerror: {exc}" if sys.stderr.isatty() else f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("\ninterrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,31 @@
+"""The progress bar of long runs: one helper for every program and batch (tqdm)."""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+from collections.abc import Callable, Iterator
+
+__all__ = ["progress_bar"]
+
+
+@contextlib.contextmanager
+def progress_bar(label: str, enabled: bool | None = None) -> Iterator[Callable[[float], None]]:
+    """A tqdm bar on stderr fed with fractions of the work done (``run(..., progress=...)``).
+
+    Shown only on a terminal (``enabled=None``), so logs and pipes stay clean.
+    """
+    from tqdm import tqdm
+
+    show = sys.stderr.isatty() if enabled is None else enabled
+    bar = tqdm(total=1000, desc=label, disable=not show, leave=False, file=sys.stderr,
+               bar_format="{desc} {bar} {percentage:3.0f}% [{elapsed}<{remaining}]")
+
+    def update(fraction: float) -> None:
+        bar.n = min(1000, int(round(1000 * fraction)))
+        bar.refresh()
+
+    try:
+        yield update
+    finally:
+        bar.close()
