@@ -127,3 +127,30 @@ def test_real_browser_shows_links_arrow_and_motion(saved_page, tmp_path):
     assert any(_has_colour(a, rgb) for rgb in ARROW_RGB.values()), "no force arrow on screen"
     moved = np.abs(a.astype(int) - b.astype(int)).max(axis=2) > 60
     assert moved.sum() > 500, "the two animation times look the same"
+
+
+def test_panda_page_stays_small_with_binary_meshes(tmp_path):
+    """Meshes go as binary triangles (ghosts simplified): the 3 s Panda page was 44 MB of Collada."""
+    out = tmp_path / "panda.html"
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "animate.py"), "--robot", "panda",
+                           "--duration", "3", "--no-wait", "--save", str(out)],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert out.stat().st_size <= 10_000_000, out.stat().st_size
+
+
+def test_simplified_ghost_mesh_keeps_the_outline():
+    from clic_viz.meshes import MeshArrays, simplified
+
+    # a finely tessellated unit sphere
+    u, v = np.meshgrid(np.linspace(0, np.pi, 60), np.linspace(0, 2 * np.pi, 120), indexing="ij")
+    pts = np.stack([np.sin(u) * np.cos(v), np.sin(u) * np.sin(v), np.cos(u)], -1).reshape(-1, 3)
+    idx = np.arange(60 * 120).reshape(60, 120)
+    a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
+    faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    mesh = MeshArrays(pts.astype(np.float32), pts.astype(np.float32), faces.astype(np.uint32))
+    small = simplified(mesh)
+    assert small.faces.shape[0] < 0.5 * mesh.faces.shape[0]
+    radius = np.linalg.norm(small.vertices, axis=1)
+    assert np.all(radius > 0.95) and np.all(radius < 1.0 + 1e-6)  # still the sphere
+    assert np.allclose(np.linalg.norm(small.normals, axis=1), 1.0, atol=1e-5)

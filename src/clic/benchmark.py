@@ -20,7 +20,7 @@ from .paper import PaperFiveBar, paper_parametrisation
 from .scenarios import PAPER_THETA_HAT0, Scenario, generic_scenario, make_controller, paper_case, run
 from .sim import Result
 
-__all__ = ["measure", "replay", "run_benchmarks"]
+__all__ = ["TARGETS", "format_table", "measure", "replay", "run_benchmarks"]
 
 
 def measure(fn: Callable[[int], Any], reps: int, warmup: int = 200) -> dict[str, float]:
@@ -164,3 +164,47 @@ def robot_summary(name: str, duration: float = 5.0) -> dict[str, float | str | N
             "theta_rel_error_end": m["theta_rel_error"],
             "e_max_last1s": float(np.max(np.abs(res.e[last]))),
             "tick_median_us": tick["median_us"], "wall_s": res.params["wall_time_s"]}
+
+
+#: (label, group, key, python key or None, format, target as (op, bound) or None)
+TARGETS: tuple[tuple[str, str, str, str | None, str, tuple[str, float] | None], ...] = (
+    ("five-bar floor: one computeJointTorqueRegressor [us]", "five_bar", "floor_median_us", None,
+     "{:.2f}", None),
+    ("five-bar CLIC tick, median [us]", "five_bar", "tick_median_us", "python_tick_median_us",
+     "{:.1f}", None),
+    ("five-bar CLIC tick, p99 [us]", "five_bar", "tick_p99_us", "python_tick_p99_us", "{:.1f}", None),
+    ("five-bar tick / floor", "five_bar", "tick_over_floor", "python_tick_over_floor", "{:.2f}",
+     ("<=", 10.0)),
+    ("five-bar tick p99 / median", "five_bar", "p99_over_median", None, "{:.2f}", ("<=", 3.0)),
+    ("five-bar tick, paper's closed form (Python) [us]", "five_bar", "closed_form_tick_median_us",
+     None, "{:.1f}", None),
+    ("Panda floor [us]", "panda", "floor_median_us", None, "{:.2f}", None),
+    ("Panda CLIC tick, median [us]", "panda", "tick_median_us", "python_tick_median_us", "{:.1f}",
+     ("<=", 100.0)),
+    ("Panda tick / floor", "panda", "tick_over_floor", "python_tick_over_floor", "{:.2f}",
+     ("<=", 10.0)),
+    ("Panda tick p99 / median", "panda", "p99_over_median", None, "{:.2f}", None),
+    ("Case 1 at 1 kHz, 18 s: wall time [s]", "case1_1khz", "wall_s", "python_wall_s", "{:.2f}", None),
+    ("Case 1 at 1 kHz: real-time factor", "case1_1khz", "realtime_factor", "python_realtime_factor",
+     "{:.1f}x", (">=", 40.0)),
+    ("Case 1 at 10 kHz: real-time factor", "case1_10khz", "realtime_factor", None, "{:.2f}x", None),
+)
+
+
+def format_table(res: dict[str, dict[str, Any]]) -> str:
+    """The README's speed table: compiled and Python values, the target and the verdict."""
+    lines = ["| quantity | compiled | Python reference | target | verdict |", "|---|---|---|---|---|"]
+    for label, group, key, py_key, fmt, target in TARGETS:
+        vals = res.get(group, {})
+        if key not in vals:
+            continue
+        value = vals[key]
+        py = fmt.format(vals[py_key]) if py_key and py_key in vals else ""
+        if target is None:
+            goal, verdict = "", ""
+        else:
+            op, bound = target
+            ok = value <= bound if op == "<=" else value >= bound
+            goal, verdict = f"{op} {bound:g}", "**met**" if ok else "**missed**"
+        lines.append(f"| {label} | {fmt.format(value)} | {py} | {goal} | {verdict} |")
+    return "\n".join(lines)

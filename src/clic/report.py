@@ -38,6 +38,12 @@ def _fmt(v: Any) -> str:
     return f"{v:.3g}" if isinstance(v, float) else str(v)
 
 
+def _missing(metrics: dict[str, dict[str, Any]], rate: int, runs: list[tuple[int, str]]) -> str:
+    """Which runs a claim needs and the batch does not hold."""
+    keys = [run_key(c, n, rate) for c, n in runs if _get(metrics, c, n, rate) is None]
+    return f"not run: needs {', '.join(keys)}"
+
+
 def evaluate_claims(metrics: dict[str, dict[str, Any]], rates: list[int]) -> list[Claim]:
     """Evaluate the paper's five claims for each rate present in ``metrics``."""
     out: list[Claim] = []
@@ -48,7 +54,7 @@ def evaluate_claims(metrics: dict[str, dict[str, Any]], rates: list[int]) -> lis
             meas = ", ".join(f"Case {c}: {v['e_max_last2s']:.3g}" for c, v in vals)  # type: ignore[index]
             holds = all(v["e_max_last2s"] < 0.002 for _, v in vals)  # type: ignore[index]
         else:
-            meas, holds = "runs missing", None
+            meas, holds = _missing(metrics, rate, [(1, "clic"), (2, "clic")]), None
         out.append(Claim("(1) CLIC: |e| converges to a neighbourhood of radius < 0.002",
                          "max |e| over the last 2 s < 0.002 in Case 1 and Case 2", rate, meas, holds))
         vals = [(c, _get(metrics, c, "clic_exact0", rate)) for c in (1, 2)]
@@ -75,36 +81,41 @@ def evaluate_claims(metrics: dict[str, dict[str, Any]], rates: list[int]) -> lis
                          f"({'lower' if lower else 'not lower'})")
         out.append(Claim("(2) the encouragement term beta speeds convergence",
                          "with beta: earlier settling below |e| = 0.05 and lower RMS |e| on [0, 8] s",
-                         rate, "; ".join(parts) or "runs missing", None if missing else ok))
+                         rate, "; ".join([*parts, _missing(metrics, rate, [
+                             (c, n) for c in (1, 2) for n in ("clic", "clic_no_beta")])])
+                         if missing else "; ".join(parts), None if missing else ok))
         # (3) CLIC beats the adaptive controller in Case 1, transient and steady
         a, b = _get(metrics, 1, "clic", rate), _get(metrics, 1, "adaptive", rate)
+        claim = "(3) CLIC beats adaptive [24, 25] in Case 1, transient and steady state"
+        criterion = "lower RMS |e| on [0, 8] s and lower max |e| over the last 2 s"
         if a is None or b is None:
-            out.append(Claim("(3) CLIC beats adaptive [24, 25] in Case 1", "", rate,
-                             "runs missing", None))
+            out.append(Claim(claim, criterion, rate, _missing(metrics, rate, [(1, "clic"), (1, "adaptive")]),
+                             None))
         else:
             ok = a["e_rms_transient"] < b["e_rms_transient"] and a["e_max_last2s"] < b["e_max_last2s"]
             out.append(Claim(
-                "(3) CLIC beats adaptive [24, 25] in Case 1, transient and steady state",
-                "lower RMS |e| on [0, 8] s and lower max |e| over the last 2 s", rate,
+                claim, criterion, rate,
                 f"RMS[0,8] {a['e_rms_transient']:.3g} vs {b['e_rms_transient']:.3g}; "
                 f"last 2 s {a['e_max_last2s']:.3g} vs {b['e_max_last2s']:.3g}", ok))
         # (4) the sliding-mode controllers chatter and CLIC does not (Figs 7, 8 vs 5)
         c0 = _get(metrics, 2, "clic", rate)
         smc = [(n, _get(metrics, 2, n, rate)) for n in ("smc", "robust")]
+        claim = "(4) sliding-mode controllers [19], [20] chatter and CLIC does not"
+        criterion = ("chattering index (total variation of u per second) of each sliding-mode run "
+                     "> 3x CLIC's, Case 2")
         if c0 is None or any(v is None for _, v in smc):
-            out.append(Claim("(4) sliding-mode controllers chatter, CLIC does not", "", rate,
-                             "runs missing", None))
+            out.append(Claim(claim, criterion, rate, _missing(
+                metrics, rate, [(2, "clic"), (2, "smc"), (2, "robust")]), None))
         else:
             ok = all(v["chattering"] > 3 * c0["chattering"] for _, v in smc)  # type: ignore[index]
             meas = "; ".join(f"{n} {v['chattering']:.3g}" for n, v in smc)  # type: ignore[index]
-            out.append(Claim(
-                "(4) sliding-mode controllers [19], [20] chatter and CLIC does not",
-                "chattering index (total variation of u per second) of each sliding-mode run "
-                "> 3x CLIC's, Case 2", rate, f"CLIC {c0['chattering']:.3g} N m/s; {meas}", ok))
+            out.append(Claim(claim, criterion, rate, f"CLIC {c0['chattering']:.3g} N m/s; {meas}", ok))
         # (5) theta_hat -> theta
         vals = [(c, _get(metrics, c, "clic", rate)) for c in (1, 2)]
         if any(v is None for _, v in vals):
-            out.append(Claim("(5) theta_hat -> theta", "", rate, "runs missing", None))
+            out.append(Claim("(5) CLIC: theta_hat -> theta",
+                             "T_e found and relative parameter error < 5 % at the end (18 s)",
+                             rate, _missing(metrics, rate, [(1, "clic"), (2, "clic")]), None))
         else:
             ok = all(v["T_e"] is not None and v["theta_rel_error"] < 0.05 for _, v in vals)  # type: ignore[index]
             meas = "; ".join(

@@ -80,9 +80,9 @@ def animate(result: Result, robot: Robot, vis=None, *, fps: float = 30.0, speed:
     layers = [("robot", body, result.q)]
     if ghosts:
         layers.append(("ghost_r", RobotGeometry(robot.clone(), root["ghost_r"], 0.3,
-                                                (0.2, 0.8, 0.9)), result.q_r))
+                                                (0.2, 0.8, 0.9), detail="ghost"), result.q_r))
         layers.append(("ghost_d", RobotGeometry(robot.clone(), root["ghost_d"], 0.22,
-                                                (0.6, 0.6, 0.6)), result.q_d))
+                                                (0.6, 0.6, 0.6), detail="ghost"), result.q_d))
     t = result.t
     times = frame_times(float(t[-1]), fps, speed)
     idx = np.clip(np.searchsorted(t, times - 1e-9), 0, t.size - 1)

@@ -55,7 +55,9 @@ def paper_figure(result: Result, path: str | os.PathLike[str], title: str | None
     if result.T_e is not None:
         for a in axes:
             a.axvline(result.T_e, color="k", ls=":", lw=1.0)
-        axes[2].text(result.T_e, axes[2].get_ylim()[1], " T_e", va="top", fontsize=8)
+        # the label sits just above the top panel, where no legend can cover it
+        axes[0].text(result.T_e, 1.01, "T_e", transform=axes[0].get_xaxis_transform(),
+                     ha="center", va="bottom", fontsize=8)
     ax.set_ylabel("estimates (solid) / truth (dashed)")
     ax.set_xlabel("t [s]")
     ax.legend(loc="upper right", ncol=5, fontsize=7)

@@ -20,6 +20,7 @@ from clic.errors import UrdfError
 from clic.model import Robot
 
 from ._deps import require
+from .meshes import binary_mesh, mesh_arrays, simplified
 
 __all__ = ["Arrow", "HIDDEN", "RobotGeometry", "check_meshes", "resolved_urdf"]
 
@@ -105,11 +106,13 @@ class RobotGeometry:
         vis: the Meshcat visualizer node under which to draw (e.g. ``vis["robot"]``).
         opacity: 1 for the robot, < 1 for a translucent ghost.
         color: RGB in [0, 1] overriding the URDF colours (ghosts), or None.
+        detail: ``"full"`` (the meshes as loaded) or ``"ghost"`` (simplified, for translucent
+            copies: see :mod:`clic_viz.meshes`).
 
     """
 
     def __init__(self, robot: Robot, vis, opacity: float = 1.0,  # type: ignore[no-untyped-def]
-                 color: tuple[float, float, float] | None = None) -> None:
+                 color: tuple[float, float, float] | None = None, detail: str = "full") -> None:
         g = require("meshcat.geometry")
         self.robot, self.vis = robot, vis
         gm = pin.buildGeomFromUrdfString(robot.model, resolved_urdf(robot), pin.GeometryType.VISUAL,
@@ -127,22 +130,16 @@ class RobotGeometry:
                 offset = pin.SE3(pin.utils.rotate("x", np.pi / 2), np.zeros(3))  # y-axis -> z
             elif kind == "Sphere":
                 geom = g.Sphere(shape.radius)
-            elif obj.meshPath:
-                path = Path(obj.meshPath)
-                loader = {".dae": g.DaeMeshGeometry, ".stl": g.StlMeshGeometry,
-                          ".obj": g.ObjMeshGeometry}.get(path.suffix.lower())
-                if loader is None or not path.is_file():
-                    continue
-                geom = loader.from_file(str(path))
+            elif obj.meshPath and hasattr(shape, "tri_indices"):
+                # the triangles Pinocchio loaded (scale applied), as binary arrays
+                mesh = mesh_arrays(shape, (obj.meshPath, tuple(np.asarray(obj.meshScale))))
+                geom = binary_mesh(mesh if detail == "full" else simplified(mesh))
             else:
                 continue
             rgba = np.asarray(obj.meshColor) if color is None else np.array([*color, 1.0])
             mat = g.MeshLambertMaterial(color=_rgb(rgba), opacity=opacity * float(rgba[3]),
                                         transparent=bool(opacity < 1.0 or rgba[3] < 1.0))
             vis[obj.name].set_object(geom, mat)
-            scale = np.asarray(obj.meshScale, dtype=float)
-            if obj.meshPath and not np.allclose(scale, 1.0):
-                vis[obj.name].set_property("scale", scale.tolist())  # static: not animated
             self.items.append(_Visual(obj.name, obj.parentJoint, obj.placement * offset))
 
     def poses(self, x: NDArray[np.float64]) -> list[tuple[str, NDArray[np.float64]]]:

@@ -16,7 +16,7 @@ import json
 import sys
 from pathlib import Path
 
-from ..benchmark import run_benchmarks
+from ..benchmark import format_table, run_benchmarks
 from ..errors import ClicError
 from ..files import check_output_file, write_text
 
@@ -63,12 +63,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     res = run_benchmarks(args.reps, args.sim_duration, python=not args.no_python,
                          log=lambda s: print(s, file=sys.stderr))
-    print(f"\n{'benchmark':<42}{'value':>14}")
-    print("-" * 56)
-    for group, vals in res.items():
-        for key, val in vals.items():
-            text = f"{val:>14.3f}" if isinstance(val, float) else f"{val!s:>14}"
-            print(f"{group + '.' + key:<42}{text}")
+    print("\n" + format_table(res))
     if args.json:
         write_text(args.json, json.dumps(res, indent=2))
         print(f"\nwrote {args.json}")
