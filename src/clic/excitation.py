@@ -8,7 +8,7 @@ Both are trapezoidal sums over the window, kept as running sums with a ring buff
 samples of W and y, so one tick costs O(n p^2) whatever the window length; the running sums are
 recomputed from the buffer once per window to stop rounding drift.
 
-T_e (not given by the paper, DESIGN.md section 4):
+T_e (not given by the paper, docs/design.md section 4):
 
 * ``rule="first"`` (default): the first instant at which the window is full and
   lambda_min(Q) >= rho; Q_e, N_e are frozen there;

@@ -8,7 +8,7 @@ movable joint when the URDF has none). Passive joints are solved from ``q`` by t
 
 The reduced Coriolis matrix is the Christoffel one (M_r' - 2 C_r skew), obtained by polarising
 the quadratic velocity term, and the Slotine-Li regressor is built the same way from Pinocchio's
-joint-torque regressor (DESIGN.md section 3)::
+joint-torque regressor (docs/design.md section 3)::
 
     M phi1 + C(q, dq) phi2 + g = 1/4 [Y_t(dq + phi2, 2 phi1) - Y_t(dq - phi2, -2 phi1)] + Y_t(0, 0)
 
@@ -177,7 +177,7 @@ class RobotModel:
         # transmissions in another order make it a permutation, which must be applied
         self.identity = self.closures is None and np.array_equal(self.independent, np.arange(self.nv))
         self.damping = np.array(model.damping, dtype=float)
-        self.model.armature[:] = 0.0  # the regressor has no armature term (docs/design.md 3)
+        self.model.armature[:] = 0.0  # the regressor has no armature term (docs/design.md section 3)
         ind = self.independent
         self.lower = np.array(model.lowerPositionLimit[ind], dtype=float)
         self.upper = np.array(model.upperPositionLimit[ind], dtype=float)

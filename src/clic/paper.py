@@ -1,7 +1,7 @@
 """The seed paper's closed-form model of the five-bar robot, Eqs. (32)-(36): the yardstick.
 
 Everything here is written from the paper's formulas and table (section 4), independently of
-Pinocchio, so that the URDF model can be checked against it. One erratum (DESIGN.md section 2):
+Pinocchio, so that the URDF model can be checked against it. One erratum (docs/design.md section 2):
 the paper writes theta_2 = m3 l2 lc3 + m4 lc4^2; the physics gives m4 l1 lc4, equal here since
 l1 = lc4 = 0.3.
 """

@@ -2,7 +2,7 @@
 
 The 10 inertial parameters per body (plus friction) are not all identifiable: some regressor
 columns vanish or are linear combinations of others for every motion. The base set is found
-numerically (DESIGN.md section 3): stack the full regressor over random states, take a QR
+numerically (docs/design.md section 3): stack the full regressor over random states, take a QR
 decomposition with column pivoting, keep the ``r`` independent columns ``Y_I`` and express the
 others as ``Y_D = Y_I K``; then ``Y pi = Y_I (pi_I + K pi_D) = Y_b theta_b``.
 

@@ -53,6 +53,11 @@ METRICS_SCHEMA = {
 BATCH_FILES = ("metrics.json", "report.md", *(f"fig{n}.png" for n in FIGURES))
 
 
+# fork where there is one: its pools keep no semaphores for a resource tracker to report as
+# leaked when a pool is killed on Ctrl-C (the batch's main process runs no threads)
+_START = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+
+
 class BatchInterrupted(KeyboardInterrupt):
     """Ctrl-C (or SIGTERM) stopped a batch; the finished runs are kept and listed.
 
@@ -103,8 +108,13 @@ def _one_star(args: tuple) -> tuple[str, dict[str, Any]]:
 
 
 def _worker_init(parent: int) -> None:
-    """Batch workers: Ctrl-C is the parent's to handle, and they die with it."""
+    """Prepare a batch worker: Ctrl-C is the parent's, SIGTERM ends it, it dies with the parent.
+
+    SIGTERM is the pool's way to stop a worker: it must end it at once, whatever handler a
+    forked worker inherited from the program.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     die_with_parent(parent)
 
 
@@ -166,7 +176,7 @@ def run_batch(specs: list[RunSpec], out: str | os.PathLike[str], duration: float
             # the terminal's Ctrl-C reaches the whole process group, and only we handle it
             previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
             try:
-                pool = multiprocessing.get_context("spawn").Pool(
+                pool = multiprocessing.get_context(_START).Pool(
                     jobs, initializer=_worker_init, initargs=(os.getpid(),))
             finally:
                 signal.signal(signal.SIGINT, previous)
@@ -190,7 +200,7 @@ def run_batch(specs: list[RunSpec], out: str | os.PathLike[str], duration: float
 
 def _notes(m: dict[str, dict[str, Any]], rates: list[int], duration: float | None) -> list[str]:
     notes = [
-        "Settings (DESIGN.md section 4): q(0) = 0, q_r(0) = q(0), theta_hat(0) = "
+        "Settings (docs/design.md section 4): q(0) = 0, q_r(0) = q(0), theta_hat(0) = "
         "[0.6, 0.8, 1.0, 0.4, 0.4] for every model-based controller, CLIC k1 = 1, k2 = 2, "
         "gamma = 2, k_p = 4, eps = 0.01, alpha = 1, tau_d = 4 s, rho = 0.01 (not given by the "
         "paper), T_e = first full window with lambda_min(Q) >= rho.",

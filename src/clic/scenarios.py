@@ -1,6 +1,6 @@
 """Scenarios: the paper's Case 1 and Case 2 (section 4), and the controller factory.
 
-Defaults of DESIGN.md section 4: q(0) = dq(0) = 0, q_r(0) = q(0), 18 s, the force (38) at P,
+Defaults of docs/design.md section 4: q(0) = dq(0) = 0, q_r(0) = q(0), 18 s, the force (38) at P,
 theta_hat(0) = [0.6, 0.8, 1.0, 0.4, 0.4] for every model-based controller (in the paper's
 5-parameter model), CLIC gains k1 = 1, k2 = 2, gamma = 2, k_p = 4, eps = 0.01, tau_d = 4 s,
 alpha = 1; adaptive gain 2 and rate 4; sliding-mode gain 5, bound 1.08, boundary 0.01.

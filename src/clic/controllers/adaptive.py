@@ -1,4 +1,4 @@
-"""Adaptive impedance control of [24], [25], as reconstructed in DESIGN.md section 4.
+"""Adaptive impedance control of [24], [25], as reconstructed in docs/design.md section 4.
 
 It needs a real factorisation s^2 + Md^-1 Bd s + Md^-1 Kd = (s + l1)(s + l2) (Case 1:
 (s + 3)(s + 7)); a profile without one (Case 2) is refused. With e~ = q - q_d::

@@ -1,6 +1,6 @@
 """The composite-learning impedance controller (CLIC) of the seed paper.
 
-Control law, Eq. (12) with the errata of DESIGN.md section 4::
+Control law, Eq. (12) with the errata of docs/design.md section 4::
 
     u = k2 e2 + Y(ddq_r + k1 de1, dq_r + k1 e1, q, dq) theta_hat - beta(e2, tau_e)
 
@@ -16,7 +16,7 @@ integrated once per period, the stiff composite part implicitly (see ``CLIC._upd
 
 The filtered regressor W = phi * Y(ddq, dq, q, dq) of Eq. (17) is built without accelerations
 for any robot: W = alpha s/(s+alpha)[Y_p] + alpha/(s+alpha)[Y_o] = alpha Y_p + LP[Y_o - alpha Y_p],
-with Y_p the momentum regressor and Y_o the remaining one (DESIGN.md section 3). y = LP[u + tau_e]
+with Y_p the momentum regressor and Y_o the remaining one (docs/design.md section 3). y = LP[u + tau_e]
 uses the held torque exactly (ZOH) and the sampled tau_e with a first-order hold.
 """
 

@@ -1,4 +1,4 @@
-"""Sliding-mode impedance control [19] and robust impedance control [20] (DESIGN.md section 4).
+"""Sliding-mode impedance control [19] and robust impedance control [20] (docs/design.md section 4).
 
 Both use e~ = q - q_d, the switching function r = de~ + z and the impedance filter::
 
