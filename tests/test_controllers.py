@@ -73,3 +73,19 @@ def test_clic_finds_te_and_learns():
     assert err[-1] < 0.8 * err[k_e]
     lam = res.series["lambda_min"]
     assert lam[k_e] >= 0.01  # rho: the window that fixed T_e was exciting enough
+
+
+def test_theta_hat_can_be_set_on_both_backends_alike():
+    """Setting the estimate works on the Python and on the compiled CLIC, with the same effect."""
+    from clic.scenarios import make_controller, paper_case
+
+    sc = paper_case(1)
+    torques = []
+    for backend in ("python", "native"):
+        ctrl = make_controller("clic", sc, sc.load_robot(), 1e-3, backend)
+        q, dq, tau = np.array([0.1, 0.2]), np.array([0.3, -0.1]), np.array([0.5, 0.2])
+        ctrl.reset(0.0, q, dq, tau)
+        ctrl.theta_hat = np.array([1.0, 0.6, 1.7, 0.6, 0.6])
+        np.testing.assert_array_equal(ctrl.theta_hat, [1.0, 0.6, 1.7, 0.6, 0.6])
+        torques.append(ctrl.step(0.001, q, dq, tau))
+    np.testing.assert_allclose(torques[0], torques[1], rtol=1e-12, atol=1e-12)

@@ -39,7 +39,8 @@ from clic.urdf import MAX_URDF_BYTES, bundled_urdf_dir, example_robot_data_dir
 from tolerances import EXACT
 
 ROOT = Path(__file__).resolve().parents[1]
-BACKENDS = ("python", "native")
+#: the backends compared with each other (the `backend` fixture runs a test on each)
+BOTH = ("python", "native")
 # the same closed loop on both backends, seconds long: rounding stays rounding
 LOOP_TOL = 1e-8
 
@@ -105,7 +106,6 @@ def test_talos_loaded_by_path_has_the_tree_dynamics():
     _model_against_references(robot, states=2)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_reordered_transmissions_closed_loop(tmp_path, backend):
     """The generic scenario on a robot listed out of tree order: both backends agree."""
     path = write(tmp_path, chain(2, ["j2", "j1"]))
@@ -258,7 +258,6 @@ def test_native_entry_points_refuse_bad_arrays(five_bar, call, kind):
             NATIVE_CALLS[call](nat, GOOD, bad)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("kind", ["nan", "short"])
 def test_controller_steps_refuse_bad_measurements(backend, kind):
     bad, error = BAD[kind]
@@ -273,7 +272,6 @@ def test_controller_steps_refuse_bad_measurements(backend, kind):
                 ctrl.step(0.001, *args)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_simulator_options_are_checked(backend):
     sc = paper_case(1)
     plant = sc.load_robot()
@@ -306,7 +304,6 @@ def test_simulator_options_are_checked(backend):
             s.run(GOOD, GOOD, duration)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_run_options_are_checked(backend):
     sc = paper_case(1)
     for duration in (0.0, -2.0, np.nan):
@@ -333,7 +330,7 @@ def _failure(backend: str, **kw) -> SimulationError:  # type: ignore[no-untyped-
 
 
 def test_rate_too_low_is_stopped_by_the_guard_on_both_backends():
-    msgs = [str(_failure(b, rate_hz=1.0)) for b in BACKENDS]
+    msgs = [str(_failure(b, rate_hz=1.0)) for b in BOTH]
     for msg in msgs:
         assert "diverged at t=2.0000 s" in msg and "outside its limits" in msg, msg
         assert "control rate too low" in msg and "(1 Hz)" in msg
@@ -341,13 +338,13 @@ def test_rate_too_low_is_stopped_by_the_guard_on_both_backends():
 
 
 def test_absurd_learning_rate_is_one_error_on_both_backends():
-    msgs = [str(_failure(b, duration=2.0, gamma=1e12)) for b in BACKENDS]
+    msgs = [str(_failure(b, duration=2.0, gamma=1e12)) for b in BOTH]
     assert msgs[0] == msgs[1] and "diverged at t=0.0020 s" in msgs[0], msgs
 
 
 def test_guard_can_be_disabled_and_then_the_failure_is_still_one_error():
     sc = paper_case(1)
-    for backend in BACKENDS:
+    for backend in BOTH:
         ctrl = make_controller("clic", sc, sc.load_robot(), 1.0, backend)
         sim = Simulator(sc.load_robot(), ctrl, sc.impedance, sc.force, sc.frame, dt=1.0,
                         backend=backend, guard=None)
@@ -366,7 +363,6 @@ def test_animate_with_a_rate_too_low_is_one_line_and_exit_2():
 
 # -- log decimation: metrics on the full-rate signal ------------------------------------------
 
-@pytest.mark.parametrize("backend", BACKENDS)
 def test_log_every_keeps_every_kth_tick_and_full_rate_metrics(backend):
     full = run(paper_case(2), "clic", 1000, duration=2.5, backend=backend)
     thin = run(paper_case(2), "clic", 1000, duration=2.5, backend=backend, log_every=7)
@@ -604,7 +600,7 @@ def test_a_bad_force_profile_fails_at_the_same_tick_on_both_backends(shape):
     sc = paper_case(1)
     sc.force = _BadForce(1.2345, shape)
     errors = []
-    for backend in BACKENDS:
+    for backend in BOTH:
         with pytest.raises(SimulationError) as exc:
             run(sc, "clic", 1000, duration=3.0, backend=backend)
         errors.append(str(exc.value))
