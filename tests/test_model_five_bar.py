@@ -10,12 +10,17 @@ from tolerances import CLOSURE, CONSTRAINT_DYNAMICS, EXACT, FINITE_DIFF
 
 
 def _assert_parallelogram(robot, q):
-    """Passive joints on the parallelogram branch: link4 at absolute q2, link3 at q1."""
+    """Passive joints on the parallelogram branch: link4 at absolute q2, link3 at q1.
+
+    Passive angles are reported in (-pi, pi] (one configuration per posture, whatever the path).
+    """
     x = robot.full_configuration(q)
     names = [robot.model.names[j] for j in range(1, robot.model.njoints)]
     x_by = dict(zip(names, x, strict=True))
-    np.testing.assert_allclose(x_by["q4"], q[1] - q[0], atol=EXACT)
-    np.testing.assert_allclose(x_by["q3"], q[0] - q[1], atol=EXACT)
+    for joint, expected in (("q4", q[1] - q[0]), ("q3", q[0] - q[1])):
+        assert -np.pi < x_by[joint] <= np.pi
+        np.testing.assert_allclose(np.sin(x_by[joint] - expected), 0.0, atol=EXACT)
+        np.testing.assert_allclose(np.cos(x_by[joint] - expected), 1.0, atol=EXACT)
 
 
 def test_structure(five_bar):

@@ -52,7 +52,7 @@ def test_validate_model_prints_a_passing_table():
     proc = _run("scripts/validate_model.py", "--states", "20")
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "base parameters: 6 (4 inertial + 2 friction)" in proc.stdout
-    assert "paper Eq. (33)" in proc.stdout and "12/12 checks passed" in proc.stdout
+    assert "paper Eq. (33)" in proc.stdout and "13/13 checks passed" in proc.stdout
 
 
 def test_validate_model_bad_robot_is_a_clear_error():
@@ -86,4 +86,4 @@ def test_entry_point_runs_the_program():
 
     exe = shutil.which("clic-validate") or str(Path(sys.executable).parent / "clic-validate")
     proc = subprocess.run([exe, "--states", "3"], capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0 and "12/12 checks passed" in proc.stdout, proc.stderr
+    assert proc.returncode == 0 and "13/13 checks passed" in proc.stdout, proc.stderr

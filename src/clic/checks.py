@@ -23,7 +23,10 @@ from .consistency import READER_TOL, compare_readers, read_reference
 from .errors import AssemblyError
 from .model import Robot
 
-__all__ = ["Check", "constraint_dynamics", "run_checks"]
+__all__ = ["HISTORY_TOL", "Check", "constraint_dynamics", "history_error", "random_states", "run_checks"]
+
+#: relative change of S, M, C, Y allowed when the same state is queried after another history
+HISTORY_TOL = 1e-12
 
 
 @dataclass(frozen=True)
@@ -69,7 +72,7 @@ def constraint_dynamics(robot: Robot, q: NDArray, dq: NDArray, tau: NDArray,
     return np.array(ddx)[robot.independent]
 
 
-def _states(robot: Robot, count: int, seed: int) -> list[tuple[NDArray, ...]]:
+def random_states(robot: Robot, count: int, seed: int) -> list[tuple[NDArray, ...]]:
     """Random states around the reference posture that the mechanism can reach.
 
     Postures whose closure cannot be assembled are skipped.
@@ -101,7 +104,7 @@ def run_checks(robot: Robot, count: int = 100, seed: int = 1) -> list[Check]:
         seed: random seed of the states.
 
     """
-    states = _states(robot, count, seed)
+    states = random_states(robot, count, seed)
     err: dict[str, float] = {k: 0.0 for k in
                              ("id", "crba", "ypo", "skew", "fd", "closure", "paper_M",
                               "paper_C", "paper_Y", "paper_J", "paper_W")}
@@ -132,10 +135,15 @@ def run_checks(robot: Robot, count: int = 100, seed: int = 1) -> list[Check]:
         Yp_minus = robot.momentum_regressor(q - h * dq, dq - h * ddq)
         lhs = (Yp_plus - Yp_minus) / (2 * h) @ robot.theta + robot.remaining_regressor(q, dq) @ robot.theta
         err["ypo"] = max(err["ypo"], np.max(np.abs(lhs - robot.inverse_dynamics(q, dq, ddq))))
-        hm = 1e-5  # M is only known to ~1e-12 near a closure singularity: a wider step
-        Mdot = (robot.mass_matrix(q + hm * dq) - robot.mass_matrix(q - hm * dq)) / (2 * hm)
-        N = Mdot - 2 * robot.coriolis_matrix(q, dq)
-        err["skew"] = max(err["skew"], np.max(np.abs(N + N.T)))
+        # 4th-order central differences: near a closure singularity M's third derivative is
+        # large (2nd order leaves 1e-2 of 2e4 on a heavy five-bar), and M is known to ~1e-12,
+        # so a step of 1e-4 keeps both the truncation and the rounding below 1e-8 of |C|
+        hm = 1e-4
+        Mdot = (8 * (robot.mass_matrix(q + hm * dq) - robot.mass_matrix(q - hm * dq))
+                - robot.mass_matrix(q + 2 * hm * dq) + robot.mass_matrix(q - 2 * hm * dq)) / (12 * hm)
+        C = robot.coriolis_matrix(q, dq)
+        N = Mdot - 2 * C
+        err["skew"] = max(err["skew"], np.max(np.abs(N + N.T)) / max(1.0, float(np.max(np.abs(C)))))
         if robot.closures is not None:
             fd = robot.forward_dynamics(q, dq, tau)
             err["fd"] = max(err["fd"], np.max(np.abs(constraint_dynamics(robot, q, dq, tau) - fd)))
@@ -162,7 +170,11 @@ def run_checks(robot: Robot, count: int = 100, seed: int = 1) -> list[Check]:
         Check("Y(q,0,e_i,0) theta - g", "CRBA of the tree, S^T M S", err["crba"], 1e-10),
         Check("d/dt(Y_p theta) + Y_o theta", "inverse dynamics (central diff., h=1e-6) [rel]",
               err["ypo"] * rel, 1e-6),
-        Check("M' - 2C", "skew-symmetric (central diff., h=1e-5)", err["skew"], 1e-6),
+        Check("M' - 2C [rel. to max |C|]", "skew-symmetric (4th-order central diff., h=1e-4)",
+              err["skew"], 1e-6),
+        Check("S, M, C, Y after another history [rel]",
+              "the same states, reverse order, on a new state", history_error(robot, states),
+              HISTORY_TOL),
     ]
     if robot.closures is not None:
         rows += [
@@ -178,6 +190,30 @@ def run_checks(robot: Robot, count: int = 100, seed: int = 1) -> list[Check]:
             Check("Y_p T, Y_o T", "paper Eq. (36) entries", err["paper_W"], 1e-10),
         ]
     return rows
+
+
+def history_error(robot: Robot, states: list[tuple[NDArray, ...]]) -> float:
+    """Largest change of S, M, C and Y when the same states are queried after another history.
+
+    The states are evaluated on ``robot`` in the given order and on a new state of the same
+    model in the reverse order (so each query follows a different posture); the model is a
+    function of the state alone when the two agree to rounding. Each quantity's difference is
+    relative to its largest entry over the states.
+    """
+    other = robot.create_state()
+
+    def values(r: Robot, q: NDArray, dq: NDArray, phi1: NDArray, phi2: NDArray) -> list[NDArray]:
+        return [r.tangent_map(q), r.mass_matrix(q), r.coriolis_matrix(q, dq),
+                r.regressor(q, dq, phi1, phi2)]
+
+    first = [values(robot, q, dq, p1, p2) for q, dq, _, p1, p2 in states]
+    again = [values(other, q, dq, p1, p2) for q, dq, _, p1, p2 in reversed(states)][::-1]
+    worst = 0.0
+    for k in range(4):
+        scale = max([1.0] + [float(np.max(np.abs(v[k]))) for v in first])
+        diff = max([0.0] + [float(np.max(np.abs(a[k] - b[k]))) for a, b in zip(first, again, strict=True)])
+        worst = max(worst, diff / scale)
+    return worst
 
 
 def _crba_reduced(robot: Robot, q: NDArray) -> NDArray[np.float64]:

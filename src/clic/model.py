@@ -190,7 +190,7 @@ class RobotModel:
         x0 = pin.neutral(model)
         if self.closures is None:
             S = np.eye(self.nv)[:, ind]
-            asm = Assembly(x0[ind].copy(), x0, S, np.zeros((0, 0)), 0.0, 0)
+            asm = Assembly.of_tree(x0[ind].copy(), x0, S)
         else:
             asm = self._seed_assembly(x0)
         self.reference_assembly = asm
@@ -285,21 +285,34 @@ class RobotModel:
 
         The neutral posture can be a singular one (the five-bar is flat at q = 0), where the
         branches meet. The branch is the one Newton reaches from the neutral passive joints at
-        a slightly perturbed q; the tangent map found there seeds the continuation back.
+        a slightly perturbed q. The tangent map that seeds the continuation back is solved
+        afresh at the best-conditioned of a few postures around q_ref on that branch: where S
+        is constant (a parallelogram) it is then kept through the singularity with the
+        accuracy of a well-conditioned solve (docs/design.md section 2).
         """
         assert self.closures is not None
-        data = self.model.createData()
+        closures, model = self.closures, self.model
+        data = model.createData()
         q_ref = x0[self.independent].copy()
         rng = np.random.default_rng(_SEED)
         delta = 0.05 * rng.uniform(0.5, 1.0, self.n) * rng.choice([-1.0, 1.0], self.n)
-        asm = self.closures.solve(self.model, data, q_ref + delta, x0, None)
+        asm = closures.solve(model, data, q_ref + delta, x0, None)
         if asm.rank < self.passive.size:
             raise UrdfError(
                 f"{self.name}: the closures do not determine the passive joints "
                 f"{self.passive_names} (closure Jacobian rank {asm.rank} < {self.passive.size}); "
                 "add a transmission or a constraint"
             )
-        return continuation(self.closures, self.model, data, asm, q_ref)
+        best = asm
+        for d in (0.3 * np.eye(self.n)).tolist() + (-0.3 * np.eye(self.n)).tolist():
+            try:
+                found = continuation(closures, model, data, asm, q_ref + np.asarray(d))
+            except AssemblyError:
+                continue
+            if found.kappa < best.kappa:
+                best = found
+        best = closures.solve(model, data, best.q, best.x, None)
+        return continuation(closures, model, data, best, q_ref)
 
     def _full_parameters(self) -> NDArray[np.float64]:
         inertial = [self.model.inertias[j].toDynamicParameters() for j in range(1, self.model.njoints)]
@@ -415,7 +428,8 @@ class Robot:
     def _assemble(self, q: NDArray[np.float64]) -> Assembly:
         """Solve the passive joints at q by continuation from the current assembly."""
         assert self.closures is not None
-        self._asm = continuation(self.closures, self.model, self.data, self._asm, q)
+        self._asm = continuation(self.closures, self.model, self.data, self._asm, q,
+                                 self.reference_assembly)
         return self._asm
 
     def _at(self, q: NDArray[np.float64]) -> Assembly:
@@ -425,7 +439,7 @@ class Robot:
         if self.closures is None:
             x = asm.x.copy()
             x[self._ind] = q
-            self._asm = Assembly(q.copy(), x, asm.S, asm.Jp_pinv, 0.0, 0)
+            self._asm = Assembly.of_tree(q.copy(), x, asm.S)
             return self._asm
         return self._assemble(q)
 
@@ -434,7 +448,7 @@ class Robot:
         b = np.zeros(self.nv)
         if self.closures is not None and v.any():  # b is quadratic in v
             pin.forwardKinematics(self.model, self.data, asm.x, v, self._zeros_v)
-            b[self._pas] = -asm.Jp_pinv @ self.closures.gamma(self.model, self.data)
+            b[self._pas] = self.closures.bias_passive(asm, *self.closures.gamma(self.model, self.data))
         return b
 
     def _check(self, name: str, value: ArrayLike) -> NDArray[np.float64]:
@@ -460,6 +474,16 @@ class Robot:
     def closure_residual(self, q: ArrayLike) -> float:
         """[m] max |c(x)| of the loop-closure residual at q (0 for a tree)."""
         return self._at(self._check("q", q)).residual
+
+    def closure_condition(self, q: ArrayLike) -> float:
+        """Condition number sigma_max / sigma_min of the passive closure Jacobian at q.
+
+        1 for a tree; inf at a singular posture of the closure (the five-bar's flat
+        parallelogram). The closed-chain quantities at q are exact to about
+        NOISE_ULPS eps kappa^2 relative (docs/design.md section 2), so a kappa of 1e3 leaves
+        ~1e-8 and the edge of the workspace (kappa -> inf) is where the model ends.
+        """
+        return self._at(self._check("q", q)).kappa
 
     def acceleration_bias(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         """Tree acceleration bias b(x, S dq) with ddx = S ddq + b."""

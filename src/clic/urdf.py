@@ -108,7 +108,8 @@ _ERD_ROBOTS: dict[str, tuple[str, tuple[str, ...]]] = {
 }
 
 # Robots shipped with clic in urdf/.
-_BUNDLED = {"five_bar": "five_bar.urdf", "five_bar_nonparallel": "five_bar_nonparallel.urdf"}
+_BUNDLED = {"five_bar": "five_bar.urdf", "five_bar_nonparallel": "five_bar_nonparallel.urdf",
+            "five_bar_heavy": "five_bar_heavy.urdf", "four_bar": "four_bar.urdf"}
 
 
 def bundled_urdf_dir() -> Path:

@@ -78,22 +78,24 @@ NB_MODULE(_kernel, m) {
 
   nb::class_<clic::Model>(m, "Model", "The immutable description of a robot (clic.model.RobotModel).")
       .def(nb::new_([](const nb::bytes& text, int n, std::vector<int> ind, std::vector<int> pas,
-                       std::vector<std::pair<int, int>> pairs, const Vec& damping,
-                       std::vector<int> fric, std::vector<int> ii, std::vector<int> fi,
-                       const nb::dict& t, const Vec& q0, const Vec& x0, const Mat& S0,
-                       const Mat& Jpf0) {
-             clic::Tolerances tl{tol(t, "singular_rtol"), tol(t, "tangent_filter_rtol"),
-                                 tol(t, "residual_tol"), tol(t, "assembly_fail_tol"),
-                                 tol(t, "continuation_step"), tol(t, "max_jump"),
-                                 tol(t, "polarisation_balance"), (int)tol(t, "max_newton")};
+                       std::vector<int> rev, std::vector<std::pair<int, int>> pairs,
+                       const Vec& damping, std::vector<int> fric, std::vector<int> ii,
+                       std::vector<int> fi, const nb::dict& t, const Vec& q0, const Vec& x0,
+                       const Mat& S0) {
+             clic::Tolerances tl{tol(t, "singular_rtol"), tol(t, "noise_ulps"),
+                                 tol(t, "residual_floor_ulps"), tol(t, "assembly_fail_tol"),
+                                 tol(t, "continuation_step"), tol(t, "min_continuation_step"),
+                                 tol(t, "fold_probe_step"), tol(t, "kappa_canonical"),
+                                 tol(t, "max_jump"), tol(t, "polarisation_balance"),
+                                 (int)tol(t, "max_newton"), (int)tol(t, "max_continuation_solves")};
              return std::make_shared<clic::Model>(
                  std::string(text.c_str(), text.size()), n, std::move(ind), std::move(pas),
-                 std::move(pairs), damping, std::move(fric), std::move(ii), std::move(fi), tl, q0,
-                 x0, S0, Jpf0);
+                 std::move(rev), std::move(pairs), damping, std::move(fric), std::move(ii),
+                 std::move(fi), tl, q0, x0, S0);
            }),
-           "text"_a, "n"_a, "independent"_a, "passive"_a, "pairs"_a, "damping"_a,
+           "text"_a, "n"_a, "independent"_a, "passive"_a, "revolute"_a, "pairs"_a, "damping"_a,
            "friction_joints"_a, "inertial_columns"_a, "friction_columns"_a, "tolerances"_a,
-           "q0"_a, "x0"_a, "S0"_a, "Jp_pinv0"_a)
+           "q0"_a, "x0"_a, "S0"_a)
       .def_ro("n", &clic::Model::n)
       .def_ro("nv", &clic::Model::nv)
       .def_ro("base_parameters", &clic::Model::pb)
@@ -104,7 +106,7 @@ NB_MODULE(_kernel, m) {
       .def("full_configuration",
            [](clic::Robot& r, const Vec& q) {
              r.at(q);
-             return std::make_pair(Vec(r.ax), RowMat(r.aS));
+             return std::make_pair(Vec(r.a.x), RowMat(r.a.S));
            },
            "q"_a, "(x, S) at q: the tree configuration and the tangent map")
       .def("regressors",

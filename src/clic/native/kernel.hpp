@@ -75,16 +75,27 @@ pinocchio::Model model_from_string(const std::string& text);
 
 // -- the numerical settings of clic.closure and clic.model, handed over at construction ------
 struct Tolerances {
-  double singular_rtol, tangent_filter_rtol, residual_tol, assembly_fail_tol;
-  double continuation_step, max_jump, polarisation_balance;
-  int max_newton;
+  double singular_rtol, noise_ulps, residual_floor_ulps, assembly_fail_tol;
+  double continuation_step, min_continuation_step, fold_probe_step, kappa_canonical, max_jump;
+  double polarisation_balance;
+  int max_newton, max_continuation_solves;
 };
+
+// -- a solved configuration of the tree (clic.closure.Assembly) ------------------------------
+struct Asm {
+  Vec q, x;          // independent coordinates, tree configuration
+  Mat S;             // tangent map
+  Mat U, V;          // thin SVD of the passive closure Jacobian, Jp = U diag(1/inv) V^T
+  Vec inv, noise;    // 1/sigma (0 where singular), rounding-noise unit per direction
+};
+double kappa(const Asm& s);
 
 // -- the immutable description (clic.model.RobotModel) ------------------------------------
 struct Model {
   pinocchio::Model model;
   int n = 0, nv = 0, pb = 0;
   std::vector<int> ind, pas;                // tree velocity indices
+  std::vector<int> rev;                     // passive revolute joints (tree indices)
   std::vector<std::pair<int, int>> pairs;   // closure point frames (parent, child)
   bool closed = false, identity = false;    // identity: a tree with S = I
   Vec damping;
@@ -93,12 +104,12 @@ struct Model {
   Tolerances tol;
   // the reference assembly every new state starts from
   Vec q0, x0;
-  Mat S0, Jpf0;
+  Mat S0;
 
   Model(const std::string& text, int n, std::vector<int> ind, std::vector<int> pas,
-        std::vector<std::pair<int, int>> pairs, const Vec& damping, std::vector<int> fric,
-        std::vector<int> ii, std::vector<int> fi, const Tolerances& tol, const Vec& q0,
-        const Vec& x0, const Mat& S0, const Mat& Jpf0);
+        std::vector<int> rev, std::vector<std::pair<int, int>> pairs, const Vec& damping,
+        std::vector<int> fric, std::vector<int> ii, std::vector<int> fi, const Tolerances& tol,
+        const Vec& q0, const Vec& x0, const Mat& S0);
   void check_frame(int fid) const;
 };
 
@@ -110,18 +121,20 @@ struct Robot {
   pinocchio::Data data;
   const int n, nv;
 
-  // assembly (clic.closure.Assembly)
-  Vec aq, ax;
-  Mat aS, aJpf;
+  // the current assembly; the walk's last accepted step; the best Newton iterate
+  Asm a, w, b;
+  Asm ref;           // the reference assembly (the walk's second start)
+  Asm keep;          // a walk's result while the walk from the reference is tried
+  double w_kappa = 1.0;  // the largest condition number of Jp the last walk met
 
   // workspace
   Mat Jc, tmpA, tmpB, full_P, full_D, full_G, pass_P, pass_D, pass_G;
   Matrix6x Jtmp;
-  Vec c, vt, acc, gam, zero_v, fd_h, fd_v, fd_b, fd_rhs, tr_b, bias_p;
+  Vec c, vt, acc, gam, zero_v, fd_h, fd_v, fd_b, fd_rhs, tr_b, bias_p, bias_k;
   Mat fd_MS, fd_Mr;
   Eigen::PartialPivLU<Mat> fd_lu;
-  Mat tg_Jp, tg_Jq, tg_Sp, tg_Sprev, sv_S, sv_Jpf, sv_Jpt, as_S, as_Jpf;
-  Vec tg_inv, tg_f, sv_x, sv_step, as_delta, as_start, as_qk, as_guess, as_x;
+  Mat tg_Jp, tg_Jq, tg_Sp, tg_Sprev, tg_k, tg_kprev;
+  Vec sv_x, sv_step, as_delta, as_qk, as_dq, as_guess, as_corr;
   Eigen::JacobiSVD<Mat> tg_svd;
   Mat Sdot;
   Vec sd_e, sd_bp, sd_bm, bl_u, bl_w;
@@ -130,14 +143,16 @@ struct Robot {
 
   void residual();
   void jacobian();
-  void tangent(const Mat& S_prev, Mat& S, Mat& Jpf, Mat& Jpt);
-  void solve(const Vec& q, const Vec& x_guess, const Mat& S_prev, Vec& x_out, Mat& S_out,
-             Mat& Jpf_out);
+  double size() const;
+  void tangent(const Mat* S_prev, Asm& out);
+  void wrap(Vec& x) const;
+  bool solve(const Vec& q, const Vec& x_guess, const Mat* S_prev);
+  bool walk(const Asm& from, const Vec& q);
   void assemble(const Vec& q);
   void at(const Vec& q);
   void bias(const Vec& v, Vec& b);
   void balance(const Vec& u, const Vec& w, Vec& ub, Vec& wb) const;
-  void tree_regressor(const Vec& v, const Vec& a, Mat& out);
+  void tree_regressor(const Vec& v, const Vec& ddx, Mat& out);
   void friction_columns(const Vec& dq, Eigen::Ref<Mat> out);
   void regressor(const Vec& dq, const Vec& phi1, const Vec& phi2, Eigen::Ref<Mat> Y);
   void kinematic_pass(const Vec& v, Mat& P, Mat& D, Mat& G);

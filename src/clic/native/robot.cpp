@@ -1,5 +1,6 @@
 // The robot model in independent coordinates: clic.model.RobotModel (Model) and clic.model.Robot
 // with clic.closure.ClosureSet (Robot: one state).
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <sstream>
@@ -18,18 +19,20 @@ std::string vec_str(const Vec& v) {
 }
 
 Model::Model(const std::string& text, int n_, std::vector<int> ind_, std::vector<int> pas_,
-             std::vector<std::pair<int, int>> pairs_, const Vec& damping_, std::vector<int> fric_,
-             std::vector<int> ii_, std::vector<int> fi_, const Tolerances& tol_, const Vec& q0_,
-             const Vec& x0_, const Mat& S0_, const Mat& Jpf0_)
+             std::vector<int> rev_, std::vector<std::pair<int, int>> pairs_, const Vec& damping_,
+             std::vector<int> fric_, std::vector<int> ii_, std::vector<int> fi_,
+             const Tolerances& tol_, const Vec& q0_, const Vec& x0_, const Mat& S0_)
     : model(pin::model_from_string(text)), n(n_), nv(model.nv), ind(std::move(ind_)),
-      pas(std::move(pas_)), pairs(std::move(pairs_)), damping(damping_), fric(std::move(fric_)),
-      ii(std::move(ii_)), fi(std::move(fi_)), tol(tol_), q0(q0_), x0(x0_), S0(S0_), Jpf0(Jpf0_) {
+      pas(std::move(pas_)), rev(std::move(rev_)), pairs(std::move(pairs_)), damping(damping_),
+      fric(std::move(fric_)), ii(std::move(ii_)), fi(std::move(fi_)), tol(tol_), q0(q0_), x0(x0_),
+      S0(S0_) {
   auto bad = [](const std::string& what) { throw std::invalid_argument("kernel model: " + what); };
   if ((int)ind.size() != n || damping.size() != nv || x0.size() != nv || q0.size() != n ||
       S0.rows() != nv || S0.cols() != n)
     bad("sizes do not match the Pinocchio model");
   for (int j : ind) if (j < 0 || j >= nv) bad("an independent index is out of range");
   for (int j : pas) if (j < 0 || j >= nv) bad("a passive index is out of range");
+  for (int j : rev) if (j < 0 || j >= nv) bad("a revolute index is out of range");
   for (int j : fric) if (j < 0 || j >= nv) bad("a friction index is out of range");
   for (auto [a, b] : pairs)
     if (a < 0 || a >= model.nframes || b < 0 || b >= model.nframes) bad("a closure frame is out of range");
@@ -50,8 +53,7 @@ void Model::check_frame(int fid) const {
 }
 
 Robot::Robot(std::shared_ptr<const Model> model_)
-    : mp(std::move(model_)), M(*mp), model(M.model), data(M.model), n(M.n), nv(M.nv),
-      aq(M.q0), ax(M.x0), aS(M.S0), aJpf(M.Jpf0) {
+    : mp(std::move(model_)), M(*mp), model(M.model), data(M.model), n(M.n), nv(M.nv) {
   const Index m3 = 3 * (Index)M.pairs.size(), np = (Index)M.pas.size();
   Jc.resize(m3, nv);
   tg_Jp.resize(m3, np);
@@ -63,6 +65,15 @@ Robot::Robot(std::shared_ptr<const Model> model_)
   c.resize(m3);
   gam.resize(m3);
   zero_v = Vec::Zero(nv);
+  a.q = M.q0;
+  a.x = M.x0;
+  a.S = M.S0;
+  // the SVD factors of the reference assembly (for the acceleration bias), solved again here
+  if (M.closed) {
+    if (!solve(M.q0, M.x0, &M.S0)) throw AssemblyError("the reference assembly does not solve");
+    a = b;
+  }
+  ref = a;
 }
 
 // -- closure (ClosureSet) ----------------------------------------------------------------------
@@ -70,6 +81,15 @@ void Robot::residual() {
   for (size_t k = 0; k < M.pairs.size(); ++k)
     c.segment<3>(3 * k) = data.oMf[M.pairs[k].first].translation() -
                           data.oMf[M.pairs[k].second].translation();
+}
+
+// ClosureSet.size: the largest coordinate of a closure point
+double Robot::size() const {
+  double s = 0.0;
+  for (auto [p, q] : M.pairs)
+    s = std::max({s, data.oMf[p].translation().cwiseAbs().maxCoeff(),
+                  data.oMf[q].translation().cwiseAbs().maxCoeff()});
+  return s;
 }
 
 void Robot::jacobian() {
@@ -84,134 +104,198 @@ void Robot::jacobian() {
   }
 }
 
-// ClosureSet.tangent: S and the filtered and truncated pseudo-inverses
-void Robot::tangent(const Mat& S_prev, Mat& S, Mat& Jpf, Mat& Jpt) {
+// ClosureSet.tangent: S along the right singular vectors of Jp, rows held from S_prev where
+// the solved ones are within their rounding noise (or Jp is singular there); the SVD factors
+void Robot::tangent(const Mat* S_prev, Asm& out) {
   const Index np = (Index)M.pas.size();
-  Mat& Jp = tg_Jp;
-  Mat& Jq = tg_Jq;
-  for (Index j = 0; j < np; ++j) Jp.col(j) = Jc.col(M.pas[j]);
-  for (Index j = 0; j < n; ++j) Jq.col(j) = Jc.col(M.ind[j]);
-  tg_svd.compute(Jp, Eigen::ComputeThinU | Eigen::ComputeThinV);
+  for (Index j = 0; j < np; ++j) tg_Jp.col(j) = Jc.col(M.pas[j]);
+  for (Index j = 0; j < n; ++j) tg_Jq.col(j) = Jc.col(M.ind[j]);
+  tg_svd.compute(tg_Jp, Eigen::ComputeThinU | Eigen::ComputeThinV);
   const Vec& s = tg_svd.singularValues();
-  const Mat& U = tg_svd.matrixU();
-  const Mat& V = tg_svd.matrixV();
-  double smax = (s.size() && s[0] > 0) ? s[0] : 1.0;
-  Vec& inv = tg_inv;
-  Vec& f = tg_f;
-  inv.resize(s.size());
-  f.resize(s.size());
+  out.U = tg_svd.matrixU();
+  out.V = tg_svd.matrixV();
+  const double smax = (s.size() && s[0] > 0) ? s[0] : 1.0;
+  const double eps = std::numeric_limits<double>::epsilon();
+  out.inv.resize(s.size());
+  out.noise.resize(s.size());
+  const double weakest = std::max(s.size() ? s[s.size() - 1] : smax, M.tol.singular_rtol * smax);
   for (Index i = 0; i < s.size(); ++i) {
     const bool keep = s[i] > M.tol.singular_rtol * smax;
-    double s8 = std::pow(s[i] / (M.tol.tangent_filter_rtol * smax), 8);
-    f[i] = s8 / (s8 + 1.0);
-    inv[i] = keep ? 1.0 / s[i] : 0.0;
+    out.inv[i] = keep ? 1.0 / s[i] : 0.0;
+    out.noise[i] = keep ? M.tol.noise_ulps * eps * (smax / weakest) * (smax / s[i])
+                        : std::numeric_limits<double>::infinity();
   }
-  Jpt.noalias() = V * inv.asDiagonal() * U.transpose();
-  Jpf.noalias() = V * (f.cwiseProduct(inv)).asDiagonal() * U.transpose();
-  S.setZero(nv, n);
-  for (int j = 0; j < n; ++j) S(M.ind[j], j) = 1.0;
-  // every state starts from the Python model's reference assembly, so S_prev always exists
-  Mat& Sp = tg_Sp;
-  Mat& Sprev_p = tg_Sprev;
-  for (Index j = 0; j < np; ++j) Sprev_p.row(j) = S_prev.row(M.pas[j]);
-  Sp.noalias() = -Jpf * Jq;
-  Sp += Sprev_p;
-  Sp.noalias() -= V * f.asDiagonal() * (V.transpose() * Sprev_p);
-  for (Index j = 0; j < np; ++j) S.row(M.pas[j]) = Sp.row(j);
+  tg_k.noalias() = out.U.transpose() * tg_Jq;
+  for (Index i = 0; i < s.size(); ++i) tg_k.row(i) *= -out.inv[i];
+  if (S_prev) {
+    for (Index j = 0; j < np; ++j) tg_Sprev.row(j) = S_prev->row(M.pas[j]);
+    tg_kprev.noalias() = out.V.transpose() * tg_Sprev;
+    const double unit = std::max(1.0, tg_k.size() ? tg_k.cwiseAbs().maxCoeff() : 1.0);
+    for (Index i = 0; i < s.size(); ++i)
+      if (out.inv[i] == 0.0 || (tg_k.row(i) - tg_kprev.row(i)).cwiseAbs().maxCoeff() <= out.noise[i] * unit)
+        tg_k.row(i) = tg_kprev.row(i);
+  }
+  tg_Sp.noalias() = out.V * tg_k;
+  out.S.setZero(nv, n);
+  for (int j = 0; j < n; ++j) out.S(M.ind[j], j) = 1.0;
+  for (Index j = 0; j < np; ++j) out.S.row(M.pas[j]) = tg_Sp.row(j);
 }
 
-// ClosureSet.solve: Newton on the passive joints from x_guess
-void Robot::solve(const Vec& q, const Vec& x_guess, const Mat& S_prev, Vec& x_out, Mat& S_out,
-                  Mat& Jpf_out) {
+// Assembly.kappa: condition number of the passive closure Jacobian
+double kappa(const Asm& s) {
+  if (!s.inv.size()) return 1.0;
+  const double last = s.inv[s.inv.size() - 1];
+  return last > 0 ? last / s.inv[0] : std::numeric_limits<double>::infinity();
+}
+
+// ClosureSet.wrap: passive revolute angles into (-pi, pi]
+void Robot::wrap(Vec& x) const {
+  constexpr double pi = 3.14159265358979323846;
+  for (int j : M.rev) x[j] -= 2.0 * pi * std::ceil((x[j] - pi) / (2.0 * pi));
+}
+
+// ClosureSet.solve: Newton on the passive joints from x_guess until the residual is at its
+// rounding floor or stops decreasing; the best iterate (S at its x) is left in b
+bool Robot::solve(const Vec& q, const Vec& x_guess, const Mat* S_prev) {
   Vec& x = sv_x;
   x = x_guess;
   for (int j = 0; j < n; ++j) x[M.ind[j]] = q[j];
-  double res = std::numeric_limits<double>::infinity(), prev_step = res;
-  Mat& S = sv_S;
-  Mat& Jpf = sv_Jpf;
-  Mat& Jpt = sv_Jpt;
+  double best = std::numeric_limits<double>::infinity();
   bool have = false;
+  const double eps = std::numeric_limits<double>::epsilon();
   for (int it = 0; it < M.tol.max_newton; ++it) {
-    pin::forward_kinematics(model, data, x);
+    pin::joint_jacobians(model, data, x);  // forward kinematics included
     pin::update_frame_placements(model, data);
     residual();
-    res = c.cwiseAbs().maxCoeff();
-    pin::joint_jacobians(model, data, x);
+    const double res = c.cwiseAbs().maxCoeff();
+    if (!std::isfinite(res) || (have && res >= best)) break;
     jacobian();
-    tangent(S_prev, S, Jpf, Jpt);
+    tangent(S_prev, b);
+    b.x = x;
+    best = res;
     have = true;
-    if (res < M.tol.residual_tol) {
-      Vec& corr = sv_step;
-      corr.noalias() = Jpf * c;
-      for (size_t j = 0; j < M.pas.size(); ++j) x[M.pas[j]] -= corr[j];
-      x_out.swap(x); S_out.swap(S); Jpf_out.swap(Jpf);
-      return;
-    }
-    Vec& step = sv_step;
-    step.noalias() = Jpt * c;
-    for (size_t j = 0; j < M.pas.size(); ++j) x[M.pas[j]] -= step[j];
-    if (!x.allFinite()) break;
-    double size = step.size() ? step.cwiseAbs().maxCoeff() : 0.0;
-    if (size < 1e-15 || size > 0.9 * prev_step) break;
-    prev_step = size;
+    if (res <= M.tol.residual_floor_ulps * eps * size()) break;
+    sv_step.noalias() = b.U.transpose() * c;
+    sv_step.array() *= b.inv.array();
+    for (size_t j = 0; j < M.pas.size(); ++j) x[M.pas[j]] -= b.V.row(j).dot(sv_step);
   }
-  if (have && res < M.tol.assembly_fail_tol) {
-    x_out.swap(x); S_out.swap(S); Jpf_out.swap(Jpf);
-    return;
-  }
-  std::ostringstream msg;
-  msg.precision(3);
-  msg << "the closure cannot be assembled at q=" << vec_str(q) << ": residual " << res
-      << " m after Newton; the configuration is outside the mechanism's workspace";
-  throw AssemblyError(msg.str());
+  if (!have || !(best < M.tol.assembly_fail_tol)) return false;
+  b.q = q;
+  wrap(b.x);
+  return true;
 }
 
-// Robot._assemble: continuation from the current assembly
+// clic.closure._walk: predictor-corrector continuation from `from` to q; the result in w
+bool Robot::walk(const Asm& from, const Vec& q) {
+  w = from;
+  as_delta = q - from.q;
+  const double length = as_delta.cwiseAbs().maxCoeff();
+  if (length == 0.0) {
+    if (!solve(q, from.x, &from.S)) return false;
+    w = b;
+    w_kappa = kappa(w);
+    return true;
+  }
+  w_kappa = 1.0;
+  double t = 0.0, h = std::min(1.0, M.tol.continuation_step / length);
+  bool probed = false;
+  const long budget = (long)std::ceil(length / M.tol.continuation_step) + M.tol.max_continuation_solves;
+  for (long solves = 0; t < 1.0; ++solves) {
+    if (solves == budget) return false;
+    const double t_next = std::min(1.0, t + h);
+    if (t_next == 1.0) as_qk = q; else as_qk = from.q + as_delta * t_next;
+    as_dq = as_qk - w.q;
+    as_guess = w.x;
+    as_guess.noalias() += w.S * as_dq;
+    double corr = std::numeric_limits<double>::infinity();
+    if (solve(as_qk, as_guess, &w.S)) {
+      as_corr = b.x - as_guess;
+      wrap(as_corr);
+      corr = 0.0;
+      for (int j : M.pas) corr = std::max(corr, std::abs(as_corr[j]));
+    }
+    if (!(corr <= 0.5 * as_dq.cwiseAbs().maxCoeff())) {
+      h *= 0.5;  // Newton went far from the predictor: likely another branch (or none)
+      if (h * length < M.tol.min_continuation_step) return false;
+      if (h * length < M.tol.fold_probe_step && !probed) {
+        probed = true;  // creeping towards a fold: is q beyond it?
+        if (!solve(q, w.x, &w.S)) return false;
+      }
+      continue;
+    }
+    w = b;
+    w_kappa = std::max(w_kappa, kappa(w));
+    t = t_next;
+    h = std::min(2.0 * h, M.tol.continuation_step / length);
+  }
+  return true;
+}
+
+// clic.closure.continuation: from the current assembly, else from the reference one
 void Robot::assemble(const Vec& q) {
-  Vec& delta = as_delta;
-  delta = q - aq;
-  const double jump = delta.cwiseAbs().maxCoeff();
+  const double jump = (q - a.q).cwiseAbs().maxCoeff();
+  std::ostringstream msg;
+  msg.precision(3);
   if (!(jump <= M.tol.max_jump)) {
-    std::ostringstream msg;
-    msg.precision(3);
     msg << "the closure cannot be assembled at q=" << vec_str(q) << ": it is " << jump
         << " rad from the last assembled posture (more than " << M.tol.max_jump
         << "); the state has diverged";
     throw AssemblyError(msg.str());
   }
-  int steps = std::max(1, (int)std::ceil(jump / M.tol.continuation_step));
-  as_start = aq;
-  for (int k = 1; k <= steps; ++k) {
-    if (k == steps) as_qk = q; else as_qk = as_start + delta * (double(k) / steps);
-    as_guess = ax;
-    as_guess.noalias() += aS * (as_qk - aq);
-    solve(as_qk, as_guess, aS, as_x, as_S, as_Jpf);
-    aq = as_qk; ax.swap(as_x); aS.swap(as_S); aJpf.swap(as_Jpf);
+  // a walk that met kappa > kappa_canonical (near a fold) is redone from the reference
+  const bool found = walk(a, q);
+  if (found && w_kappa <= M.tol.kappa_canonical) {
+    std::swap(a, w);
+    return;
   }
+  if (found) std::swap(keep, w);
+  if (walk(ref, q)) {
+    std::swap(a, w);
+    return;
+  }
+  if (found) {  // the reference's segment leaves the workspace: the walk's branch
+    std::swap(a, keep);
+    return;
+  }
+  msg << "the closure cannot be assembled at q=" << vec_str(q) << " on its assembly branch: the "
+      << "continuation stopped at q=" << vec_str(w.q) << " (at, or outside, the edge of the "
+      << "mechanism's workspace)";
+  throw AssemblyError(msg.str());
 }
 
 // Robot._at
 void Robot::at(const Vec& q) {
   if (!q.allFinite()) throw NonFiniteError("q holds non-finite values " + vec_str(q));
-  if (q == aq) return;
+  if (q == a.q) return;
   if (!M.closed) {
-    for (int j = 0; j < n; ++j) ax[M.ind[j]] = q[j];
-    aq = q;
+    for (int j = 0; j < n; ++j) a.x[M.ind[j]] = q[j];
+    a.q = q;
     return;
   }
   assemble(q);
 }
 
-// Robot._bias: tree acceleration b with Jc (S ddq + b) + dJc v = 0
-void Robot::bias(const Vec& v, Vec& b) {
-  b.setZero(nv);
+// Robot._bias: tree acceleration b with Jc (S ddq + b) + dJc v = 0; along v_i a component
+// within its rounding noise (noise_i x the closure points' accelerations / sigma_max) is dropped
+void Robot::bias(const Vec& v, Vec& bv) {
+  bv.setZero(nv);
   if (!M.closed || !v.any()) return;
-  pin::forward_kinematics(model, data, ax, v, zero_v);
-  for (size_t k = 0; k < M.pairs.size(); ++k)
-    gam.segment<3>(3 * k) = pin::frame_classical_acceleration_lwa(model, data, M.pairs[k].first) -
-                            pin::frame_classical_acceleration_lwa(model, data, M.pairs[k].second);
-  bias_p.noalias() = -aJpf * gam;
-  for (size_t j = 0; j < M.pas.size(); ++j) b[M.pas[j]] = bias_p[j];
+  pin::forward_kinematics(model, data, a.x, v, zero_v);
+  double scale = 0.0;
+  for (size_t k = 0; k < M.pairs.size(); ++k) {
+    const Eigen::Vector3d ap = pin::frame_classical_acceleration_lwa(model, data, M.pairs[k].first);
+    const Eigen::Vector3d ac = pin::frame_classical_acceleration_lwa(model, data, M.pairs[k].second);
+    gam.segment<3>(3 * k) = ap - ac;
+    scale = std::max({scale, ap.cwiseAbs().maxCoeff(), ac.cwiseAbs().maxCoeff()});
+  }
+  const double smax = (a.inv.size() && a.inv[0] > 0) ? 1.0 / a.inv[0] : 1.0;
+  bias_k.noalias() = a.U.transpose() * gam;
+  for (Index i = 0; i < bias_k.size(); ++i) {
+    bias_k[i] *= a.inv[i];
+    if (std::abs(bias_k[i]) <= a.noise[i] * (scale / smax)) bias_k[i] = 0.0;
+  }
+  bias_p.noalias() = -a.V * bias_k;
+  for (size_t j = 0; j < M.pas.size(); ++j) bv[M.pas[j]] = bias_p[j];
 }
 
 // clic.model.balanced: (u / l, l w) with l a power of two making both the same size, so that a
@@ -234,22 +318,22 @@ void Robot::balance(const Vec& u, const Vec& w, Vec& ub, Vec& wb) const {
 }
 
 // Robot._tree_regressor on the base inertial columns: S^T Y_t(x, S v, S a + b)[:, ii]
-void Robot::tree_regressor(const Vec& v, const Vec& a, Mat& out) {
+void Robot::tree_regressor(const Vec& v, const Vec& ddx, Mat& out) {
   const Mat* Y;
   if (M.identity) {
-    Y = &pin::joint_torque_regressor(model, data, ax, v, a);
+    Y = &pin::joint_torque_regressor(model, data, a.x, v, ddx);
   } else {
-    vt.noalias() = aS * v;
+    vt.noalias() = a.S * v;
     bias(vt, tr_b);
     acc = tr_b;
-    acc.noalias() += aS * a;
-    Y = &pin::joint_torque_regressor(model, data, ax, vt, acc);
+    acc.noalias() += a.S * ddx;
+    Y = &pin::joint_torque_regressor(model, data, a.x, vt, acc);
   }
   out.resize(n, M.ii.size());
   if (M.identity) {
     for (size_t j = 0; j < M.ii.size(); ++j) out.col(j) = Y->col(M.ii[j]);
   } else {
-    for (size_t j = 0; j < M.ii.size(); ++j) out.col(j).noalias() = aS.transpose() * Y->col(M.ii[j]);
+    for (size_t j = 0; j < M.ii.size(); ++j) out.col(j).noalias() = a.S.transpose() * Y->col(M.ii[j]);
   }
 }
 
@@ -257,8 +341,8 @@ void Robot::tree_regressor(const Vec& v, const Vec& a, Mat& out) {
 void Robot::friction_columns(const Vec& dq, Eigen::Ref<Mat> out) {
   for (size_t j = 0; j < M.fi.size(); ++j) {
     int row = M.fric[M.fi[j]];
-    double s = aS.row(row).dot(dq);
-    out.col(j) = aS.row(row).transpose() * s;
+    double s = a.S.row(row).dot(dq);
+    out.col(j) = a.S.row(row).transpose() * s;
   }
 }
 
@@ -283,7 +367,7 @@ void Robot::regressor(const Vec& dq, const Vec& phi1, const Vec& phi2, Eigen::Re
 // acceleration = sum_k dJ_k^T h_k + C v) and the gravity regressor G (dV/dx with
 // V = -g0 . (m p + R mc)). h_k = X_k^* I_k v_k = X_k^* A(v_k) pi_k, A = bodyRegressor(0, v_k).
 void Robot::kinematic_pass(const Vec& v, Mat& P, Mat& D, Mat& G) {
-  pin::joint_jacobians_time_variation(model, data, ax, v);
+  pin::joint_jacobians_time_variation(model, data, a.x, v);
   const int nb = model.njoints - 1;
   full_P.setZero(nv, 10 * nb);
   full_D.setZero(nv, 10 * nb);
@@ -328,22 +412,22 @@ void Robot::momentum_remaining(const Vec& dq, Eigen::Ref<Mat> Yp, Eigen::Ref<Mat
     for (int i = 0; i < n; ++i) {
       sd_e[i] = 1.0;
       balance(dq, sd_e, bl_u, bl_w);
-      vt.noalias() = aS * (bl_u + bl_w);
+      vt.noalias() = a.S * (bl_u + bl_w);
       bias(vt, sd_bp);
-      vt.noalias() = aS * (bl_u - bl_w);
+      vt.noalias() = a.S * (bl_u - bl_w);
       bias(vt, sd_bm);
       sd_e[i] = 0.0;
       Sdot.col(i) = 0.25 * (sd_bp - sd_bm);
     }
   }
-  vt.noalias() = aS * dq;
+  vt.noalias() = a.S * dq;
   kinematic_pass(vt, pass_P, pass_D, pass_G);
   if (M.identity) {
     Yp.leftCols(ni) = pass_P;
     Yo.leftCols(ni) = pass_G - pass_D;
   } else {
-    Yp.leftCols(ni).noalias() = aS.transpose() * pass_P;
-    Yo.leftCols(ni).noalias() = aS.transpose() * (pass_G - pass_D);
+    Yp.leftCols(ni).noalias() = a.S.transpose() * pass_P;
+    Yo.leftCols(ni).noalias() = a.S.transpose() * (pass_G - pass_D);
     if (M.closed) Yo.leftCols(ni).noalias() -= Sdot.transpose() * pass_P;
   }
   Yp.rightCols(M.fi.size()).setZero();
@@ -353,13 +437,13 @@ void Robot::momentum_remaining(const Vec& dq, Eigen::Ref<Mat> Yp, Eigen::Ref<Mat
 // M_r (factorised) and h = C dq + g + F at (q, dq): what forward dynamics needs
 void Robot::dynamics_terms(const Vec& q, const Vec& dq) {
   at(q);
-  fd_v.noalias() = aS * dq;
+  fd_v.noalias() = a.S * dq;
   bias(fd_v, fd_b);
-  fd_h.noalias() = aS.transpose() * (pin::rnea(model, data, ax, fd_v, fd_b) + M.damping.cwiseProduct(fd_v));
-  pin::crba(model, data, ax);
+  fd_h.noalias() = a.S.transpose() * (pin::rnea(model, data, a.x, fd_v, fd_b) + M.damping.cwiseProduct(fd_v));
+  pin::crba(model, data, a.x);
   data.M.triangularView<Eigen::StrictlyLower>() = data.M.transpose().triangularView<Eigen::StrictlyLower>();
-  fd_MS.noalias() = data.M * aS;
-  fd_Mr.noalias() = aS.transpose() * fd_MS;
+  fd_MS.noalias() = data.M * a.S;
+  fd_Mr.noalias() = a.S.transpose() * fd_MS;
   fd_lu.compute(fd_Mr);
 }
 
@@ -368,11 +452,11 @@ void Robot::dynamics_terms(const Vec& q, const Vec& dq) {
 void Robot::solve_dynamics(const Vec& tau, Vec& ddq) {
   fd_rhs = tau - fd_h;
   if (!fd_rhs.allFinite())
-    throw NonFiniteError("forward_dynamics: tau - C dq - g - F is not finite at q=" + vec_str(aq) +
+    throw NonFiniteError("forward_dynamics: tau - C dq - g - F is not finite at q=" + vec_str(a.q) +
                          ": the inputs overflow double precision");
   ddq = fd_lu.solve(fd_rhs);
   if (!ddq.allFinite())
-    throw SingularInertiaError("the reduced inertia matrix M(q) is singular at q=" + vec_str(aq) +
+    throw SingularInertiaError("the reduced inertia matrix M(q) is singular at q=" + vec_str(a.q) +
                                ": some joint moves no mass or inertia (check the URDF's "
                                "<inertial> elements)");
 }
@@ -395,8 +479,8 @@ void Robot::frame_jacobian3(const Vec& q, int fid, Mat& J3) {
   M.check_frame(fid);
   at(q);
   Jtmp.setZero();
-  pin::compute_frame_jacobian_lwa(model, data, ax, fid, Jtmp);
-  J3 = Jtmp.topRows<3>() * aS;
+  pin::compute_frame_jacobian_lwa(model, data, a.x, fid, Jtmp);
+  J3 = Jtmp.topRows<3>() * a.S;
 }
 
 }  // namespace clic

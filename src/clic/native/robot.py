@@ -20,11 +20,15 @@ from numpy.typing import ArrayLike, NDArray
 from ..closure import (
     ASSEMBLY_FAIL_TOL,
     CONTINUATION_STEP,
+    FOLD_PROBE_STEP,
+    KAPPA_CANONICAL,
+    MAX_CONTINUATION_SOLVES,
     MAX_JUMP,
     MAX_NEWTON,
-    RESIDUAL_TOL,
+    MIN_CONTINUATION_STEP,
+    NOISE_ULPS,
+    RESIDUAL_FLOOR_ULPS,
     SINGULAR_RTOL,
-    TANGENT_FILTER_RTOL,
 )
 from ..model import POLARISATION_BALANCE, Robot, RobotModel
 from ..validation import as_vector, finite_output
@@ -35,10 +39,14 @@ __all__ = ["NativeRobot", "kernel_model", "tolerances"]
 
 def tolerances() -> dict[str, float]:
     """The numerical settings of clic.closure and clic.model, as the kernel takes them."""
-    return {"singular_rtol": SINGULAR_RTOL, "tangent_filter_rtol": TANGENT_FILTER_RTOL,
-            "residual_tol": RESIDUAL_TOL, "assembly_fail_tol": ASSEMBLY_FAIL_TOL,
-            "continuation_step": CONTINUATION_STEP, "max_jump": MAX_JUMP,
-            "polarisation_balance": POLARISATION_BALANCE, "max_newton": MAX_NEWTON}
+    return {"singular_rtol": SINGULAR_RTOL, "noise_ulps": NOISE_ULPS,
+            "residual_floor_ulps": RESIDUAL_FLOOR_ULPS, "assembly_fail_tol": ASSEMBLY_FAIL_TOL,
+            "continuation_step": CONTINUATION_STEP,
+            "min_continuation_step": MIN_CONTINUATION_STEP, "kappa_canonical": KAPPA_CANONICAL,
+            "fold_probe_step": FOLD_PROBE_STEP,
+            "max_jump": MAX_JUMP,
+            "polarisation_balance": POLARISATION_BALANCE, "max_newton": MAX_NEWTON,
+            "max_continuation_solves": MAX_CONTINUATION_SOLVES}
 
 
 #: the kernel's model of each description, made once and dropped with the description
@@ -60,14 +68,15 @@ def kernel_model(description: RobotModel) -> object:
 
 def _make_kernel_model(description: RobotModel) -> object:
     asm = description.reference_assembly
-    pairs = description.closures.pairs if description.closures is not None else []
-    jp = asm.Jp_pinv if asm.Jp_pinv.size else np.zeros((0, 0))
+    closures = description.closures
+    pairs = closures.pairs if closures is not None else []
+    revolute = closures.revolute.tolist() if closures is not None else []
     return kernel().Model(
         description.model.saveToString().encode(), description.n,
-        description.independent.tolist(), description.passive.tolist(),
+        description.independent.tolist(), description.passive.tolist(), revolute,
         [(int(a), int(b)) for a, b in pairs], description.damping,
         description.friction_joints.tolist(), description.inertial_columns.tolist(),
-        description.friction_columns.tolist(), tolerances(), asm.q, asm.x, asm.S, jp)
+        description.friction_columns.tolist(), tolerances(), asm.q, asm.x, asm.S)
 
 
 class NativeRobot:
