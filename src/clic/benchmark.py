@@ -19,8 +19,10 @@ from .native.controller import NativeCLIC
 from .paper import PaperFiveBar, paper_parametrisation
 from .scenarios import PAPER_THETA_HAT0, Scenario, generic_scenario, make_controller, paper_case, run
 from .sim import Result
+from .trajectory import sample
 
-__all__ = ["TARGETS", "format_table", "measure", "replay", "run_benchmarks"]
+__all__ = ["LEARNING_TARGETS", "TARGETS", "format_table", "learning_summary", "measure", "replay",
+           "run_benchmarks"]
 
 
 def measure(fn: Callable[[int], Any], reps: int, warmup: int = 200) -> dict[str, float]:
@@ -124,7 +126,8 @@ def run_benchmarks(reps: int = 3000, sim_duration: float = 18.0, python: bool = 
                                python_tick_over_floor=py["median_us"] / floor)
     log(f"five_bar done: tick {tick['median_us']:.1f} us")
     # Panda (arm joints, fingers locked), the generic scenario's CLIC, replaying its 1 kHz run
-    sc = generic_scenario("panda", duration=min(5.0, sim_duration))
+    # the tick's speed on the task alone (as measured before designed excitation existed)
+    sc = generic_scenario("panda", duration=min(5.0, sim_duration), excitation="none", rate=None)
     panda = sc.load_robot()
     pres = run(sc, "clic", 1000, backend="native")
     pfloor = _floor(panda, reps)["median_us"]
@@ -147,23 +150,54 @@ def run_benchmarks(reps: int = 3000, sim_duration: float = 18.0, python: bool = 
     return out
 
 
-def robot_summary(name: str, duration: float = 5.0) -> dict[str, float | str | None]:
-    """One row of the README's robot table: the generic scenario with CLIC at 1 kHz.
+#: the targets of the learning table (issue: every robot, 1 kHz, 10 s): relative theta error
+#: at 10 s, max |e| over the last 2 s relative to the peak |u|
+LEARNING_TARGETS = {"theta_rel_error_10s": 0.05, "e_over_peak_u": 0.02}
 
-    n, base-parameter count, T_e, final relative parameter error, max |e| over the last
-    second, and the median CLIC tick [us] (every tick of the run replayed).
+
+def learning_summary(name: str, excitation: str = "designed", rate: float | None = 1.0,
+                     duration: float = 10.0, backend: str = "auto", tick: bool = False
+                     ) -> dict[str, Any]:
+    """One row of the README's robot table: CLIC at 1 kHz on the generic scenario.
+
+    T_e, lambda_min(Q_e), the relative parameter error at 5 s and at the end, max |e| over the
+    last 2 s, the peak |u| and their ratio, the design's lambda_min and run time, and with
+    ``tick`` the median CLIC tick [us] (every tick of the run replayed).
     """
-    sc = generic_scenario(name, duration=duration)
-    res = run(sc, "clic", 1000)
-    m = res.metrics()
-    last = res.t >= res.t[-1] - 1.0
+    sc = generic_scenario(name, duration=duration, excitation=excitation, rate=rate)
+    res = run(sc, "clic", 1000, backend=backend)
     robot = sc.load_robot()
-    tick = replay(make_controller("clic", sc, robot, 1e-3), res)  # type: ignore[arg-type]
-    return {"robot": name, "n": robot.n, "base_parameters": robot.base.rank, "T_e": res.T_e,
-            "theta_rel_error_start": m["theta_rel_error_start"],
-            "theta_rel_error_end": m["theta_rel_error"],
-            "e_max_last1s": float(np.max(np.abs(res.e[last]))),
-            "tick_median_us": tick["median_us"], "wall_s": res.params["wall_time_s"]}
+    # what the excitation costs the task: the motion's distance from the task's q_d
+    task = generic_scenario(name, duration=duration, excitation="none").trajectory
+    off_task = res.q - sample(task, res.t).q
+    if tick:
+        replayed = replay(make_controller("clic", sc, robot, 1e-3, backend=backend), res)  # type: ignore[arg-type]
+    rel = np.linalg.norm(res.theta_hat - robot.theta, axis=1) / np.linalg.norm(robot.theta)
+    last = res.t >= res.t[-1] - 2.0
+    e_last = float(np.max(np.abs(res.e[last])))
+    peak_u = float(np.max(np.abs(res.u)))
+    lam = res.lambda_min
+    te = res.T_e
+    row: dict[str, Any] = {
+        "robot": name, "excitation": excitation, "rate": rate, "n": robot.n,
+        "base_parameters": robot.base.rank, "T_e": te,
+        "lambda_e": float(lam[np.searchsorted(res.t, te)]) if te is not None else None,
+        "theta_rel_error_0": float(rel[0]), "theta_rel_error_5s": float(rel[np.searchsorted(res.t, 5.0)]),
+        "theta_rel_error_10s": float(rel[-1]), "e_max_last2s": e_last, "peak_u": peak_u,
+        "e_over_peak_u": e_last / peak_u if peak_u > 0 else float("inf"),
+        "off_task_rms_last2s": float(np.sqrt(np.mean(np.sum(off_task[last] ** 2, axis=1)))),
+    }
+    if excitation != "none":
+        from .scenarios import designed_excitation
+
+        d = designed_excitation(robot)
+        row.update(design_lambda_min=d.lambda_min, design_s=d.seconds,
+                   design_evaluations=d.evaluations)
+    row["targets_met"] = bool(te is not None and all(row[k] <= v for k, v in LEARNING_TARGETS.items()))
+    if tick:
+        row["tick_median_us"] = replayed["median_us"]
+    row["wall_s"] = res.params["wall_time_s"]
+    return row
 
 
 #: (label, group, key, python key or None, format, target as (op, bound) or None)

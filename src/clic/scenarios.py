@@ -26,16 +26,18 @@ from .controllers import (
     SlidingModeImpedance,
 )
 from .errors import InvalidGainError
+from .excitation_design import MAX_TRANSMISSION, ExcitationDesign, design_excitation, max_transmission
 from .forces import ForceProfile, PaperForce, ScaledPaperForce
 from .impedance import ImpedanceModel
 from .model import Robot, load_robot
 from .native import use_native
 from .regressor import Parametrisation
 from .sim import Result, Simulator
-from .trajectory import PaperTrajectory, SumOfSines, Trajectory
+from .trajectory import PaperTrajectory, Phased, Sum, SumOfSines, Trajectory
 from .validation import positive
 
-__all__ = ["CONTROLLERS", "Scenario", "default_frame", "generic_scenario", "home_posture",
+__all__ = ["CONTROLLERS", "EXCITATIONS", "Scenario", "default_frame", "designed_excitation",
+           "generic_scenario", "home_posture",
            "make_controller", "paper_case", "run"]
 
 #: controller names accepted everywhere (scripts, factory), with a one-line description
@@ -204,23 +206,66 @@ def home_posture(robot: Robot) -> NDArray[np.float64]:
     return np.where(limited, np.clip(np.zeros(robot.n), lo + margin, hi - margin), 0.0)
 
 
+#: what generic_scenario excites the robot with (see its docstring)
+EXCITATIONS = ("designed", "dither", "none")
+#: [s] the generic scenario's excitation window tau_d (and the designed motion's period)
+GENERIC_TAU_D = 2.0
+#: [s] the designed motion fades in from rest over EXCITATION_FADE (a run starts at rest), lasts
+#: until EXCITATION_PHASE (two windows after the fade) and blends into the task over
+#: EXCITATION_BLEND
+EXCITATION_FADE = 1.0
+EXCITATION_PHASE, EXCITATION_BLEND = EXCITATION_FADE + 2 * GENERIC_TAU_D, 1.0
+#: amplitude of the designed motion added to the task as a dither, relative to the design
+DITHER_FRACTION = 0.2
+_DESIGNS: dict[tuple, ExcitationDesign] = {}
+
+
+def designed_excitation(robot: Robot, backend: str = "auto") -> ExcitationDesign:
+    """The excitation designed for ``robot`` around its home posture (made once per process).
+
+    :func:`clic.excitation_design.design_excitation` with period GENERIC_TAU_D and its default
+    limits, seed and evaluation budget; the same robot gives the same design.
+    """
+    key = (str(robot.source.path), robot.locked_joints)
+    if key not in _DESIGNS:
+        _DESIGNS[key] = design_excitation(robot, home_posture(robot), period=GENERIC_TAU_D,
+                                          backend=backend)
+    return _DESIGNS[key]
+
+
 def generic_scenario(robot_name: str, frame: str | None = None, duration: float = 5.0,
-                     locked_joints: list[str] | None = None) -> Scenario:
+                     locked_joints: list[str] | None = None, excitation: str = "designed",
+                     rate: float | None = 1.0) -> Scenario:
     """A scenario for any robot, with rules instead of per-robot numbers.
 
-    * desired motion: two sines per joint around the home posture (:func:`home_posture`),
+    * task: two sines per joint around the home posture (:func:`home_posture`),
       amplitudes 0.6 a and 0.4 a with a = min(0.4 rad, 0.15 x joint range), periods
-      2.0 + 0.31 j s and 1.3 + 0.17 j s and phase 0.7 j for joint j (incommensurate, so every
-      base parameter is excited); the run starts at rest on q_d(0);
+      2.0 + 0.31 j s and 1.3 + 0.17 j s and phase 0.7 j for joint j; on a closed chain a is
+      shrunk (x 0.7 at a time) until the motion stays where the tangent map |S| <=
+      MAX_TRANSMISSION over 30 s (inside the workspace, away from its folds); the run starts
+      at rest on q_d(0);
+    * excitation: ``"designed"`` (default): from rest at home, the motion designed for the
+      robot (:func:`designed_excitation`: a Fourier series of period tau_d maximising
+      lambda_min(Q) within its limits) fades in over EXCITATION_FADE s and runs until
+      EXCITATION_PHASE, then blends into the task over EXCITATION_BLEND s; ``"dither"``: the
+      task plus DITHER_FRACTION of the designed motion (faded in) all along; ``"none"``: the
+      task alone;
     * impedance: the paper's Case 1 per unit inertia, Md = diag M(home), Bd = 10 Md,
       Kd = 21 Md;
     * force: the shape of (38) at ``frame`` (default :func:`default_frame`), peak 10 % of the
       robot's weight, along J_frame(home) @ 1 (a direction the frame can move in);
     * CLIC: the paper's gains, k2 per unit inertia: k1 = 1, k2 = 2 Md (per joint), gamma = 2,
-      k_p = 4, eps = 0.01; tau_d = 2 s (a window holds a period of the motion), T_e by the
-      paper's rule with rho = 1e-6; adaptive: K = k2;
+      k_p = 4, eps = 0.01; tau_d = 2 s (a window holds a period of the designed motion), T_e by
+      the paper's rule with rho = 1e-6; ``rate`` [1/s]: k_p set at T_e from Q_e so that the
+      parameter error decays at this rate (None: k_p = 4, the paper's); adaptive: K = k2;
     * theta_hat(0) = the true base parameters scaled by 1.3 and 0.7 alternately.
+
+    Raises:
+        InvalidGainError: for an unknown ``excitation``.
+
     """
+    if excitation not in EXCITATIONS:
+        raise InvalidGainError(f"excitation={excitation!r}: use one of {', '.join(EXCITATIONS)}")
     robot = load_robot(robot_name, locked_joints=locked_joints)
     n = robot.n
     frame = frame or default_frame(robot)
@@ -230,9 +275,31 @@ def generic_scenario(robot_name: str, frame: str | None = None, duration: float 
                     robot.upper - robot.lower, 2 * np.pi)
     a = np.minimum(0.4, 0.15 * rng_)
     j = np.arange(n)
-    traj = SumOfSines(home, np.stack([0.6 * a, 0.4 * a], axis=1),
-                      np.stack([2.0 + 0.31 * j, 1.3 + 0.17 * j], axis=1),
-                      np.stack([0.7 * j, 0.7 * j + 1.0], axis=1))
+    def task_of(a: NDArray[np.float64]) -> SumOfSines:
+        return SumOfSines(home, np.stack([0.6 * a, 0.4 * a], axis=1),
+                          np.stack([2.0 + 0.31 * j, 1.3 + 0.17 * j], axis=1),
+                          np.stack([0.7 * j, 0.7 * j + 1.0], axis=1))
+
+    task = task_of(a)
+    if robot.closures is not None:  # within the closure's workspace, away from its folds
+        horizon = np.linspace(0.0, max(duration, 30.0), 3000)
+        for _ in range(10):
+            if max_transmission(robot.create_state(), task, horizon) <= MAX_TRANSMISSION:
+                break
+            a = 0.7 * a
+            task = task_of(a)
+    traj: Trajectory = task
+    if excitation != "none":
+        design = designed_excitation(robot).trajectory
+        still = np.zeros((n, 1)), np.ones((n, 1)), np.zeros((n, 1))  # amplitude, period, phase
+        if excitation == "designed":
+            rest = SumOfSines(home, *still)
+            traj = Phased(Phased(rest, design, 0.0, EXCITATION_FADE), task, EXCITATION_PHASE,
+                          EXCITATION_BLEND)
+        else:
+            dither = SumOfSines(np.zeros(n), DITHER_FRACTION * design.amplitude, design.period,
+                                design.phase)
+            traj = Sum(task, Phased(SumOfSines(np.zeros(n), *still), dither, 0.0, EXCITATION_FADE))
     md = np.diag(robot.mass_matrix(home)).copy()
     imp = ImpedanceModel(md, 10.0 * md, 21.0 * md)
     mass = sum(float(robot.model.inertias[i].mass) for i in range(1, robot.model.njoints))
@@ -243,8 +310,9 @@ def generic_scenario(robot_name: str, frame: str | None = None, duration: float 
     force = ScaledPaperForce(direction, 0.1 * mass * 9.81)
     signs = np.where(np.arange(robot.base.rank) % 2 == 0, 1.3, 0.7)
     k2 = 2.0 * md
-    gains = {name: {"k2": k2, "tau_d": 2.0, "te_rule": "first", "rho": 1e-6}
-             for name in ("clic", "clic_no_beta", "clic_kp0")}
+    gains: dict[str, dict[str, Any]] = {
+        name: {"k2": k2, "tau_d": GENERIC_TAU_D, "te_rule": "first", "rho": 1e-6, "rate": rate}
+        for name in ("clic", "clic_no_beta", "clic_kp0")}
     gains["adaptive"] = {"K": k2}
     return Scenario(
         name=f"{robot.name}_generic", robot=robot_name, impedance=imp, trajectory=traj,

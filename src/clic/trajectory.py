@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 
 from .errors import InvalidGainError, NonFiniteError, ShapeError
 
-__all__ = ["Desired", "PaperTrajectory", "SumOfSines", "Trajectory", "sample"]
+__all__ = ["Desired", "PaperTrajectory", "Phased", "Sum", "SumOfSines", "Trajectory", "sample"]
 
 
 class Desired(NamedTuple):
@@ -134,3 +134,81 @@ class PaperTrajectory:
 
     def __repr__(self) -> str:
         return "PaperTrajectory(Eq. 37)"
+
+
+def _smoothstep(u: NDArray[np.float64]) -> tuple[NDArray, NDArray, NDArray]:
+    """Quintic s(u) = 10u^3 - 15u^4 + 6u^5 on [0, 1] (clipped) and its first two derivatives."""
+    u = np.clip(u, 0.0, 1.0)
+    return (u**3 * (10 - 15 * u + 6 * u**2), 30 * u**2 * (1 - u) ** 2,
+            60 * u * (1 - u) * (1 - 2 * u))
+
+
+@dataclass(frozen=True)
+class Phased:
+    """``first`` until ``t_switch``, then ``second``, blended over ``blend`` seconds.
+
+    q_d = (1 - s) q_first + s q_second with s the quintic smoothstep of (t - t_switch) / blend,
+    so position, velocity and acceleration stay continuous (exact derivatives by the product
+    rule). Used for an excitation phase before a task.
+    """
+
+    first: Trajectory
+    second: Trajectory
+    t_switch: float
+    blend: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.first.n != self.second.n:
+            raise ShapeError(f"the two phases move {self.first.n} and {self.second.n} joints")
+        if not (np.isfinite(self.t_switch) and self.t_switch >= 0 and self.blend > 0):
+            raise InvalidGainError(f"t_switch={self.t_switch} must be >= 0 and blend={self.blend} > 0")
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return self.first.n
+
+    def sample(self, t: NDArray[np.float64]) -> Desired:
+        """The desired motion at every time of ``t``: (len(t), n) arrays."""
+        t = np.asarray(t, dtype=float)
+        a, b = sample(self.first, t), sample(self.second, t)
+        s, ds, dds = (v[:, None] for v in _smoothstep((t - self.t_switch) / self.blend))
+        ds, dds = ds / self.blend, dds / self.blend**2
+        return Desired((1 - s) * a.q + s * b.q,
+                       (1 - s) * a.dq + s * b.dq + ds * (b.q - a.q),
+                       (1 - s) * a.ddq + s * b.ddq + 2 * ds * (b.dq - a.dq) + dds * (b.q - a.q))
+
+    def __call__(self, t: float) -> Desired:
+        """Desired position, velocity and acceleration at t [s]."""
+        if t <= self.t_switch:  # the tick's fast path: one phase only
+            return self.first(t)
+        if t >= self.t_switch + self.blend:
+            return self.second(t)
+        return Desired(*(v[0] for v in self.sample(np.array([t]))))
+
+
+@dataclass(frozen=True)
+class Sum:
+    """A task trajectory plus a dither (e.g. a small designed excitation about zero)."""
+
+    task: Trajectory
+    dither: Trajectory
+
+    def __post_init__(self) -> None:
+        if self.task.n != self.dither.n:
+            raise ShapeError(f"the task moves {self.task.n} joints and the dither {self.dither.n}")
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return self.task.n
+
+    def sample(self, t: NDArray[np.float64]) -> Desired:
+        """The desired motion at every time of ``t``: (len(t), n) arrays."""
+        a, b = sample(self.task, t), sample(self.dither, t)
+        return Desired(a.q + b.q, a.dq + b.dq, a.ddq + b.ddq)
+
+    def __call__(self, t: float) -> Desired:
+        """Desired position, velocity and acceleration at t [s]."""
+        a, b = self.task(t), self.dither(t)
+        return Desired(a.q + b.q, a.dq + b.dq, a.ddq + b.ddq)

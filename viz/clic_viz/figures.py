@@ -12,7 +12,7 @@ from clic.sim import Result
 
 from ._deps import require
 
-__all__ = ["paper_figure"]
+__all__ = ["excitation_figure", "paper_figure"]
 
 _COLORS = ("tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:pink")
 
@@ -64,6 +64,50 @@ def paper_figure(result: Result, path: str | os.PathLike[str], title: str | None
     ax.grid(alpha=0.3)
     p = result.params
     fig.suptitle(title or f"{p.get('scenario', '')} {p.get('controller')} at {p.get('rate_hz')} Hz")
+    try:
+        return write_with(path, lambda tmp: fig.savefig(tmp, dpi=90))  # atomic
+    finally:
+        plt.close(fig)
+
+
+def excitation_figure(before: Result, after: Result, path: str | os.PathLike[str],
+                      rho: float | None = None, title: str | None = None) -> Path:
+    """Write a PNG of what a designed excitation does and return its path.
+
+    Panels: (a) the desired joint paths q_d of ``after`` (the designed motion fading in,
+    then blended into the task), (b) lambda_min(Q(t)) of the excitation window for both runs
+    on a log scale, with each T_e (and the threshold ``rho``), (c) the relative parameter
+    error of both runs.
+    """
+    mpl = require("matplotlib")
+    mpl.use("Agg")
+    plt = require("matplotlib.pyplot")
+    fig, axes = plt.subplots(3, 1, figsize=(8, 9), sharex=True, constrained_layout=True)
+    ax = axes[0]
+    for i in range(after.q_d.shape[1]):
+        ax.plot(after.t, after.q_d[:, i], color=_COLORS[i % 7], lw=1.0, label=f"q_d{i + 1}")
+    ax.set_ylabel("designed excitation, then the task: q_d [rad]")
+    ax.legend(loc="upper right", ncol=4, fontsize=8)
+    ax.grid(alpha=0.3)
+    for res, label, color in ((before, "task alone, paper's k_p", "tab:gray"),
+                              (after, "designed excitation, rate-set k_p", "tab:blue")):
+        lam = np.maximum(res.lambda_min, 1e-12)
+        axes[1].semilogy(res.t, lam, color=color, lw=1.2, label=label)
+        rel = np.linalg.norm(res.theta_hat - res.theta_true, axis=1) / np.linalg.norm(res.theta_true)
+        axes[2].semilogy(res.t, rel, color=color, lw=1.2, label=label)
+        if res.T_e is not None:
+            for a in axes[1:]:
+                a.axvline(res.T_e, color=color, ls=":", lw=1.0)
+    if rho:
+        axes[1].axhline(rho, color="k", ls="--", lw=0.8, label=f"rho = {rho:g}")
+    axes[1].set_ylabel("lambda_min(Q) of the window")
+    axes[1].legend(loc="lower right", fontsize=8)
+    axes[1].grid(alpha=0.3, which="both")
+    axes[2].set_ylabel("relative parameter error")
+    axes[2].set_xlabel("t [s]")
+    axes[2].legend(loc="lower left", fontsize=8)
+    axes[2].grid(alpha=0.3, which="both")
+    fig.suptitle(title or f"{after.params.get('scenario', '')}: designed excitation")
     try:
         return write_with(path, lambda tmp: fig.savefig(tmp, dpi=90))  # atomic
     finally:

@@ -20,6 +20,11 @@ from ..benchmark import format_table, run_benchmarks
 from ..errors import ClicError
 from ..files import check_output_file, write_text
 
+#: the robots of the README's robot table: every robot the project knows, and the two
+#: closed-loop mechanisms designed for issue 14 (nobody tuned clic for them)
+ROBOTS = ("panda", "ur5", "z1", "double_pendulum", "five_bar", "five_bar_nonparallel",
+          "five_bar_heavy", "four_bar")
+
 
 def main(argv: list[str] | None = None) -> int:
     """Parse the arguments, run, and return the exit status."""
@@ -32,9 +37,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sim-duration", type=float, default=18.0,
                    help="simulated seconds of the Case 1 runs (default: the paper's 18)")
     p.add_argument("--robots", nargs="*", metavar="NAME",
-                   help="instead: the README's robot table (generic scenario, CLIC, 1 kHz, 5 s) "
-                        "for these robots (default: panda ur5 double_pendulum z1 "
-                        "five_bar_nonparallel)")
+                   help="instead: the README's robot table (generic scenario, CLIC, 1 kHz, 10 s, "
+                        "the task alone with the paper's k_p before, the designed excitation with "
+                        "rate-set k_p after) for these robots (default: " + " ".join(ROBOTS) + ")")
     args = p.parse_args(argv)
     if args.reps < 10 or args.sim_duration <= 0:
         p.error("--reps must be >= 10 and --sim-duration > 0")
@@ -45,19 +50,34 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: {exc}", file=sys.stderr)
             return 2
     if args.robots is not None:
-        from ..benchmark import robot_summary
+        from ..benchmark import LEARNING_TARGETS, learning_summary
 
-        names = args.robots or ["panda", "ur5", "double_pendulum", "z1", "five_bar_nonparallel"]
-        print("| robot | n | base parameters | T_e [s] | rel. theta error (0 -> 5 s) "
-              "| max abs e, last 1 s [N m] | CLIC tick [us] |")
-        print("|---|---|---|---|---|---|---|")
+        print("| robot | n | p | T_e [s] | lambda_min(Q_e) | rel. theta error at 5 s / 10 s "
+              "| max abs e, last 2 s [N m] (/ peak abs u) | targets | design [s] "
+              "| dither: theta error at 10 s, off-task rms [rad] | CLIC tick [us] |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|")
         rows = []
-        for name in names:
-            r = robot_summary(name)
-            rows.append(r)
-            print(f"| {r['robot']} | {r['n']} | {r['base_parameters']} | {r['T_e']} | "
-                  f"{r['theta_rel_error_start']:.2f} -> {r['theta_rel_error_end']:.3f} | "
-                  f"{r['e_max_last1s']:.4f} | {r['tick_median_us']:.0f} |", flush=True)
+        for name in args.robots or ROBOTS:
+            before = learning_summary(name, "none", None)
+            after = learning_summary(name, "designed", 1.0, tick=True)
+            dither = learning_summary(name, "dither", 1.0)
+            rows.append({"before": before, "after": after, "dither": dither})
+
+            def arrow(key: str, fmt: str, pair: tuple[dict, dict] = (before, after)) -> str:
+                return " -> ".join("never" if r[key] is None else fmt.format(r[key]) for r in pair)
+
+            missed = ([] if after["T_e"] is not None else ["T_e never found"]) + [
+                k for k, v in LEARNING_TARGETS.items() if not after[k] <= v]
+            verdict = "met" if after["targets_met"] else "missed: " + ", ".join(missed)
+            print(f"| {name} | {after['n']} | {after['base_parameters']} | {arrow('T_e', '{:g}')} | "
+                  f"{arrow('lambda_e', '{:.2g}')} | {before['theta_rel_error_5s']:.3f} / "
+                  f"{before['theta_rel_error_10s']:.3f} -> {after['theta_rel_error_5s']:.4f} / "
+                  f"{after['theta_rel_error_10s']:.4f} | {before['e_max_last2s']:.3g} "
+                  f"({before['e_over_peak_u']:.2%}) -> {after['e_max_last2s']:.3g} "
+                  f"({after['e_over_peak_u']:.2%}) | {verdict} | {after['design_s']:.1f} | "
+                  f"{dither['theta_rel_error_10s']:.4f}, {dither['off_task_rms_last2s']:.3f} "
+                  f"(task alone {before['off_task_rms_last2s']:.3f}) | "
+                  f"{after['tick_median_us']:.0f} |", flush=True)
         if args.json:
             write_text(args.json, json.dumps(rows, indent=2))
         return 0

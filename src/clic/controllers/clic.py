@@ -66,6 +66,11 @@ class CLICGains:
             paper: it is the guaranteed rate gamma k_p rho of the parameter convergence.
         encourage: use beta of (13); False gives beta = tau_e (the paper's Figs 3, 6).
         te_rule: ``"first"`` (paper) or ``"max"``, see :mod:`clic.excitation`.
+        rate: [1/s] None (the paper) or the decay rate asked of the parameter error: at T_e,
+            k_p becomes rate / (gamma lambda_min(Q_e)), so that the slowest mode of the
+            composite term, theta~' = -gamma k_p Q_e theta~, decays at ``rate`` on any robot
+            whatever its excitation (the paper's k_p = 4 gives gamma k_p lambda_min from ~1e-5/s
+            on an arm); see :meth:`composite_weight` and docs/design.md section 4b.
 
     """
 
@@ -79,6 +84,21 @@ class CLICGains:
     rho: float = 0.01
     encourage: bool = True
     te_rule: str = "first"
+    rate: float | None = None
+
+    def composite_weight(self, lambda_e: float) -> float:
+        """k_p in force once T_e is found with lambda_min(Q_e) = ``lambda_e``.
+
+        The rule for ``rate``: gamma k_p lambda_e = rate. The faster modes decay at rate
+        lambda_i / lambda_e; the update integrates the composite term implicitly (backward
+        Euler), which is stable for any gamma k_p lambda_max(Q_e) at any sample rate.
+        (A normalised term, rate (Q_e^-1 N_e - theta_hat), was tried: every mode at ``rate``
+        is then too weak beside the tracking term gamma Y^T e2, and the double pendulum's
+        parameter error grew to 37 % at 10 s.)
+        """
+        if self.rate is None or self.k_p == 0.0:
+            return self.k_p
+        return self.rate / (self.gamma * lambda_e)
 
     def checked(self, n: int) -> CLICGains:
         """The same gains validated for n joints (k2 as a read-only vector of n entries).
@@ -94,7 +114,8 @@ class CLICGains:
         return replace(self, k1=positive("k1", self.k1), k2=k2, gamma=positive("gamma", self.gamma),
                        k_p=positive("k_p", self.k_p, allow_zero=True), eps=positive("eps", self.eps),
                        alpha=positive("alpha", self.alpha), tau_d=positive("tau_d", self.tau_d),
-                       rho=positive("rho", self.rho), encourage=bool(self.encourage))
+                       rho=positive("rho", self.rho), encourage=bool(self.encourage),
+                       rate=None if self.rate is None else positive("rate", self.rate))
 
     @property
     def name(self) -> str:
@@ -212,7 +233,8 @@ class CLIC(ImpedanceController):
         ex, step = self.excitation, self.dt * self.gains.gamma
         if ex.T_e is None or self.gains.k_p == 0.0:
             return self.theta_hat + step * grad
+        k_p = self.gains.composite_weight(ex.lambda_e)
         if self._lu_key != ex.T_e:
-            self._lu = scipy.linalg.lu_factor(np.eye(self.p) + step * self.gains.k_p * ex.Q_e)
+            self._lu = scipy.linalg.lu_factor(np.eye(self.p) + step * k_p * ex.Q_e)
             self._lu_key = ex.T_e
-        return scipy.linalg.lu_solve(self._lu, self.theta_hat + step * (grad + self.gains.k_p * ex.N_e))
+        return scipy.linalg.lu_solve(self._lu, self.theta_hat + step * (grad + k_p * ex.N_e))

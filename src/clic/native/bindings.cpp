@@ -141,17 +141,17 @@ NB_MODULE(_kernel, m) {
 
   nb::class_<clic::Clic>(m, "Clic", "The CLIC tick (clic.controllers.clic.CLIC), compiled.")
       .def(nb::new_([](clic::Robot& robot, const Mat& T, double k1, const Vec& k2, double gamma,
-                       double kp, double eps, double alpha, double rho, bool encourage,
+                       double kp, double rate, double eps, double alpha, double rho, bool encourage,
                        bool rule_max, int stride, int window, double dt, const Mat& Phi,
                        const Mat& G0, const Mat& G1, const Vec& md, const Vec& bd, const Vec& kd,
                        const Vec& filt, const Vec& theta0) {
              if (filt.size() != 4) throw std::invalid_argument("filter weights: 4 numbers");
-             clic::ClicConstants c{T, k1, gamma, kp, eps, alpha, rho, dt, k2, md, bd, kd, theta0,
+             clic::ClicConstants c{T, k1, gamma, kp, eps, alpha, rho, dt, rate, k2, md, bd, kd, theta0,
                                    encourage, rule_max, stride, window, Phi, G0, G1,
                                    filt[0], filt[1], filt[2], filt[3]};
              return new clic::Clic(&robot, std::move(c));
            }),
-           "robot"_a, "T"_a, "k1"_a, "k2"_a, "gamma"_a, "k_p"_a, "eps"_a, "alpha"_a, "rho"_a,
+           "robot"_a, "T"_a, "k1"_a, "k2"_a, "gamma"_a, "k_p"_a, "rate"_a, "eps"_a, "alpha"_a, "rho"_a,
            "encourage"_a, "rule_max"_a, "stride"_a, "window"_a, "dt"_a, "Phi"_a, "G0"_a, "G1"_a,
            "md"_a, "bd"_a, "kd"_a, "filter"_a, "theta0"_a, nb::keep_alive<1, 2>())
       .def("reset",

@@ -183,12 +183,17 @@ void Clic::step(double t, const Vec& q, const Vec& dq, const Vec& tau_e, const V
   if (!has_Te || k.kp == 0.0) {
     theta += stp * grad;
   } else {
+    // CLICGains.composite_weight: k_p from the rate asked of the parameter error, if any
+    const double kp = k.rate > 0.0 ? k.rate / (k.gamma * lambda_e) : k.kp;
     if (!lu_valid || lu_key != Te) {
-      lu.compute(Mat::Identity(p, p) + stp * k.kp * Qe);
+      lu.compute(Mat::Identity(p, p) + stp * kp * Qe);
       lu_valid = true;
       lu_key = Te;
     }
-    theta = lu.solve(theta + stp * (grad + k.kp * Ne));
+    // the right-hand side first: lu.solve applies the row permutation in place, so a
+    // right-hand side that reads theta would alias it once the LU pivots (large gamma k_p)
+    const Vec rhs = theta + stp * (grad + kp * Ne);
+    theta = lu.solve(rhs);
   }
   u_prev = u;
   has_u = true;

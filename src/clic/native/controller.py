@@ -72,7 +72,8 @@ class NativeCLIC(ImpedanceSetup):
         self.native_robot = NativeRobot(robot)
         ref = reference_matrices(impedance, dt)
         self.kernel = kernel().Clic(
-            self.native_robot.state, self.par.T, g.k1, g.k2, g.gamma, g.k_p, g.eps, g.alpha, g.rho,
+            self.native_robot.state, self.par.T, g.k1, g.k2, g.gamma, g.k_p, g.rate or 0.0, g.eps,
+            g.alpha, g.rho,
             g.encourage, g.te_rule == "max", LAMBDA_STRIDE, window_periods(dt, g.tau_d), dt,
             ref.Phi, ref.G0, ref.G1, impedance.md, impedance.bd, impedance.kd,
             np.array(first_order_weights(g.alpha, dt)), self.theta_hat0)

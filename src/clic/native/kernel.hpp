@@ -180,6 +180,7 @@ int telemetry_width(int n, int p);
 struct ClicConstants {  // everything the Python side computes once
   Mat T;                           // (pb, p) parametrisation
   double k1, gamma, kp, eps, alpha, rho, dt;
+  double rate;                     // [1/s] CLICGains.rate, 0 for None
   Vec k2, md, bd, kd, theta0;
   bool encourage, rule_max;
   int stride, m;                   // lambda_min stride, window length in periods
