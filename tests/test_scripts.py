@@ -72,6 +72,16 @@ def test_benchmark_smoke(tmp_path):
         assert data[group][key] > 0
 
 
+def test_benchmark_robot_table(tmp_path):
+    out = tmp_path / "robots.json"
+    proc = _run("scripts/benchmark.py", "--robots", "double_pendulum", "--json", str(out))
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "| double_pendulum | 2 | 8 |" in proc.stdout and "| met |" in proc.stdout, proc.stdout
+    row = json.loads(out.read_text())[0]
+    assert row["before"]["excitation"] == "none" and row["after"]["excitation"] == "designed"
+    assert row["after"]["theta_rel_error_10s"] < 0.05 < row["before"]["theta_rel_error_10s"]
+
+
 @pytest.mark.parametrize("command", ["clic-validate", "clic-reproduce", "clic-bench", "clic-animate"])
 def test_entry_points_are_installed_and_answer_help(command):
     import shutil
