@@ -168,8 +168,7 @@ def learning_summary(name: str, excitation: str = "designed", rate: float | None
     res = run(sc, "clic", 1000, backend=backend)
     robot = sc.load_robot()
     # what the excitation costs the task: the motion's distance from the task's q_d
-    task = generic_scenario(name, duration=duration, excitation="none").trajectory
-    off_task = res.q - sample(task, res.t).q
+    off_task = res.q - sample(sc.task or sc.trajectory, res.t).q
     if tick:
         replayed = replay(make_controller("clic", sc, robot, 1e-3, backend=backend), res)  # type: ignore[arg-type]
     rel = np.linalg.norm(res.theta_hat - robot.theta, axis=1) / np.linalg.norm(robot.theta)

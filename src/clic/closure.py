@@ -84,8 +84,7 @@ class Assembly:
         U, inv, V: thin SVD of the passive closure Jacobian Jp = U diag(1/inv) V^T, with
             inv = 0 on numerically singular directions (for the acceleration bias).
         noise: rounding noise unit NOISE_ULPS eps (sigma_max/sigma_i) (sigma_max/sigma_min) per
-            direction (inf
-            where singular), see :meth:`ClosureSet.tangent`.
+            direction (inf where singular), see :meth:`ClosureSet.tangent`.
         residual: [m] max |c(x)| of the closure residual.
         rank: numerical rank of the passive closure Jacobian.
 
@@ -393,13 +392,15 @@ def continuation(closures: ClosureSet, model: pin.Model, data: pin.Data, asm: As
             f"the closure cannot be assembled at q={np.array2string(q, precision=4)}: it is "
             f"{jump:.3g} rad from the last assembled posture (more than {MAX_JUMP:g}); the "
             "state has diverged")
+    # a walk from the reference posture is already the reference's walk: not done twice
+    from_reference = reference is None or np.array_equal(asm.q, reference.q)
     try:
         found, kappa = _walk(closures, model, data, asm, q)
     except AssemblyError:
-        if reference is None or reference is asm:
+        if from_reference:
             raise
         return _walk(closures, model, data, reference, q)[0]
-    if kappa <= KAPPA_CANONICAL or reference is None or reference is asm:
+    if kappa <= KAPPA_CANONICAL or from_reference:
         return found
     try:
         return _walk(closures, model, data, reference, q)[0]

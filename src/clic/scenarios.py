@@ -72,6 +72,8 @@ class Scenario:
         parametrisation: ``"paper"`` (the five-bar's 5 parameters) or ``"base"``.
         gains: per-controller keyword overrides, e.g. ``{"clic": {"rho": 0.02}}``.
         robot_kwargs: extra arguments of :func:`clic.load_robot` (locked joints).
+        task: the task part of ``trajectory`` when an excitation is mixed in (None: the
+            trajectory is the task), to measure what the excitation costs the task.
 
     """
 
@@ -88,6 +90,7 @@ class Scenario:
     parametrisation: str = "base"
     gains: dict[str, dict[str, Any]] = field(default_factory=dict)
     robot_kwargs: dict[str, Any] = field(default_factory=dict)
+    task: Trajectory | None = None
 
     def load_robot(self) -> Robot:
         """A fresh robot instance (plant and controller each get their own)."""
@@ -319,4 +322,5 @@ def generic_scenario(robot_name: str, frame: str | None = None, duration: float 
         force=force, frame=frame, q0=traj(0.0).q, dq0=np.zeros(n), duration=duration,
         theta_hat0=robot.theta * signs, parametrisation="base", gains=gains,
         robot_kwargs={"locked_joints": locked_joints} if locked_joints else {},
+        task=None if excitation == "none" else task,
     )

@@ -242,14 +242,16 @@ void Robot::assemble(const Vec& q) {
         << "); the state has diverged";
     throw AssemblyError(msg.str());
   }
-  // a walk that met kappa > kappa_canonical (near a fold) is redone from the reference
+  // a walk that met kappa > kappa_canonical (near a fold) is redone from the reference, unless
+  // it started at the reference posture (it is then the reference's walk already)
+  const bool from_reference = a.q == ref.q;
   const bool found = walk(a, q);
-  if (found && w_kappa <= M.tol.kappa_canonical) {
+  if (found && (w_kappa <= M.tol.kappa_canonical || from_reference)) {
     std::swap(a, w);
     return;
   }
   if (found) std::swap(keep, w);
-  if (walk(ref, q)) {
+  if (!from_reference && walk(ref, q)) {
     std::swap(a, w);
     return;
   }
