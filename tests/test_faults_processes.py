@@ -157,10 +157,17 @@ def shared_dir():  # type: ignore[no-untyped-def]
 
 # -- severe 4: interrupted and killed batches leave nothing that claims to be complete --------
 
+def _as_a_terminal_job() -> None:
+    """SIGINT at its default in the child, as in a terminal's foreground job: pytest run as a
+    background job of a non-interactive script inherits SIGINT ignored, and so would the batch."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start_batch(out: Path, *args: str) -> subprocess.Popen[str]:
     return subprocess.Popen(
         [sys.executable, "scripts/reproduce_paper.py", "--out", str(out), "--no-figures", *args],
-        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+        preexec_fn=_as_a_terminal_job)
 
 
 def _wait_for_runs(proc: subprocess.Popen[str], count: int, timeout: float = 300) -> list[str]:
