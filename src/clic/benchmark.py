@@ -17,7 +17,16 @@ from .controllers import CLIC
 from .model import Robot, load_robot
 from .native.controller import NativeCLIC
 from .paper import PaperFiveBar, paper_parametrisation
-from .scenarios import PAPER_THETA_HAT0, Scenario, generic_scenario, make_controller, paper_case, run
+from .scenarios import (
+    PAPER_THETA_HAT0,
+    Scenario,
+    generic_scenario,
+    get,
+    make_controller,
+    paper_case,
+    run,
+    with_realism,
+)
 from .sim import Result
 from .trajectory import sample
 
@@ -143,6 +152,13 @@ def run_benchmarks(reps: int = 3000, sim_duration: float = 18.0, python: bool = 
         out["panda"].update(python_tick_median_us=pp["median_us"], python_tick_p99_us=pp["p99_us"],
                             python_tick_over_floor=pp["median_us"] / pfloor)
     log(f"panda done: tick {ptick['median_us']:.1f} us")
+    # the world: a contact with realistic sensors and a measurement delay; Panda on a table
+    wall = with_realism(get("five_bar_wall"), noise=1.0, delay=1)
+    _, out["five_bar_wall"] = _sim(wall, 1000, wall.duration, "native")
+    log(f"five_bar_wall done: {out['five_bar_wall']['realtime_factor']:.1f}x")
+    surface = get("panda_surface")
+    _, out["panda_surface"] = _sim(surface, 1000, surface.duration, "native")
+    log(f"panda_surface done: {out['panda_surface']['realtime_factor']:.1f}x")
     if python:
         _, py1 = _sim(case1, 1000, sim_duration, "python")
         out["case1_1khz"].update(python_wall_s=py1["wall_s"], python_realtime_factor=py1["realtime_factor"])
@@ -221,6 +237,10 @@ TARGETS: tuple[tuple[str, str, str, str | None, str, tuple[str, float] | None], 
     ("Case 1 at 1 kHz: real-time factor", "case1_1khz", "realtime_factor", "python_realtime_factor",
      "{:.1f}x", (">=", 40.0)),
     ("Case 1 at 10 kHz: real-time factor", "case1_10khz", "realtime_factor", None, "{:.2f}x", None),
+    ("five_bar_wall, noise x1 + 1-tick delay, 1 kHz: real-time factor", "five_bar_wall",
+     "realtime_factor", None, "{:.1f}x", (">=", 30.0)),
+    ("panda_surface at 1 kHz: real-time factor", "panda_surface", "realtime_factor", None,
+     "{:.1f}x", (">=", 10.0)),
 )
 
 

@@ -14,6 +14,14 @@ T_e (not given by the paper, docs/design.md section 4):
   lambda_min(Q) >= rho; Q_e, N_e are frozen there;
 * ``rule="max"``: the most exciting full window seen so far (largest lambda_min >= rho),
   re-checked every ``stride`` ticks.
+
+Re-learning (``relearn``, docs/design.md section 7): the paper freezes Q_e, N_e for ever; after
+the plant changes (a payload) they describe the old plant and the composite term pulls theta_hat
+back to it. With a threshold r*, every ``stride`` ticks after T_e the frozen estimate
+theta_e = Q_e^-1 N_e is tested on the current full window: r = ||N - Q theta_e|| / ||N||. The
+same plant gives r ~ 0 (N = Q theta for y = W theta); r > r* re-arms: T_e is forgotten (the
+composite term stops), the window restarts empty, and T_e is searched anew on data after the
+detection only.
 """
 
 from __future__ import annotations
@@ -107,16 +115,22 @@ class Excitation:
         rule: ``"first"`` (the paper's reading) or ``"max"`` (most exciting window so far).
         stride: ticks between lambda_min evaluations once they only serve the log (and, for
             ``"max"``, between re-checks).
+        relearn: the re-learning threshold r* (module docstring), None: the paper's rule.
 
     """
 
     def __init__(self, n: int, p: int, dt: float, tau_d: float, rho: float,
-                 rule: str = "first", stride: int = 10) -> None:
+                 rule: str = "first", stride: int = 10, relearn: float | None = None) -> None:
         if rule not in TE_RULES:
             raise InvalidGainError(f"rule={rule!r}: use 'first' or 'max'")
         if stride < 1:
             raise InvalidGainError(f"stride={stride} must be >= 1")
         self.window = SlidingWindow(n, p, dt, tau_d)
+        self._shape = (n, p, dt, tau_d)
+        self.relearn = None if relearn is None else positive("relearn", relearn)
+        self.rearms: list[float] = []
+        self.residual = 0.0
+        self._theta_e = np.zeros(p)
         self.rho = positive("rho", rho)
         self.rule = rule
         self.stride = stride
@@ -144,6 +158,20 @@ class Excitation:
             self.Q_e = win.Q.copy()
             self.N_e = win.N.copy()
             self.lambda_e = self.lambda_min
+            if self.relearn is not None:
+                self._theta_e = np.linalg.solve(self.Q_e, self.N_e)
+            return
+        if self.relearn is not None and self.T_e is not None and win.full and \
+                self._ticks % self.stride == 0:
+            self.residual = float(np.linalg.norm(win.N - win.Q @ self._theta_e)
+                                  / max(float(np.linalg.norm(win.N)), np.finfo(float).tiny))
+            if self.residual > self.relearn:
+                self.rearms.append(t)
+                self.T_e = None
+                self.Q_e = np.zeros_like(self.Q_e)
+                self.N_e = np.zeros_like(self.N_e)
+                self.lambda_e = 0.0
+                self.window = SlidingWindow(*self._shape)
 
     def prediction_error(self, theta_hat: NDArray[np.float64]) -> NDArray[np.float64]:
         """e_p = N_e - Q_e theta_hat (= Q_e theta_tilde), zero before T_e, Eq. (19), (31)."""

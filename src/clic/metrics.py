@@ -119,8 +119,11 @@ class MetricsAccumulator:
             "e_rms": float(np.sqrt(self.sum_sq / self.count)),
             **{f"settle_{lv}": (None if pending else when)
                for lv, (when, pending) in self.settle.items()},
-            "theta_rel_error": float(np.linalg.norm(self.theta_last - self.theta_true) / norm),
-            "theta_rel_error_start": float(np.linalg.norm(self.theta_first - self.theta_true) / norm),
+            # None for a controller without parameters (no truth to compare with)
+            "theta_rel_error": (float(np.linalg.norm(self.theta_last - self.theta_true) / norm)
+                                if norm > 0 else None),
+            "theta_rel_error_start": (float(np.linalg.norm(self.theta_first - self.theta_true)
+                                            / norm) if norm > 0 else None),
             "u_peak": self.u_peak,
             "chattering": self.variation / duration,
             "T_e": T_e,

@@ -114,6 +114,8 @@ class RobotModel:
         source: a :class:`~clic.urdf.RobotSource`, a robot name or a URDF path.
         locked_joints: joints locked at their zero position (removed from the model).
         check_inertia: refuse physically impossible inertias and massless joints.
+        model: the URDF's Pinocchio model with other inertias or armature (a plant's, see
+            :meth:`with_model`); None: the URDF's, armature zeroed.
 
     Raises:
         UrdfError: a malformed or unsafe URDF, one that Pinocchio reads differently from the
@@ -144,6 +146,7 @@ class RobotModel:
         *,
         locked_joints: list[str] | None = None,
         check_inertia: bool = True,
+        model: pin.Model | None = None,
     ) -> None:
         if not isinstance(source, RobotSource):
             source = resolve_robot(source)
@@ -152,8 +155,15 @@ class RobotModel:
         self.check_inertia = bool(check_inertia)
         self.doc: UrdfDocument = parse_urdf(source.path)
         self.name = source.name
-        model = self._build_tree(self.doc, [*source.locked_joints, *self.locked_joints],
+        built = self._build_tree(self.doc, [*source.locked_joints, *self.locked_joints],
                                  self.check_inertia)
+        changed = model is not None
+        if model is None:
+            model = built
+        elif model.nv != built.nv or list(model.names) != list(built.names) or \
+                [f.name for f in built.frames] != [f.name for f in model.frames][:built.nframes]:
+            raise UrdfError(f"{self.name}: the model given has other joints or frames than the "
+                            "URDF's; change inertias and armature only")
         movable = list(model.names)[1:]
         actuated = [j for j in self.doc.actuated if j in movable] or movable
         idx = {name: model.joints[model.getJointId(name)].idx_v for name in movable}
@@ -177,7 +187,8 @@ class RobotModel:
         # transmissions in another order make it a permutation, which must be applied
         self.identity = self.closures is None and np.array_equal(self.independent, np.arange(self.nv))
         self.damping = np.array(model.damping, dtype=float)
-        self.model.armature[:] = 0.0  # the regressor has no armature term (docs/design.md section 3)
+        if not changed:  # the regressor has no armature term (docs/design.md section 3)
+            self.model.armature[:] = 0.0
         ind = self.independent
         self.lower = np.array(model.lowerPositionLimit[ind], dtype=float)
         self.upper = np.array(model.upperPositionLimit[ind], dtype=float)
@@ -210,6 +221,16 @@ class RobotModel:
             if isinstance(value, np.ndarray):
                 value.setflags(write=False)
         self._frozen = True
+
+    @classmethod
+    def with_model(cls, description: RobotModel, model: pin.Model) -> RobotModel:
+        """A description of the same URDF whose Pinocchio model is ``model`` (a plant's).
+
+        ``model`` must have the URDF's joints and frames; its inertias and armature may differ
+        (:mod:`clic.plant`). Base parameters and ``theta`` are identified anew on it.
+        """
+        return cls(description.source, locked_joints=list(description.locked_joints),
+                   check_inertia=description.check_inertia, model=model)
 
     def __setattr__(self, name: str, value: object) -> None:
         if self.__dict__.get("_frozen"):

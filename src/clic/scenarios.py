@@ -1,4 +1,7 @@
-"""Scenarios: the paper's Case 1 and Case 2 (section 4), and the controller factory.
+"""Scenarios: the paper's cases, the generic scenario, the contact scenarios, the factory.
+
+The paper's Case 1 and Case 2 (section 4), the generic scenario of any robot, the contact and
+payload scenarios by name (:func:`get`), and the controller factory.
 
 Defaults of docs/design.md section 4: q(0) = dq(0) = 0, q_r(0) = q(0), 18 s, the force (38) at P,
 theta_hat(0) = [0.6, 0.8, 1.0, 0.4, 0.4] for every model-based controller (in the paper's
@@ -8,6 +11,7 @@ alpha = 1; adaptive gain 2 and rate 4; sliding-mode gain 5, bound 1.08, boundary
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -25,20 +29,23 @@ from .controllers import (
     RobustImpedance,
     SlidingModeImpedance,
 )
-from .errors import InvalidGainError
+from .errors import AssemblyError, InvalidGainError
 from .excitation_design import MAX_TRANSMISSION, ExcitationDesign, design_excitation, max_transmission
 from .forces import ForceProfile, PaperForce, ScaledPaperForce
 from .impedance import ImpedanceModel
 from .model import Robot, load_robot
 from .native import use_native
+from .plant import Payload, Plant, PlantChanges
 from .regressor import Parametrisation
+from .sensors import Actuators, Sensors
 from .sim import Result, Simulator
 from .trajectory import PaperTrajectory, Phased, Sum, SumOfSines, Trajectory
 from .validation import positive
+from .world import Wall
 
-__all__ = ["CONTROLLERS", "EXCITATIONS", "Scenario", "default_frame", "designed_excitation",
-           "generic_scenario", "home_posture",
-           "make_controller", "paper_case", "run"]
+__all__ = ["CONTROLLERS", "EXCITATIONS", "SCENARIOS", "Scenario", "default_frame",
+           "designed_excitation", "generic_scenario", "get", "home_posture", "inverse_kinematics",
+           "make_controller", "paper_case", "realism", "run", "with_realism"]
 
 #: controller names accepted everywhere (scripts, factory), with a one-line description
 CONTROLLERS: dict[str, str] = {
@@ -64,7 +71,7 @@ class Scenario:
         robot: robot name or URDF path.
         impedance: target impedance.
         trajectory: desired motion.
-        force: interaction force profile, applied at ``frame``.
+        force: the environment (:mod:`clic.world`) or a force profile f_e(t), at ``frame``.
         frame: frame of the interaction point.
         q0, dq0: initial state.
         duration: [s] simulated time.
@@ -74,6 +81,9 @@ class Scenario:
         robot_kwargs: extra arguments of :func:`clic.load_robot` (locked joints).
         task: the task part of ``trajectory`` when an excitation is mixed in (None: the
             trajectory is the task), to measure what the excitation costs the task.
+        sensors, actuators: :class:`~clic.sensors.Sensors`, :class:`~clic.sensors.Actuators`
+            (None: ideal); changes: what the plant has that the model has not
+            (:class:`~clic.plant.PlantChanges`, None: the plant is the URDF).
 
     """
 
@@ -91,6 +101,9 @@ class Scenario:
     gains: dict[str, dict[str, Any]] = field(default_factory=dict)
     robot_kwargs: dict[str, Any] = field(default_factory=dict)
     task: Trajectory | None = None
+    sensors: Sensors | None = None
+    actuators: Actuators | None = None
+    changes: PlantChanges | None = None
 
     def load_robot(self) -> Robot:
         """A fresh robot instance (plant and controller each get their own)."""
@@ -176,10 +189,11 @@ def run(scenario: Scenario, controller: str, rate_hz: float = 1000.0,
     rate_hz = positive("rate_hz", rate_hz)
     duration = scenario.duration if duration is None else positive("duration", duration)
     dt = 1.0 / rate_hz
-    plant, model = scenario.load_robot(), scenario.load_robot()
+    plant, model = Plant(scenario.load_robot(), scenario.changes), scenario.load_robot()
     ctrl = make_controller(controller, scenario, model, dt, backend, **overrides)
     sim = Simulator(plant, ctrl, scenario.impedance, scenario.force, scenario.frame, dt, substeps,
-                    backend=backend, log_every=log_every)
+                    backend=backend, log_every=log_every, sensors=scenario.sensors,
+                    actuators=scenario.actuators)
     result = sim.run(scenario.q0, scenario.dq0, duration, progress)
     result.params["scenario"] = scenario.name
     result.params["overrides"] = {k: v for k, v in overrides.items() if np.isscalar(v)}
@@ -324,3 +338,229 @@ def generic_scenario(robot_name: str, frame: str | None = None, duration: float 
         robot_kwargs={"locked_joints": locked_joints} if locked_joints else {},
         task=None if excitation == "none" else task,
     )
+
+
+# -- scenarios by name: the paper's, contact, payload (``--scenario NAME`` on the scripts) --
+# Each holds its realism settings (environment, sensors, drives, plant changes) in one place;
+# with_realism overrides them. The rules that place the walls and build the motions are in each
+# factory's docstring; no number is tuned to a result.
+
+#: [s] the approach to the surface (quintic blend from rest at the free posture)
+APPROACH = 1.0
+#: [m] gap between the tool and the surface at the start
+START_GAP = 0.003
+#: [N] the contact force the target impedance implies at the pressed posture
+PRESS_FORCE = 5.0
+#: the sliding motion: amplitudes [m] and periods [s] of two sines along the surface
+SLIDE_AMPLITUDE, SLIDE_PERIOD = (0.02, 0.01), (2.0, 0.9)
+
+
+def inverse_kinematics(robot: Robot, frame: str, target: NDArray[np.float64],
+                       q0: NDArray[np.float64], iterations: int = 50) -> NDArray[np.float64]:
+    """Q near q0 with the frame's position at ``target`` (damped least squares, 1e-12 m).
+
+    Raises:
+        AssemblyError: if the target is not reached (outside the workspace).
+
+    """
+    q = np.array(q0, dtype=float)
+    for _ in range(iterations):
+        err = target - robot.frame_position(q, frame)
+        if np.linalg.norm(err) < 1e-12:
+            return q
+        J = robot.frame_jacobian(q, frame)[:3]
+        q = q + J.T @ np.linalg.solve(J @ J.T + 1e-12 * np.eye(3), err)
+    raise AssemblyError(f"{robot.name}: {frame} cannot reach {target} from {q0} "
+                        f"(residual {np.linalg.norm(err):.2e} m)")
+
+
+def _planar_rows(robot: Robot, frame: str, q: NDArray[np.float64]) -> NDArray[np.intp]:
+    """The world axes the frame moves along (a planar mechanism moves along two)."""
+    J = robot.frame_jacobian(q, frame)[:3]
+    return np.flatnonzero(np.abs(J).max(axis=1) > 1e-9)
+
+
+def _press_and_slide(robot: Robot, frame: str, home: NDArray[np.float64], normal: NDArray,
+                     tangent: NDArray, kd: NDArray[np.float64], stiffness: float
+                     ) -> tuple[Wall, Trajectory, NDArray[np.float64], float]:
+    """The surface, the desired motion and the start posture of a press-and-slide task.
+
+    The surface (outward ``normal``) lies START_GAP from the frame at ``home``; q_d blends in
+    APPROACH s from ``home`` to the posture whose frame is ``depth`` behind the surface, with
+    depth such that the target stiffness (Kd seen at the frame, (J Kd^-1 J^T)^-1 along the
+    normal) in series with the surface's gives PRESS_FORCE; then two sines along ``tangent``
+    (SLIDE_AMPLITUDE, SLIDE_PERIOD, mapped to the joints by J^+ at the pressed posture) fade in
+    over one second.
+    """
+    p_home = robot.frame_position(home, frame)
+    J = robot.frame_jacobian(home, frame)[:3]
+    rows = _planar_rows(robot, frame, home)
+    Jr = J[rows]
+    compliance = Jr @ np.diag(1.0 / kd) @ Jr.T  # frame displacement per unit force (rows)
+    k_target = 1.0 / float(normal[rows] @ compliance @ normal[rows])
+    k_series = 1.0 / (1.0 / k_target + 1.0 / stiffness)
+    depth = PRESS_FORCE / k_series  # of q_d's frame behind the surface
+    surface = p_home - START_GAP * normal
+    q_in = inverse_kinematics(robot, frame, surface - depth * normal, home)
+    Jin = robot.frame_jacobian(q_in, frame)[:3]
+    along = np.linalg.pinv(Jin) @ tangent  # joint motion per metre along the surface
+    n = robot.n
+    rest = SumOfSines(home, np.zeros((n, 1)), np.ones((n, 1)), np.zeros((n, 1)))
+    pressed = SumOfSines(q_in, np.zeros((n, 1)), np.ones((n, 1)), np.zeros((n, 1)))
+    slide = SumOfSines(np.zeros(n), np.stack([a * along for a in SLIDE_AMPLITUDE], axis=1),
+                       np.tile(SLIDE_PERIOD, (n, 1)), np.tile([0.0, 0.5], (n, 1)))
+    still = SumOfSines(np.zeros(n), np.zeros((n, 1)), np.ones((n, 1)), np.zeros((n, 1)))
+    traj = Sum(Phased(rest, pressed, 0.0, APPROACH), Phased(still, slide, APPROACH, 1.0))
+    wall = Wall(surface, normal, stiffness=stiffness, damping=_damping(stiffness),
+                law="hunt_crossley", exponent=1.0, mu=0.2, v_slip=1e-3)
+    return wall, traj, home, depth
+
+
+def _damping(stiffness: float) -> float:
+    """[N s/m per m] Hunt-Crossley damping lambda = 1.5 c k, c = 0.2 s/m.
+
+    Marhefka and Orin's rule: c relates to the restitution coefficient (about 0.8 at 1 m/s).
+    """
+    return 1.5 * 0.2 * stiffness
+
+
+#: [rad] Franka's "ready" posture (libfranka's examples): elbow bent, tool pointing down
+PANDA_READY = np.array([0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4])
+
+
+def five_bar_wall() -> Scenario:
+    """The paper's robot and Case 1 impedance pressing P into a wall and sliding along it.
+
+    Home q = (0, 1) (P at (1.074, 0.505) m, well-conditioned); the wall's outward normal is
+    -x (P pushes along +x), stiffness 2e4 N/m; the desired motion of :func:`_press_and_slide`;
+    the paper's CLIC gains and theta_hat(0) in its 5-parameter model; 12 s.
+    """
+    sc = paper_case(1)
+    robot = load_robot("five_bar")
+    home = np.array([0.0, 1.0])
+    wall, traj, q0, _ = _press_and_slide(robot, "P", home, np.array([-1.0, 0.0, 0.0]),
+                                         np.array([0.0, 1.0, 0.0]), sc.impedance.kd, 2e4)
+    return dataclasses.replace(sc, name="five_bar_wall", trajectory=traj, force=wall, q0=q0,
+                               duration=12.0)
+
+
+def panda_surface() -> Scenario:
+    """Panda presses its tool on a compliant table (3e4 N/m, mu = 0.2) and slides along x.
+
+    Home: Franka's "ready" posture PANDA_READY (tool pointing down); the generic scenario's
+    rules (:func:`generic_scenario`) at that posture: Md = diag M(home), Bd = 10 Md,
+    Kd = 21 Md, k2 = 2 Md, its theta_hat(0) and CLIC gains; the table's normal +z, START_GAP
+    below the tool; the desired motion of :func:`_press_and_slide`; the drives limited to the
+    URDF effort; 10 s. (libfranka's rate limit, ``--rate-limit 1000``, is not on by default:
+    CLIC's commanded torque at the paper's gains moves faster than 1 N m/ms in the first
+    0.2 s and the lagging drive destabilises joint 7; docs/robustness.md measures it.)
+    """
+    sc = generic_scenario("panda", duration=10.0, excitation="none")
+    robot = load_robot("panda")
+    frame = sc.frame or "panda_hand_tcp"
+    home = PANDA_READY.copy()
+    md = np.diag(robot.mass_matrix(home)).copy()
+    imp = ImpedanceModel(md, 10.0 * md, 21.0 * md)
+    gains = {name: {**g, "k2": 2.0 * md} if "k2" in g else {**g, "K": 2.0 * md}
+             for name, g in sc.gains.items()}
+    wall, traj, q0, _ = _press_and_slide(robot, frame, home, np.array([0.0, 0.0, 1.0]),
+                                         np.array([1.0, 0.0, 0.0]), imp.kd, 3e4)
+    return dataclasses.replace(sc, name="panda_surface", impedance=imp, trajectory=traj,
+                               force=wall, q0=q0, gains=gains, task=None,
+                               actuators=Actuators("urdf"))
+
+
+#: [kg], [m], [kg m^2] the unknown payload of panda_payload: a 10 cm aluminium-like cube, 5 cm
+#: below the flange's tool point
+PAYLOAD_MASS, PAYLOAD_COM, PAYLOAD_T_ON = 1.5, (0.0, 0.0, 0.05), 5.0
+
+
+def panda_payload() -> Scenario:
+    """Panda takes an unknown 1.5 kg payload at t = 5 s while it moves.
+
+    The generic scenario (impedance, gains, force, theta_hat(0)), with the designed excitation
+    kept all along (it fades in from rest over EXCITATION_FADE, then repeats with period
+    tau_d): learning before the change and re-learning after it see the same motion. The
+    payload: PAYLOAD_MASS at PAYLOAD_COM in the tool frame, inertia of a 10 cm cube; 15 s.
+    """
+    sc = generic_scenario("panda", duration=15.0, excitation="designed")
+    robot = load_robot("panda")
+    n = robot.n
+    home = home_posture(robot)
+    rest = SumOfSines(home, np.zeros((n, 1)), np.ones((n, 1)), np.zeros((n, 1)))
+    traj = Phased(rest, designed_excitation(robot).trajectory, 0.0, EXCITATION_FADE)
+    side = 0.1
+    inertia = np.full(3, PAYLOAD_MASS * side**2 / 6)
+    payload = Payload(PAYLOAD_MASS, sc.frame or "panda_hand_tcp", PAYLOAD_COM, inertia,
+                      t_on=PAYLOAD_T_ON)
+    return dataclasses.replace(sc, name="panda_payload", trajectory=traj, q0=traj(0.0).q,
+                               task=None, changes=PlantChanges(payload=payload))
+
+
+#: name -> factory of every scenario :func:`get` knows
+SCENARIOS: dict[str, Callable[[], Scenario]] = {
+    "paper1": lambda: dataclasses.replace(paper_case(1), name="paper1"),
+    "paper2": lambda: dataclasses.replace(paper_case(2), name="paper2"),
+    "five_bar_wall": five_bar_wall,
+    "panda_surface": panda_surface,
+    "panda_payload": panda_payload,
+}
+
+
+def get(name: str) -> Scenario:
+    """The scenario called ``name`` (one of :data:`SCENARIOS`), with its own settings.
+
+    The names: ``paper1``, ``paper2``, ``five_bar_wall``, ``panda_surface``, ``panda_payload``.
+
+    Raises:
+        InvalidGainError: for an unknown name (lists the known ones).
+
+    """
+    if name not in SCENARIOS:
+        raise InvalidGainError(f"unknown scenario {name!r}; choose from {', '.join(SCENARIOS)}")
+    return SCENARIOS[name]()
+
+
+def realism(level: float, seed: int = 0) -> Sensors:
+    """Sensors of a typical torque-controlled arm, their noise scaled by ``level`` (0: exact).
+
+    At level 1: 2^18 counts/rev encoders with 1e-5 rad noise, velocity from the differentiated
+    encoders through a 100 Hz first-order filter, a force sensor with 0.1 N noise and a
+    200 Hz cutoff (orders of magnitude of an arm's joint encoders and a 6-axis F/T sensor).
+    """
+    if not (np.isfinite(level) and level >= 0):
+        raise InvalidGainError(f"noise level {level!r} must be >= 0")
+    if level == 0:
+        return Sensors(seed=seed)
+    return Sensors(encoder_counts=2**18, q_noise=1e-5 * level, velocity_cutoff=100.0,
+                   force_noise=0.1 * level, force_cutoff=200.0, seed=seed)
+
+
+def with_realism(scenario: Scenario, *, noise: float | None = None, delay: int | None = None,
+                 command_delay: int | None = None, torque_limit: object = None,
+                 rate_limit: float | None = None, seed: int | None = None,
+                 coulomb: float | None = None) -> Scenario:
+    """``scenario`` with some realism settings replaced (None: keep the scenario's).
+
+    ``noise``: a :func:`realism` level; ``delay`` / ``command_delay``: ticks;
+    ``torque_limit``: ``"urdf"``, a number, or ``"none"``; ``rate_limit``: [N m/s];
+    ``seed``: the sensors' seed; ``coulomb``: [N m] Coulomb friction on every joint of the plant.
+    """
+    sens = scenario.sensors
+    if noise is not None:
+        sens = realism(noise, sens.seed if sens is not None else 0)
+    if delay is not None:
+        sens = dataclasses.replace(sens or Sensors(), delay=delay)
+    if seed is not None:
+        sens = dataclasses.replace(sens or Sensors(), seed=seed)
+    act = scenario.actuators or Actuators()
+    if torque_limit is not None:
+        act = dataclasses.replace(act, torque_limit=None if torque_limit == "none" else torque_limit)
+    if rate_limit is not None:
+        act = dataclasses.replace(act, rate_limit=rate_limit)
+    if command_delay is not None:
+        act = dataclasses.replace(act, delay=command_delay)
+    changes = scenario.changes
+    if coulomb is not None:
+        changes = dataclasses.replace(changes or PlantChanges(), coulomb=coulomb)
+    return dataclasses.replace(scenario, sensors=sens, actuators=act, changes=changes)

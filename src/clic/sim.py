@@ -1,10 +1,14 @@
 """The sampled-data closed loop: controller at a fixed rate, torque held, plant by RK4.
 
-Each control tick k at t_k = k dt: the interaction torque tau_e = J(q)^T f_e(t) is measured at
-the named frame, the controller returns u (clipped to the torque limits, if any), and the
-plant's true dynamics M ddq + C dq + g + F = u + tau_e are integrated by RK4 over the period
-(``substeps`` RK4 steps) with u held and f_e(t) evaluated at each stage. The plant is the
-reduced closed-loop model (the passive joints solved at every stage). Pinocchio's constraint
+Each control tick k at t_k = k dt: the environment's force f_e(t, p, v) (:mod:`clic.world`) at
+the named frame gives tau_e = J(q)^T f_e; the sensors (:mod:`clic.sensors`) turn q, dq, f_e into
+what the controller measures; the controller returns u_cmd, the drives apply u (delay, torque
+and rate limits); and the plant's true dynamics M ddq + C dq + g + F = u + tau_e + tau_c
+(tau_c: its Coulomb friction, :mod:`clic.plant`) are integrated by RK4 over the period
+(``substeps`` RK4 steps) with u held and f_e evaluated at every stage from the stage's state.
+The plant is the reduced closed-loop model (the passive joints solved at every stage), a
+:class:`~clic.plant.Plant` that may differ from the controller's model (a payload attached at
+the first tick at or after its ``t_on``). Pinocchio's constraint
 dynamics of the tree is not used as the plant: at the five-bar's flat configuration (q1 = q2,
 crossed by the paper's trajectory) the tree has an instantaneous extra degree of freedom and
 the KKT solution leaves the parallelogram branch, which the real mechanism never does.
@@ -32,9 +36,12 @@ from .guard import DivergenceGuard, GuardBounds
 from .impedance import ImpedanceModel
 from .model import Robot
 from .native import use_native
+from .plant import Plant
 from .recording import CHUNK_TICKS, Recorder, check_force
 from .result import REQUIRED, Result
+from .sensors import ActuatorChain, Actuators, MeasurementChain, Sensors
 from .validation import as_vector, positive
+from .world import Environment, as_environment
 
 __all__ = ["REQUIRED", "Result", "Simulator"]
 
@@ -46,14 +53,19 @@ class Simulator:
     """Sampled-data closed loop of ``plant`` and ``controller``.
 
     Args:
-        plant: the true robot (a separate instance from the controller's model).
+        plant: the true robot: a :class:`~clic.model.Robot` (a separate instance from the
+            controller's model) or a :class:`~clic.plant.Plant` (payload, friction, ...).
         controller: the controller; its impedance defines the logged impedance error.
         impedance: target impedance (for the error (5)).
-        force: interaction force profile f_e(t) [N] (world frame), or None.
+        force: the environment (:mod:`clic.world`: a Wall, Spring, PrescribedForce or a sum),
+            or a force profile f_e(t) [N] (world frame), or None.
         frame: frame where the force acts (required with ``force``).
         dt: [s] control period (default 1 ms).
         substeps: RK4 steps per control period.
-        torque_limit: [N m] optional symmetric limit on u (scalar or per joint, > 0).
+        torque_limit: [N m] optional symmetric limit on u (scalar or per joint, > 0); the
+            same as ``actuators=Actuators(torque_limit=...)``.
+        sensors: :class:`~clic.sensors.Sensors` (None: exact measurements).
+        actuators: :class:`~clic.sensors.Actuators` (None: u applied as commanded).
         backend: ``"auto"`` / ``"native"`` run the whole loop compiled when the controller is a
             :class:`~clic.native.controller.NativeCLIC` (and, for any other controller, the
             plant's forward dynamics); ``"python"`` runs the reference loop (:mod:`clic.native`).
@@ -67,7 +79,10 @@ class Simulator:
                  force: ForceProfile | None = None, frame: str | None = None, dt: float = 1e-3,
                  substeps: int = 1, torque_limit: ArrayLike | None = None,
                  backend: str = "auto", log_every: int = 1,
-                 guard: DivergenceGuard | None = DEFAULT_GUARD) -> None:
+                 guard: DivergenceGuard | None = DEFAULT_GUARD, sensors: Sensors | None = None,
+                 actuators: Actuators | None = None) -> None:
+        self.true_plant = Plant.of(plant)
+        plant = self.true_plant.first
         self.plant, self.controller, self.impedance = plant, controller, impedance
         self.dt = positive("dt", dt)
         if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
@@ -80,17 +95,50 @@ class Simulator:
             raise ShapeError("a force profile needs the frame it acts on: pass frame=...")
         # unknown frame: FrameNotFoundError listing the frames
         self.frame_id = plant.frame_id(frame) if frame is not None else -1
+        self.environment: Environment | None = as_environment(force)
         self.force, self.frame = force, frame
-        self.torque_limit = None if torque_limit is None else _torque_limit(torque_limit, plant.n)
+        if torque_limit is not None and actuators is not None and \
+                actuators.torque_limit is not None:
+            raise InvalidGainError("torque_limit is given twice (Simulator's and actuators'): "
+                                   "give one")
+        self.actuators = actuators or Actuators()
+        if torque_limit is not None:
+            self.actuators = Actuators(torque_limit, self.actuators.rate_limit,
+                                       self.actuators.delay)
+        self.torque_limit, self.rate_limit = self.actuators.limits(plant.effort_limit)
+        self.sensors = sensors
+        self.revolute = np.array(["Prismatic" not in plant.model.joints[j].shortname()
+                                  for j in _joint_ids(plant)], dtype=bool)
         self.guard = guard
         self.bounds: GuardBounds | None = guard.bounds(plant) if guard is not None else None
         self.native_plant = None
+        self.native_phases: list = []
         if use_native(backend):
             from .native.robot import NativeRobot
 
-            self.native_plant = NativeRobot(plant)
-        self._fd = (self.native_plant.forward_dynamics if self.native_plant is not None
-                    else plant.forward_dynamics)
+            self.native_phases = [NativeRobot(r) for _, r in self.true_plant.phases]
+            self.native_plant = self.native_phases[0]
+        self._sensor_robot = plant.create_state()  # J(q_m) of the measured tau_e
+        self._use(0)
+
+    def switch_ticks(self) -> list[tuple[int, int]]:
+        """[(first tick, phase index)] of the plant's phases.
+
+        A change takes effect at the first tick at or after its time.
+        """
+        starts = [int(np.ceil(t / self.dt - 1e-9)) for t, _ in self.true_plant.phases]
+        return [(k, i) for i, k in enumerate(starts)]
+
+    def _use(self, phase: int) -> None:
+        """Integrate with the plant of ``phase`` from now on."""
+        self._phase_robot = self.true_plant.phases[phase][1]
+        native = self.native_phases[phase] if self.native_phases else None
+        self._fd = native.forward_dynamics if native is not None else self._phase_robot.forward_dynamics
+        self._jac = (native.frame_jacobian3 if native is not None
+                     else lambda q, fid: self._phase_robot.frame_jacobian(q, fid)[:3])
+        self._jac_p = (native.frame_state if native is not None else
+                       lambda q, fid: (self._phase_robot.frame_jacobian(q, fid)[:3],
+                                       self._phase_robot.frame_position(q, fid)))
 
     @property
     def compiled_loop(self) -> bool:
@@ -99,18 +147,24 @@ class Simulator:
 
         return self.native_plant is not None and isinstance(self.controller, NativeCLIC)
 
-    def tau_e(self, t: float, q: NDArray) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Interaction torque J^T f_e and the force f_e at time t, configuration q."""
-        if self.force is None:
+    def frame_state(self, q: NDArray, dq: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+        """The force frame's (3, n) Jacobian J, position p [m] and velocity v = J dq [m/s]."""
+        J, p = self._jac_p(q, self.frame_id)
+        return J, p, J @ dq
+
+    def tau_e(self, t: float, q: NDArray, dq: NDArray | None = None
+              ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Interaction torque J^T f_e and the force f_e at time t and state (q, dq)."""
+        env = self.environment
+        if env is None:
             return np.zeros(self.plant.n), np.zeros(3)
-        f = np.asarray(self.force(t), dtype=float)
+        J, p, v = self.frame_state(q, np.zeros(self.plant.n) if dq is None else dq)
+        f = np.asarray(env.force(t, p, v), dtype=float)
         check_force(f, (3,))
-        if self.native_plant is not None:
-            return self.native_plant.frame_jacobian3(q, self.frame_id).T @ f, f
-        return self.plant.frame_jacobian(q, self.frame_id)[:3].T @ f, f
+        return J.T @ f, f
 
     def _accel(self, t: float, q: NDArray, dq: NDArray, u: NDArray) -> NDArray[np.float64]:
-        return self._fd(q, dq, u + self.tau_e(t, q)[0])
+        return self._fd(q, dq, u + self.tau_e(t, q, dq)[0] + self.true_plant.coulomb_torque(dq))
 
     def _rk4(self, t: float, q: NDArray, dq: NDArray, u: NDArray, h: float):  # type: ignore[no-untyped-def]
         a1 = self._accel(t, q, dq, u)
@@ -174,30 +228,53 @@ class Simulator:
                     progress: Callable[[float], None] | None) -> None:
         ctrl, imp = self.controller, self.impedance
         h = self.dt / self.substeps
+        n = self.plant.n
         u_prev: NDArray[np.float64] | None = None
         buffer: dict[str, list] = {}
         k0 = 0
+        sensing = (MeasurementChain(self.sensors, self.dt, self.revolute)
+                   if self.sensors is not None else None)
+        drives = ActuatorChain(self.actuators.delay, self.torque_limit, self.rate_limit, self.dt)
+        switches = dict(self.switch_ticks())
         for k in range(ticks):
             t = k * self.dt
+            if k in switches:
+                self._use(switches[k])
             try:
-                tau_e, f_e = self.tau_e(t, q)
+                if self.environment is not None:
+                    J, p, v = self.frame_state(q, dq)
+                    f_e = np.asarray(self.environment.force(t, p, v), dtype=float)
+                    check_force(f_e, (3,))
+                    tau_e = J.T @ f_e
+                else:
+                    p = v = f_e = np.zeros(3)
+                    tau_e = np.zeros(n)
+                if sensing is not None:
+                    q_m, dq_m, f_m = sensing.measure(k, q, dq, f_e)
+                    tau_m = (self._sensor_robot.frame_jacobian(q_m, self.frame_id)[:3].T @ f_m
+                             if self.environment is not None else np.zeros(n))
+                    q_c, dq_c, tau_c, f_c = sensing.delayed((q_m, dq_m, tau_m, f_m))
+                else:
+                    q_c, dq_c, tau_c, f_c = q, dq, tau_e, f_e
                 if k == 0:
-                    ctrl.reset(t, q, dq, tau_e)
-                u = np.asarray(ctrl.step(t, q, dq, tau_e), dtype=float)
-                if u.shape != (self.plant.n,) or not np.all(np.isfinite(u)):
-                    raise SimulationError(f"non-finite or misshaped torque {u}")
-                if self.torque_limit is not None:
-                    u = np.clip(u, -self.torque_limit, self.torque_limit)
+                    ctrl.reset(t, q_c, dq_c, tau_c)
+                u_cmd = np.asarray(ctrl.step(t, q_c, dq_c, tau_c), dtype=float)
+                if u_cmd.shape != (n,) or not np.all(np.isfinite(u_cmd)):
+                    raise SimulationError(f"non-finite or misshaped torque {u_cmd}")
+                u = drives.apply(u_cmd)
                 # the acceleration just before this torque update (u of the previous period
                 # still held), so that e includes what the sample-and-hold costs
-                ddq = self._fd(q, dq, (u if u_prev is None else u_prev) + tau_e)
+                ddq = self._fd(q, dq, (u if u_prev is None else u_prev) + tau_e
+                               + self.true_plant.coulomb_torque(dq))
             except ClicError as exc:
                 raise self.failure(t, str(exc)) from exc
             u_prev = u
             d = ctrl.desired
             row = {"t": t, "q": q.copy(), "dq": dq.copy(), "ddq": ddq, "u": u, "tau_e": tau_e,
                    "f_e": f_e, "q_d": d.q, "dq_d": d.dq, "ddq_d": d.ddq,
-                   "e": imp.error(q, dq, ddq, d.q, d.dq, d.ddq, tau_e), **ctrl.telemetry}
+                   "e": imp.error(q, dq, ddq, d.q, d.dq, d.ddq, tau_e), **ctrl.telemetry,
+                   "u_cmd": u_cmd, "q_meas": q_c, "dq_meas": dq_c, "f_e_meas": f_c,
+                   "p_frame": p, "v_frame": v}
             for key, value in row.items():
                 buffer.setdefault(key, []).append(np.copy(value))
             self.check_guard(k, q[None], dq[None], u[None])
@@ -233,19 +310,15 @@ class Simulator:
                   "backend": "native" if self.compiled_loop else "python",
                   "ticks": ticks, "log_every": self.log_every,
                   "metrics": recorder.metrics.result(T_e),
+                  "rearm_times": list(getattr(ctrl, "rearm_times", [])),
+                  "environment": repr(self.environment) if self.environment is not None else None,
+                  "sensors": repr(self.sensors) if self.sensors is not None else None,
+                  "actuators": repr(self.actuators), "plant_changes": repr(self.true_plant.changes),
+                  "plant_events": self.true_plant.events,
                   "wall_time_s": time.perf_counter() - wall}
         return Result(series, theta_true, params)
 
 
-def _torque_limit(value: ArrayLike, n: int) -> NDArray[np.float64]:
-    """A torque limit as n finite, strictly positive entries (a scalar applies to every joint)."""
-    arr = np.asarray(value, dtype=float)
-    if arr.ndim == 0:
-        arr = np.full(n, float(arr))
-    if arr.shape != (n,):
-        raise ShapeError(f"torque_limit has shape {arr.shape} but the robot has n={n}: pass a "
-                         f"scalar or {n} values")
-    if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-        raise InvalidGainError(f"torque_limit={arr} must be finite and > 0 on every joint "
-                               "(None for no limit)")
-    return arr
+def _joint_ids(robot: Robot) -> list[int]:
+    """Pinocchio joint ids of the independent joints."""
+    return [robot.model.getJointId(name) for name in robot.joint_names]

@@ -9,6 +9,14 @@ interaction force as an arrow at P (2 cm per N by default; green while beta enco
 motion, red while it suppresses it), translucent ghosts of the reference q_r (cyan) and the
 desired q_d (grey), and the path of P (orange). Use Meshcat's Animations panel to play, pause
 and scrub. The Meshcat server listens on 127.0.0.1 only and is shut down on exit (Ctrl-C).
+
+With --scenario NAME (clic.scenarios.SCENARIOS: the paper's cases, the five-bar at a
+wall, the Panda on a table, the Panda taking a payload) that scenario is run instead of the
+--case / --robot one, for its own duration by default; its walls are drawn as translucent grey
+boards, and the force arrow then ends at the force frame (the wall pushes on it). The realism
+flags (--noise, --delay, --command-delay, --torque-limit, --rate-limit, --seed, --coulomb)
+override the scenario's settings (clic.scenarios.with_realism); when the force sensor's
+reading differs from the true force, it is drawn as a thinner blue arrow beside the true one.
 """
 
 from __future__ import annotations
@@ -18,11 +26,57 @@ import os
 import signal
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from clic.cli import add_backend, positive, progress_bar, run_main
 from clic.files import check_output_file, write_text
 from clic.scenarios import CONTROLLERS, generic_scenario, paper_case, run
+
+#: realism flag -> keyword of clic.scenarios.with_realism
+REALISM = {"noise": "noise", "delay": "delay", "command_delay": "command_delay",
+           "torque_limit": "torque_limit", "rate_limit": "rate_limit", "seed": "seed",
+           "coulomb": "coulomb"}
+
+
+def _scenario_names() -> list[str]:
+    from clic.scenarios import SCENARIOS
+
+    return list(SCENARIOS)
+
+
+def _number(kind: type, name: str, strict: bool = False) -> Callable[[str], object]:
+    """An argparse type: a finite number of ``kind``, >= 0 (> 0 if ``strict``).
+
+    The error message names the option.
+    """
+    import math
+
+    def parse(text: str) -> object:
+        try:
+            value = kind(text)
+        except ValueError:
+            what = "a whole number" if kind is int else "a number"
+            raise argparse.ArgumentTypeError(f"{name} must be {what}, got {text!r}") from None
+        if not (math.isfinite(value) and (value > 0 if strict else value >= 0)):
+            raise argparse.ArgumentTypeError(
+                f"{name} must be a finite number {'>' if strict else '>='} 0, got {text!r}")
+        return value
+    return parse
+
+
+def _torque_limit(text: str) -> object:
+    """--torque-limit: ``urdf``, ``none`` or a positive number [N m]."""
+    if text in ("urdf", "none"):
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--torque-limit must be urdf, none or a number [N m], got {text!r}") from None
+    if not (value > 0 and value != float("inf")):
+        raise argparse.ArgumentTypeError(f"--torque-limit must be a finite number > 0, got {text!r}")
+    return value
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -61,6 +115,25 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--log-every", type=positive(int, "--log-every"), default=1, metavar="K",
                    help="keep every K-th tick of the run (default 1); the animation shows --fps "
                         "frames per second anyway, the metrics use every tick")
+    p.add_argument("--scenario", choices=_scenario_names(), default=None, metavar="NAME",
+                   help="a named scenario instead of --case / --robot: "
+                        + ", ".join(_scenario_names()) + " (its own duration by default)")
+    real = p.add_argument_group("realism (override the scenario's; default: keep them)")
+    real.add_argument("--noise", type=_number(float, "--noise"), metavar="LEVEL",
+                      help="sensor noise level (0: exact sensing, 1: a typical arm's encoders "
+                           "and force sensor)")
+    real.add_argument("--delay", type=_number(int, "--delay"), metavar="TICKS",
+                      help="measurement delay [control ticks]")
+    real.add_argument("--command-delay", type=_number(int, "--command-delay"), metavar="TICKS",
+                      help="command delay [control ticks]")
+    real.add_argument("--torque-limit", type=_torque_limit, metavar="{urdf,none,NUMBER}",
+                      help="drive torque limit: the URDF effort, none, or N m on every joint")
+    real.add_argument("--rate-limit", type=_number(float, "--rate-limit", strict=True), metavar="NMS",
+                      help="drive torque rate limit [N m/s] (libfranka: 1000)")
+    real.add_argument("--seed", type=_number(int, "--seed"), metavar="N",
+                      help="seed of the sensor noise")
+    real.add_argument("--coulomb", type=_number(float, "--coulomb"), metavar="NM",
+                      help="Coulomb friction [N m] on every joint of the plant")
     add_backend(p)
     args = p.parse_args(argv)
     for opt, suffix in (("save", ".html"), ("plot", ".png")):
@@ -68,6 +141,25 @@ def main(argv: list[str] | None = None) -> int:
         if path is not None and path.suffix.lower() != suffix:
             p.error(f"--{opt} must end in {suffix}, got {str(path)!r}")
     return run_main(lambda: _run(args))
+
+
+def _scenario(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+    """The scenario the arguments select, with the realism flags applied."""
+    if args.scenario is not None:
+        from clic.scenarios import get
+
+        scenario = get(args.scenario)
+    elif args.robot == "five_bar":
+        scenario = paper_case(args.case)
+    else:
+        scenario = generic_scenario(args.robot, frame=args.frame)
+    overrides = {kw: getattr(args, opt) for opt, kw in REALISM.items()
+                 if getattr(args, opt) is not None}
+    if overrides:
+        from clic.scenarios import with_realism
+
+        scenario = with_realism(scenario, **overrides)
+    return scenario
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -80,10 +172,7 @@ def _run(args: argparse.Namespace) -> int:
     for path, what in ((args.save, "--save"), (args.plot, "--plot")):
         if path is not None:
             check_output_file(path, what)
-    if args.robot == "five_bar":
-        scenario = paper_case(args.case)
-    else:
-        scenario = generic_scenario(args.robot, frame=args.frame)
+    scenario = _scenario(args)
     robot = scenario.load_robot()
     check_meshes(robot)
     duration = args.duration or scenario.duration
@@ -101,20 +190,22 @@ def _run(args: argparse.Namespace) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, signal.default_int_handler)
     try:
-        return _show(args, result, robot, animate, meshcat_server)
+        return _show(args, result, robot, animate, meshcat_server, scenario.force)
     except KeyboardInterrupt:
         print("\nstopping the Meshcat server", flush=True)
         return 0
 
 
-def _show(args: argparse.Namespace, result, robot, animate, meshcat_server) -> int:  # type: ignore[no-untyped-def]
+def _show(args: argparse.Namespace, result, robot, animate, meshcat_server,  # type: ignore[no-untyped-def]
+          environment=None) -> int:
     """Figure, Meshcat scene, saved page, then serve until Ctrl-C (unless --no-wait)."""
     if args.plot:
         from clic_viz.figures import paper_figure
 
         print(f"wrote {paper_figure(result, args.plot)}")
     with meshcat_server() as vis:
-        animate(result, robot, vis, fps=args.fps, speed=args.speed, force_scale=args.force_scale)
+        animate(result, robot, vis, fps=args.fps, speed=args.speed, force_scale=args.force_scale,
+                environment=environment)
         if args.save:
             write_text(args.save, vis.static_html())
             print(f"wrote {args.save} (self-contained, open it in any browser)")

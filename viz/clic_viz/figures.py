@@ -12,7 +12,7 @@ from clic.sim import Result
 
 from ._deps import require
 
-__all__ = ["excitation_figure", "paper_figure"]
+__all__ = ["excitation_figure", "paper_figure", "robustness_figure"]
 
 _COLORS = ("tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:pink")
 
@@ -110,5 +110,44 @@ def excitation_figure(before: Result, after: Result, path: str | os.PathLike[str
     fig.suptitle(title or f"{after.params.get('scenario', '')}: designed excitation")
     try:
         return write_with(path, lambda tmp: fig.savefig(tmp, dpi=90))  # atomic
+    finally:
+        plt.close(fig)
+
+
+def robustness_figure(rows: list[dict], path: str | os.PathLike[str]) -> Path:
+    """Write the robustness study's figure (clic.robustness) and return its path.
+
+    Panels: max |e| over the last 2 s of paper1 per factor and controller (log scale, a cross
+    where the run diverged), and five_bar_wall's steady-state normal-force error.
+    """
+    from clic.robustness import summary_arrays
+
+    mpl = require("matplotlib")
+    mpl.use("Agg")
+    plt = require("matplotlib.pyplot")
+    panels = [("tracking", "e_max_last2s", "paper1: max |e|, last 2 s [N m]"),
+              ("contact", "force_error_ss", "five_bar_wall: steady-state force error [N]")]
+    fig, axes = plt.subplots(len(panels), 1, figsize=(10, 8), constrained_layout=True)
+    for ax, (table, key, label) in zip(axes, panels, strict=True):
+        factors, ctrls, values = summary_arrays(rows, table, key)
+        width = 0.8 / max(len(ctrls), 1)
+        x = np.arange(len(factors))
+        floor = np.nanmin(values[values > 0]) / 3 if np.any(values > 0) else 1e-3
+        for j, c in enumerate(ctrls):
+            v = values[:, j]
+            ok = np.isfinite(v)
+            ax.bar(x[ok] + (j - (len(ctrls) - 1) / 2) * width, np.maximum(v[ok], floor), width,
+                   color=_COLORS[j % 7], label=c)
+            bad = ~ok
+            ax.plot(x[bad] + (j - (len(ctrls) - 1) / 2) * width, np.full(bad.sum(), floor * 1.5),
+                    "x", color=_COLORS[j % 7], ms=8)
+        ax.set_yscale("log")
+        ax.set_xticks(x, factors, rotation=30, ha="right", fontsize=8)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3, axis="y")
+        ax.legend(fontsize=8, ncol=len(ctrls))
+    fig.suptitle("Robustness with the paper's gains (x: the run diverged)")
+    try:
+        return write_with(path, lambda tmp: fig.savefig(tmp, dpi=90))
     finally:
         plt.close(fig)

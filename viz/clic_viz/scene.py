@@ -1,4 +1,4 @@
-"""Meshcat scene objects: a robot's visual geometry, ghosts, force arrows, paths.
+"""Meshcat scene objects: a robot's visual geometry, ghosts, force arrows, walls, paths.
 
 A Meshcat animation frame keeps position and rotation but drops scale, so nothing here is
 scaled over time: an arrow of varying length is a head cone plus ``K`` equal shaft segments
@@ -22,7 +22,8 @@ from clic.model import Robot
 from ._deps import require
 from .meshes import binary_mesh, mesh_arrays, simplified
 
-__all__ = ["Arrow", "HIDDEN", "RobotGeometry", "check_meshes", "resolved_urdf"]
+__all__ = ["Arrow", "HIDDEN", "RobotGeometry", "WALL_RGB", "check_meshes", "draw_wall",
+           "resolved_urdf", "wall_pose"]
 
 #: pose that puts an object out of sight (animation frames cannot toggle visibility reliably)
 HIDDEN = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, -100.0], [0, 0, 0, 1.0]])
@@ -207,3 +208,41 @@ class Arrow:
     def hidden(self) -> list[tuple[str, NDArray[np.float64]]]:
         """Poses that hide the arrow."""
         return [(f"shaft{j}", HIDDEN) for j in range(self.k)] + [("head", HIDDEN)]
+
+
+#: colour of a wall (drawn translucent)
+WALL_RGB = 0x8A8F99
+
+
+def wall_pose(point: NDArray, normal: NDArray, thickness: float) -> NDArray[np.float64]:
+    """4x4 pose of a wall box: local z along ``normal``, the +z face on the plane at ``point``.
+
+    The box (thickness along its local z) is centred ``thickness / 2`` behind the surface, so
+    its free-space face lies on the plane through ``point``; its local x lies in the plane and
+    is horizontal (perpendicular to world z) unless the normal is vertical (then world x).
+    """
+    n = np.asarray(normal, dtype=float)
+    n = n / np.linalg.norm(n)
+    up = np.array([0.0, 0.0, 1.0]) if abs(n[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    u = np.cross(up, n)
+    u /= np.linalg.norm(u)
+    w = np.cross(n, u)
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([u, w, n]) if abs(n[2]) < 0.9 else np.column_stack([w, -u, n])
+    T[:3, 3] = np.asarray(point, dtype=float) - 0.5 * thickness * n
+    return T
+
+
+def draw_wall(vis, point: NDArray, normal: NDArray,  # type: ignore[no-untyped-def]
+              size: tuple[float, float] = (0.6, 0.6), thickness: float = 0.02,
+              color: int = WALL_RGB, opacity: float = 0.45) -> None:
+    """A static translucent box of ``size[0]`` x ``size[1]`` x ``thickness`` [m] for a wall.
+
+    ``point`` and the unit ``normal`` (out of the wall into free space) are the wall's; the
+    box's free-space face lies on the wall's plane, centred at ``point``; ``size[1]`` runs
+    along world z when the normal is horizontal (:func:`wall_pose`).
+    """
+    g = require("meshcat.geometry")
+    vis.set_object(g.Box([size[0], size[1], thickness]),
+                   g.MeshLambertMaterial(color=color, opacity=opacity, transparent=True))
+    vis.set_transform(wall_pose(point, normal, thickness))

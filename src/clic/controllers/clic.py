@@ -71,6 +71,11 @@ class CLICGains:
             composite term, theta~' = -gamma k_p Q_e theta~, decays at ``rate`` on any robot
             whatever its excitation (the paper's k_p = 4 gives gamma k_p lambda_min from ~1e-5/s
             on an arm); see :meth:`composite_weight` and docs/design.md section 4b.
+        relearn: None (the paper: Q_e, N_e frozen for ever at T_e) or the threshold of the
+            re-learning rule on the relative residual ||N(t) - Q(t) theta_e|| / ||N(t)|| of the
+            frozen estimate theta_e = Q_e^-1 N_e against the current window: above it the
+            plant has changed, and the window is re-armed (T_e searched anew on data after
+            the detection), :class:`~clic.excitation.Excitation`, docs/design.md section 7.
 
     """
 
@@ -85,6 +90,7 @@ class CLICGains:
     encourage: bool = True
     te_rule: str = "first"
     rate: float | None = None
+    relearn: float | None = None
 
     def composite_weight(self, lambda_e: float) -> float:
         """k_p in force once T_e is found with lambda_min(Q_e) = ``lambda_e``.
@@ -115,7 +121,8 @@ class CLICGains:
                        k_p=positive("k_p", self.k_p, allow_zero=True), eps=positive("eps", self.eps),
                        alpha=positive("alpha", self.alpha), tau_d=positive("tau_d", self.tau_d),
                        rho=positive("rho", self.rho), encourage=bool(self.encourage),
-                       rate=None if self.rate is None else positive("rate", self.rate))
+                       rate=None if self.rate is None else positive("rate", self.rate),
+                       relearn=None if self.relearn is None else positive("relearn", self.relearn))
 
     @property
     def name(self) -> str:
@@ -167,12 +174,17 @@ class CLIC(ImpedanceController):
         n, p = robot.n, self.p
         self._lp_Z = FirstOrder(g.alpha, dt, (n, p))
         self._lp_y = FirstOrder(g.alpha, dt, (n,))
-        self.excitation = Excitation(n, p, dt, g.tau_d, g.rho, g.te_rule)
+        self.excitation = Excitation(n, p, dt, g.tau_d, g.rho, g.te_rule, relearn=g.relearn)
 
     @property
     def T_e(self) -> float | None:
         """[s] the excitation instant found so far (None before it)."""
         return self.excitation.T_e
+
+    @property
+    def rearm_times(self) -> list[float]:
+        """[s] the instants the re-learning rule re-armed the excitation window."""
+        return list(self.excitation.rearms)
 
     def _regressors_for_W(self, q: NDArray, dq: NDArray) -> tuple[NDArray, NDArray]:
         T = self.par.T
@@ -186,7 +198,8 @@ class CLIC(ImpedanceController):
         self.theta_hat = self.theta_hat0.copy()
         self._reference(t, tau_e, True, q, dq)
         g = self.gains
-        self.excitation = Excitation(self.robot.n, self.p, self.dt, g.tau_d, g.rho, g.te_rule)
+        self.excitation = Excitation(self.robot.n, self.p, self.dt, g.tau_d, g.rho, g.te_rule,
+                                     relearn=g.relearn)
         Yp, Z = self._regressors_for_W(q, dq)
         self._lp_Z.x = -self.gains.alpha * Yp  # phi * d/dt(Y_p) starts from zero with Y_p(0) != 0
         self._lp_y.x = np.zeros(self.robot.n)
@@ -201,7 +214,13 @@ class CLIC(ImpedanceController):
             self._lp_y.x += self._lp_y.b0 * self._tau_e + self._lp_y.b1 * tau_e
         self._Z, self._tau_e = Z, tau_e.copy()
         W = self.gains.alpha * Yp + self._lp_Z.x
+        armed = len(self.excitation.rearms)
         self.excitation.push(t, W, self._lp_y.x)
+        if len(self.excitation.rearms) != armed:
+            # re-armed: the filters restart at rest, so that y = W theta holds for the new
+            # plant from now on (their memory of the old one decays only at rate alpha)
+            self._lp_Z.x = -self.gains.alpha * Yp
+            self._lp_y.x = np.zeros(self.robot.n)
 
     def step(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> NDArray[np.float64]:
         """Torque for the period starting at t, then the parameter update, Eqs. (12), (21)."""
@@ -217,7 +236,8 @@ class CLIC(ImpedanceController):
         self._filters(t, q, dq, tau_e)
         ex = self.excitation
         e_p = ex.prediction_error(self.theta_hat)
-        self._log(q, dq, e2=e2, beta=b.copy(), e_p=e_p, lambda_min=ex.lambda_min)
+        self._log(q, dq, e2=e2, beta=b.copy(), e_p=e_p, lambda_min=ex.lambda_min,
+                  rearms=float(len(ex.rearms)))
         self.theta_hat = self._update(Y.T @ e2)
         self._u = u
         return u

@@ -137,21 +137,28 @@ NB_MODULE(_kernel, m) {
              r.frame_jacobian3(q, frame, J3);
              return RowMat(J3);
            },
-           "q"_a, "frame"_a);
+           "q"_a, "frame"_a)
+      .def("frame_state",
+           [](clic::Robot& r, const Vec& q, int frame) {
+             Mat J3;
+             r.frame_jacobian3(q, frame, J3);
+             return std::make_pair(RowMat(J3), Vec(r.data.oMf[frame].translation()));
+           },
+           "q"_a, "frame"_a, "(J3, p): the frame's linear Jacobian and its world position");
 
   nb::class_<clic::Clic>(m, "Clic", "The CLIC tick (clic.controllers.clic.CLIC), compiled.")
       .def(nb::new_([](clic::Robot& robot, const Mat& T, double k1, const Vec& k2, double gamma,
-                       double kp, double rate, double eps, double alpha, double rho, bool encourage,
+                       double kp, double rate, double relearn, double eps, double alpha, double rho, bool encourage,
                        bool rule_max, int stride, int window, double dt, const Mat& Phi,
                        const Mat& G0, const Mat& G1, const Vec& md, const Vec& bd, const Vec& kd,
                        const Vec& filt, const Vec& theta0) {
              if (filt.size() != 4) throw std::invalid_argument("filter weights: 4 numbers");
-             clic::ClicConstants c{T, k1, gamma, kp, eps, alpha, rho, dt, rate, k2, md, bd, kd, theta0,
+             clic::ClicConstants c{T, k1, gamma, kp, eps, alpha, rho, dt, rate, relearn, k2, md, bd, kd, theta0,
                                    encourage, rule_max, stride, window, Phi, G0, G1,
                                    filt[0], filt[1], filt[2], filt[3]};
              return new clic::Clic(&robot, std::move(c));
            }),
-           "robot"_a, "T"_a, "k1"_a, "k2"_a, "gamma"_a, "k_p"_a, "rate"_a, "eps"_a, "alpha"_a, "rho"_a,
+           "robot"_a, "T"_a, "k1"_a, "k2"_a, "gamma"_a, "k_p"_a, "rate"_a, "relearn"_a, "eps"_a, "alpha"_a, "rho"_a,
            "encourage"_a, "rule_max"_a, "stride"_a, "window"_a, "dt"_a, "Phi"_a, "G0"_a, "G1"_a,
            "md"_a, "bd"_a, "kd"_a, "filter"_a, "theta0"_a, nb::keep_alive<1, 2>())
       .def("reset",
@@ -171,35 +178,58 @@ NB_MODULE(_kernel, m) {
            "(u, telemetry row) for the period starting at t, then the parameter update")
       .def_prop_rw("theta", [](const clic::Clic& c) { return Vec(c.theta); },
                    [](clic::Clic& c, const Vec& th) { c.set_theta(th); })
-      .def_ro("p", &clic::Clic::p);
+      .def_ro("p", &clic::Clic::p)
+      .def_ro("rearms", &clic::Clic::rearms, "instants the re-learning rule re-armed the window");
+
+  nb::class_<clic::World>(m, "World",
+                          "The world around the loop (loop.cpp): environment, sensors, drives")
+      .def(nb::new_([](std::shared_ptr<clic::Model> model, const Mat& K, const Mat& D,
+                       const Mat& walls, bool sensors, const Vec& res, double q_sigma,
+                       double dq_sigma, double f_sigma, bool diff_velocity, double a_v, double a_f,
+                       const Vec& bias, int delay_m, int delay_u, const Vec& limit,
+                       const Vec& rate, const Vec& coulomb, double v_c) {
+             if (bias.size() != 3) throw std::invalid_argument("kernel world: bias has 3 entries");
+             clic::WorldSettings w{K, D, RowMat(walls), sensors, res, q_sigma, dq_sigma, f_sigma,
+                                   diff_velocity, a_v, a_f, Eigen::Vector3d(bias), delay_m,
+                                   delay_u, limit, rate, coulomb, v_c};
+             return new clic::World(std::move(model), std::move(w));
+           }),
+           "model"_a, "K"_a, "D"_a, "walls"_a, "sensors"_a, "res"_a, "q_sigma"_a, "dq_sigma"_a,
+           "f_sigma"_a, "diff_velocity"_a, "a_v"_a, "a_f"_a, "bias"_a, "delay_m"_a, "delay_u"_a,
+           "limit"_a, "rate"_a, "coulomb"_a, "v_c"_a);
+  m.def("world_width", &clic::world_width, "n"_a);
 
   m.def("simulate",
-        [](clic::Robot& plant, clic::Clic& ctrl, int k0, int count, int ticks, double dt,
-           int substeps, int frame, Array q, Array dq, Array u_prev, Array desired,
-           std::optional<Array> f_tick, std::optional<Array> f_stage, std::optional<Array> limit,
-           Array out, Array u_out, Array tau_out, Array telem, IntArray done) {
+        [](clic::Robot& plant, clic::Clic& ctrl, clic::World& world, int k0, int count, int ticks,
+           double dt, int substeps, int frame, Array q, Array dq, Array u_prev, Array desired,
+           std::optional<Array> f_tick, std::optional<Array> f_stage, std::optional<Array> noise,
+           Array out, Array u_out, Array tau_out, Array telem, Array world_out, IntArray done) {
           const size_t n = plant.n, c = count;
           if (count < 1 || k0 < 0 || k0 + count > ticks || substeps < 1 || !(dt > 0))
             throw std::invalid_argument("simulate: bad chunk bounds, substeps or dt");
           if (done.size() != 2) throw std::invalid_argument("simulate: done has 2 entries");
-          if (ctrl.r->n != plant.n) throw std::invalid_argument("simulate: plant and controller sizes");
+          if (ctrl.r->n != plant.n || world.sensor.n != plant.n)
+            throw std::invalid_argument("simulate: plant, controller and world sizes");
           const size_t tw = clic::telemetry_width(plant.n, ctrl.p);
           clic::ChunkIO io{k0, count, ticks, substeps, frame, dt,
                            buffer(q, n, "q"), buffer(dq, n, "dq"), buffer(u_prev, n, "u_prev"),
                            buffer(desired, c * 3 * n, "desired"),
                            optional_buffer(f_tick, c * 3, "f_tick"),
                            optional_buffer(f_stage, c * substeps * 9, "f_stage"),
-                           optional_buffer(limit, n, "limit"),
+                           optional_buffer(noise, c * (2 * n + 3), "noise"),
                            buffer(out, c * 3 * n, "out"), buffer(u_out, c * n, "u_out"),
                            buffer(tau_out, c * n, "tau_out"), buffer(telem, c * tw, "telem"),
+                           buffer(world_out, c * clic::world_width(plant.n), "world_out"),
                            done.data()};
           if ((io.f_tick == nullptr) != (io.f_stage == nullptr))
             throw std::invalid_argument("simulate: f_tick and f_stage go together");
+          if ((io.noise != nullptr) != world.s.sensors)
+            throw std::invalid_argument("simulate: noise goes with the world's sensors");
           nb::gil_scoped_release release;  // the chunk runs without the interpreter
-          clic::simulate(plant, ctrl, io);
+          clic::simulate(plant, ctrl, world, io);
         },
-        "plant"_a, "controller"_a, "k0"_a, "count"_a, "ticks"_a, "dt"_a, "substeps"_a, "frame"_a,
-        "q"_a, "dq"_a, "u_prev"_a, "desired"_a, "f_tick"_a.none(), "f_stage"_a.none(),
-        "limit"_a.none(), "out"_a, "u_out"_a, "tau_out"_a, "telem"_a, "done"_a,
+        "plant"_a, "controller"_a, "world"_a, "k0"_a, "count"_a, "ticks"_a, "dt"_a, "substeps"_a,
+        "frame"_a, "q"_a, "dq"_a, "u_prev"_a, "desired"_a, "f_tick"_a.none(), "f_stage"_a.none(),
+        "noise"_a.none(), "out"_a, "u_out"_a, "tau_out"_a, "telem"_a, "world_out"_a, "done"_a,
         "Ticks k0 .. k0 + count - 1 of the closed loop (loop.cpp), into the given buffers");
 }

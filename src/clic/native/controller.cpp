@@ -12,7 +12,8 @@ namespace clic {
 const std::vector<Field> TELEMETRY = {
     {"q_r", 'n', Field::Q_R}, {"dq_r", 'n', Field::DQ_R}, {"theta_hat", 'p', Field::THETA_HAT},
     {"e2", 'n', Field::E2}, {"beta", 'n', Field::BETA}, {"e_p", 'p', Field::E_P},
-    {"lambda_min", '1', Field::LAMBDA_MIN}, {"T_e", '1', Field::T_E}};
+    {"lambda_min", '1', Field::LAMBDA_MIN}, {"T_e", '1', Field::T_E},
+    {"rearms", '1', Field::REARMS}};
 
 static int field_size(const Field& f, int n, int p) {
   return f.size == 'n' ? n : f.size == 'p' ? p : 1;
@@ -41,15 +42,25 @@ Clic::Clic(Robot* robot, ClicConstants constants)
 void Clic::reset_state() {
   theta = k.theta0;
   theta_logged = theta;
-  count = 0; ticks = 0; has_Te = false; Te = 0.0; lambda_min = 0.0; lambda_e = 0.0;
-  SQ = Mat::Zero(p, p); Q = SQ; Ffirst = SQ; Qe = SQ; F_new = SQ;
-  SN = Vec::Zero(p); N = SN; Gfirst = SN; Ne = SN; G_new = SN;
-  for (auto& w : Wbuf) w.setZero();
-  for (auto& y : ybuf) y.setZero();
+  ticks = 0; has_Te = false; Te = 0.0; lambda_min = 0.0; lambda_e = 0.0;
+  Qe = Mat::Zero(p, p);
+  Ne = Vec::Zero(p);
+  rearms.clear();
+  residual = 0.0;
+  restart_window();
   lu_valid = false;
   has_u = false;
   e2 = Vec::Zero(n); beta = Vec::Zero(n); e_p = Vec::Zero(p);
   state = Vec::Zero(2 * n);
+}
+
+// a new, empty sliding window (SlidingWindow(...) anew)
+void Clic::restart_window() {
+  count = 0;
+  SQ = Mat::Zero(p, p); Q = SQ; Ffirst = SQ; F_new = SQ;
+  SN = Vec::Zero(p); N = SN; Gfirst = SN; G_new = SN;
+  for (auto& w : Wbuf) w.setZero();
+  for (auto& y : ybuf) y.setZero();
 }
 
 Vec Clic::xi_of(const Vec& qd, const Vec& dqd, const Vec& ddqd, const Vec& tau_e) const {
@@ -138,6 +149,21 @@ void Clic::excitation_push(double t, const Mat& Wk, const Vec& yk) {
     Qe = Q.selfadjointView<Eigen::Lower>();
     Ne = N;
     lambda_e = lambda_min;
+    if (k.relearn > 0) theta_e = Qe.partialPivLu().solve(Ne);
+    return;
+  }
+  // Excitation.push: the re-learning rule (docs/design.md section 7)
+  if (k.relearn > 0 && has_Te && full && ticks % k.stride == 0) {
+    const Vec res = N - Q.selfadjointView<Eigen::Lower>() * theta_e;
+    residual = res.norm() / std::max(N.norm(), std::numeric_limits<double>::min());
+    if (residual > k.relearn) {
+      rearms.push_back(t);
+      has_Te = false;
+      Qe.setZero();
+      Ne.setZero();
+      lambda_e = 0.0;
+      restart_window();
+    }
   }
 }
 
@@ -175,7 +201,12 @@ void Clic::step(double t, const Vec& q, const Vec& dq, const Vec& tau_e, const V
   Zprev = Z;
   tau_prev = tau_e;
   W = k.alpha * Yp + lpZ;
+  const size_t armed = rearms.size();
   excitation_push(t, W, lpy);
+  if (rearms.size() != armed) {  // re-armed: the filters restart at rest too (CLIC._filters)
+    lpZ = -k.alpha * Yp;
+    lpy.setZero();
+  }
   if (has_Te) e_p = Ne - Qe * theta; else e_p.setZero();
   // CLIC._update
   const double stp = k.dt * k.gamma;
@@ -217,6 +248,7 @@ void Clic::telemetry(double* out) const {
       case Field::E_P: Eigen::Map<Vec>(out, p) = e_p; break;
       case Field::LAMBDA_MIN: *out = lambda_min; break;
       case Field::T_E: *out = has_Te ? Te : std::numeric_limits<double>::quiet_NaN(); break;
+      case Field::REARMS: *out = (double)rearms.size(); break;
     }
     out += field_size(f, n, p);
   }

@@ -72,7 +72,8 @@ class NativeCLIC(ImpedanceSetup):
         self.native_robot = NativeRobot(robot)
         ref = reference_matrices(impedance, dt)
         self.kernel = kernel().Clic(
-            self.native_robot.state, self.par.T, g.k1, g.k2, g.gamma, g.k_p, g.rate or 0.0, g.eps,
+            self.native_robot.state, self.par.T, g.k1, g.k2, g.gamma, g.k_p, g.rate or 0.0,
+            g.relearn or 0.0, g.eps,
             g.alpha, g.rho,
             g.encourage, g.te_rule == "max", LAMBDA_STRIDE, window_periods(dt, g.tau_d), dt,
             ref.Phi, ref.G0, ref.G1, impedance.md, impedance.bd, impedance.kd,
@@ -96,6 +97,11 @@ class NativeCLIC(ImpedanceSetup):
         series = split_telemetry(self._last, self.robot.n, self.p)
         series.pop("T_e")
         return series
+
+    @property
+    def rearm_times(self) -> list[float]:
+        """[s] the instants the re-learning rule re-armed the excitation window."""
+        return list(self.kernel.rearms)
 
     @telemetry.setter
     def telemetry(self, value: dict) -> None:

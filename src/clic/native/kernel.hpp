@@ -168,7 +168,7 @@ struct Robot {
 // -- the record a CLIC tick logs: one definition, read by Python as clic.native._kernel.TELEMETRY
 // (name, size: 'n' joints, 'p' parameters or '1'), in this order in every telemetry row
 struct Field {
-  enum Id { Q_R, DQ_R, THETA_HAT, E2, BETA, E_P, LAMBDA_MIN, T_E };
+  enum Id { Q_R, DQ_R, THETA_HAT, E2, BETA, E_P, LAMBDA_MIN, T_E, REARMS };
   const char* name;
   char size;
   Id id;
@@ -181,6 +181,7 @@ struct ClicConstants {  // everything the Python side computes once
   Mat T;                           // (pb, p) parametrisation
   double k1, gamma, kp, eps, alpha, rho, dt;
   double rate;                     // [1/s] CLICGains.rate, 0 for None
+  double relearn;                  // CLICGains.relearn, 0 for None
   Vec k2, md, bd, kd, theta0;
   bool encourage, rule_max;
   int stride, m;                   // lambda_min stride, window length in periods
@@ -210,7 +211,9 @@ struct Clic {
   double Te = 0.0, lambda_min = 0.0, lambda_e = 0.0;
   long ticks = 0;
   Mat Qe;
-  Vec Ne;
+  Vec Ne, theta_e;                 // theta_e = Qe^-1 Ne (the re-learning rule's reference)
+  std::vector<double> rearms;      // the instants the re-learning rule re-armed the window
+  double residual = 0.0;           // its last relative residual
   bool lu_valid = false;
   double lu_key = 0.0;
   Eigen::PartialPivLU<Mat> lu;
@@ -227,10 +230,55 @@ struct Clic {
              const Vec& ddqd);
   void window_push(const Mat& Wk, const Vec& yk);
   void excitation_push(double t, const Mat& Wk, const Vec& yk);
+  void restart_window();
   void step(double t, const Vec& q, const Vec& dq, const Vec& tau_e, const Vec& qd,
             const Vec& dqd, const Vec& ddqd, Vec& u);
   void set_theta(const Vec& theta_new);
   void telemetry(double* out) const;
+};
+
+// -- the world around the loop (clic.world, clic.sensors, clic.plant): environment, sensors,
+// drives, Coulomb friction; settings from Python, the state carried from chunk to chunk -------
+struct WorldSettings {
+  Mat K, D;                 // (3, 3) linear part -K p - D v of the environment
+  RowMat walls;             // (walls, 12): point, normal, k, d, exponent, mu, v_slip, law
+  bool sensors = false;     // measure through the sensors (else exactly)
+  Vec res;                  // (n) encoder resolution (0: not quantised)
+  double q_sigma = 0, dq_sigma = 0, f_sigma = 0;
+  bool diff_velocity = false;
+  double a_v = 0, a_f = 0;  // first-order filter weights
+  Eigen::Vector3d bias = Eigen::Vector3d::Zero();
+  int delay_m = 0, delay_u = 0;
+  Vec limit, rate;          // (n) torque and rate limits, or empty
+  Vec coulomb;              // (n) Coulomb levels, or empty
+  double v_c = 1.0;
+};
+
+struct World {
+  WorldSettings s;
+  Robot sensor;             // a state of the plant's model: J(q_m) of the measured tau_e
+  bool linear = false;      // K or D nonzero
+  // sensor state
+  bool started = false;
+  Vec q_prev, v_f;
+  Eigen::Vector3d f_f;
+  Mat ring_q, ring_dq, ring_tau, ring_f;  // the last delay_m + 1 measurements, by column
+  long measured = 0;
+  // drive state
+  Mat ring_u;
+  long commanded = 0;
+  Vec applied;
+  bool has_applied = false;
+
+  World(std::shared_ptr<const Model> plant_model, WorldSettings settings);
+  Eigen::Vector3d force(const Eigen::Vector3d& c, const Eigen::Vector3d& p,
+                        const Eigen::Vector3d& v) const;
+  // (q_m, dq_m, tau_m, f_m) of this tick, then the delayed ones the controller gets
+  void measure(const Vec& q, const Vec& dq, const Eigen::Vector3d& f, const double* noise,
+               double dt, int fid, bool has_force, Vec& qc, Vec& dqc, Vec& tauc,
+               Eigen::Vector3d& fc);
+  void apply(const Vec& u_cmd, double dt, Vec& u);
+  void coulomb_torque(const Vec& dq, Vec& out) const;
 };
 
 // -- the loop (loop.cpp): ticks k0 .. k0 + count - 1 of a run of `ticks` ticks ---------------
@@ -238,10 +286,12 @@ struct ChunkIO {
   int k0, count, ticks, substeps, fid;
   double dt;
   double *q, *dq, *u_prev;                             // state in and out
-  const double *desired, *f_tick, *f_stage, *limit;     // inputs (f_*, limit may be null)
-  double *out, *u_out, *tau_out, *telem;               // outputs
+  const double *desired, *f_tick, *f_stage, *noise;    // inputs (f_*, noise may be null)
+  double *out, *u_out, *tau_out, *telem, *world_out;   // outputs
   int* done;                                           // [rows written, tick being computed]
 };
-void simulate(Robot& plant, Clic& ctrl, const ChunkIO& io);
+// world_out: (count, 3n + 12) q_m, dq_m (what the controller got), u_cmd, f_m, f_e, p, v
+int world_width(int n);
+void simulate(Robot& plant, Clic& ctrl, World& world, const ChunkIO& io);
 
 }  // namespace clic

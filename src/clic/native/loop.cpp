@@ -1,82 +1,231 @@
 // The sampled-data loop of clic.sim.Simulator.run for a CLIC controller, by chunks of ticks
-// (clic.native.loop drives it: progress, Ctrl-C and bounded memory between chunks).
+// (clic.native.loop drives it: progress, Ctrl-C, bounded memory and the plant's changes
+// between chunks), and the world around it (World: clic.world's walls and springs,
+// clic.sensors' MeasurementChain and ActuatorChain, clic.plant's Coulomb friction).
 //   desired: (count, 3n) q_d, dq_d, ddq_d
-//   f_tick:  (count, 3) f_e at every tick; f_stage: (count, substeps, 3, 3) f_e at the RK4
-//            stage times t + j h + {0, h/2, h}, exactly as the Python loop evaluates them;
-//            both null: no force
-//   limit:   (n) torque limit or null
-//   out:     (count, 3n) q, dq, ddq; u_out, tau_out: (count, n); telem: (count, TELEMETRY)
+//   f_tick:  (count, 3) the environment's time part c(t) at every tick; f_stage: (count,
+//            substeps, 3, 3) at the RK4 stage times t + j h + {0, h/2, h}, exactly as the Python
+//            loop evaluates them; both null: no environment
+//   noise:   (count, 2n + 3) standard normal draws n_q, n_dq, n_f per tick, or null (no sensors)
+//   out:     (count, 3n) q, dq, ddq; u_out, tau_out: (count, n); telem: (count, TELEMETRY);
+//            world_out: (count, world_width(n))
 //   q, dq:   the state at tick k0 in, at tick k0 + count out; u_prev: the torque held before
 //            tick k0 in (ignored at k0 = 0), the last one out. The controller is reset at 0.
 //   done:    [rows written, the tick being computed when an exception stopped the loop (the
 //            tick whose row was written last if it came in that tick's RK4 period)]
+#include <cmath>
+
 #include "kernel.hpp"
 
 namespace clic {
 
-void simulate(Robot& P, Clic& C, const ChunkIO& io) {
+int world_width(int n) { return 3 * n + 12; }
+
+World::World(std::shared_ptr<const Model> plant_model, WorldSettings settings)
+    : s(std::move(settings)), sensor(std::move(plant_model)) {
+  const int n = sensor.n;
+  auto bad = [](const std::string& what) { throw std::invalid_argument("kernel world: " + what); };
+  if (s.K.rows() != 3 || s.K.cols() != 3 || s.D.rows() != 3 || s.D.cols() != 3)
+    bad("K and D are 3x3");
+  if (s.walls.size() && s.walls.cols() != 12) bad("a wall has 12 numbers");
+  if (s.res.size() != n) bad("res has n entries");
+  if ((s.limit.size() && s.limit.size() != n) || (s.rate.size() && s.rate.size() != n) ||
+      (s.coulomb.size() && s.coulomb.size() != n))
+    bad("limits and Coulomb levels have n entries");
+  if (s.delay_m < 0 || s.delay_u < 0 || !(s.v_c > 0)) bad("delays >= 0 and v_c > 0");
+  linear = s.K.cwiseAbs().maxCoeff() > 0 || s.D.cwiseAbs().maxCoeff() > 0;
+  ring_q.setZero(n, s.delay_m + 1);
+  ring_dq.setZero(n, s.delay_m + 1);
+  ring_tau.setZero(n, s.delay_m + 1);
+  ring_f.setZero(3, s.delay_m + 1);
+  ring_u.setZero(n, s.delay_u + 1);
+}
+
+// clic.world: f = c(t) - K p - D v + the walls' forces (Wall.contact_force)
+Eigen::Vector3d World::force(const Eigen::Vector3d& c, const Eigen::Vector3d& p,
+                             const Eigen::Vector3d& v) const {
+  Eigen::Vector3d f = c;
+  if (linear) f -= s.K * p + s.D * v;
+  for (Index w = 0; w < s.walls.rows(); ++w) {
+    const auto r = s.walls.row(w);
+    const Eigen::Vector3d p0(r[0], r[1], r[2]), nrm(r[3], r[4], r[5]);
+    const double delta = (p0 - p).dot(nrm);
+    if (delta <= 0.0) continue;
+    const double rate = -v.dot(nrm), k = r[6], d = r[7], e = r[8], mu = r[9], vs = r[10];
+    double fn;
+    if (r[11] == 0.0) {
+      fn = k * delta + d * rate;
+    } else {
+      const double de = std::pow(delta, e);
+      fn = k * de + d * de * rate;
+    }
+    fn = std::max(0.0, fn);
+    Eigen::Vector3d fw = fn * nrm;
+    if (mu > 0.0) {
+      const Eigen::Vector3d vt = v - v.dot(nrm) * nrm;
+      fw -= mu * fn * vt / std::sqrt(vt.dot(vt) + vs * vs);
+    }
+    f += fw;
+  }
+  return f;
+}
+
+// clic.sensors.MeasurementChain.measure, then .delayed
+void World::measure(const Vec& q, const Vec& dq, const Eigen::Vector3d& f, const double* noise,
+                    double dt, int fid, bool has_force, Vec& qc, Vec& dqc, Vec& tauc,
+                    Eigen::Vector3d& fc) {
+  const int n = sensor.n;
+  Vec qm = q, dqm;
+  for (int j = 0; j < n; ++j)
+    if (s.res[j] > 0) qm[j] = s.res[j] * std::nearbyint(q[j] / s.res[j]);
+  qm += s.q_sigma * Eigen::Map<const Vec>(noise, n);
+  if (s.diff_velocity) {
+    Vec x = started ? Vec((qm - q_prev) / dt) : dq;
+    v_f = started ? Vec(s.a_v * v_f + (1 - s.a_v) * x) : x;
+    dqm = v_f;
+  } else {
+    dqm = dq + s.dq_sigma * Eigen::Map<const Vec>(noise + n, n);
+  }
+  q_prev = qm;
+  const Eigen::Vector3d xf = f + s.bias + s.f_sigma * Eigen::Map<const Eigen::Vector3d>(noise + 2 * n);
+  f_f = started ? Eigen::Vector3d(s.a_f * f_f + (1 - s.a_f) * xf) : xf;
+  started = true;
+  Vec taum = Vec::Zero(n);
+  if (has_force) {
+    Mat J3;
+    sensor.frame_jacobian3(qm, fid, J3);
+    taum.noalias() = J3.transpose() * f_f;
+  }
+  const int slots = s.delay_m + 1;
+  const int slot = (int)(measured % slots);
+  ring_q.col(slot) = qm;
+  ring_dq.col(slot) = dqm;
+  ring_tau.col(slot) = taum;
+  ring_f.col(slot) = f_f;
+  ++measured;
+  // the oldest held: `delay_m` ticks ago, or the first measurement before then
+  const int old = measured > slots ? (int)(measured % slots) : 0;
+  qc = ring_q.col(old);
+  dqc = ring_dq.col(old);
+  tauc = ring_tau.col(old);
+  fc = ring_f.col(old);
+}
+
+// clic.sensors.ActuatorChain.apply
+void World::apply(const Vec& u_cmd, double dt, Vec& u) {
+  const int slots = s.delay_u + 1;
+  ring_u.col((int)(commanded % slots)) = u_cmd;
+  ++commanded;
+  u = ring_u.col(commanded > slots ? (int)(commanded % slots) : 0);
+  if (s.limit.size()) u = u.cwiseMax(-s.limit).cwiseMin(s.limit);
+  if (s.rate.size() && has_applied) {
+    const Vec step = s.rate * dt;
+    u = applied + (u - applied).cwiseMax(-step).cwiseMin(step);
+  }
+  applied = u;
+  has_applied = true;
+}
+
+// clic.plant.Plant.coulomb_torque
+void World::coulomb_torque(const Vec& dq, Vec& out) const {
+  if (!s.coulomb.size()) {
+    out.setZero(dq.size());
+    return;
+  }
+  out = -s.coulomb.cwiseProduct((dq / s.v_c).array().tanh().matrix());
+}
+
+void simulate(Robot& P, Clic& C, World& W, const ChunkIO& io) {
   using MapVec = Eigen::Map<const Vec>;
-  const int n = P.n, tw = telemetry_width(n, C.p);
+  using V3 = Eigen::Vector3d;
+  const int n = P.n, tw = telemetry_width(n, C.p), ww = world_width(n);
   const double h = io.dt / io.substeps;
+  const bool env = io.f_tick != nullptr;
   io.done[0] = 0;
   io.done[1] = io.k0;
-  if (io.f_tick) P.M.check_frame(io.fid);
-  Vec q = MapVec(io.q, n), dq = MapVec(io.dq, n), u, u_prev = MapVec(io.u_prev, n), ddq, a1,
-      tau_e(n), tau_s(n), qd, dqd, ddqd;
+  if (env) P.M.check_frame(io.fid);
+  Vec q = MapVec(io.q, n), dq = MapVec(io.dq, n), u, u_cmd, u_prev = MapVec(io.u_prev, n), ddq,
+      a1, tau_e(n), tau_s(n), tau_c(n), qd, dqd, ddqd, qc, dqc, tauc, coul(n), base;
   Vec q2, v2, q3, v3, q4, v4, k1a, k2a, k3a, k4a;
+  V3 p = V3::Zero(), v = V3::Zero(), f = V3::Zero(), fc = V3::Zero();
   Mat J3;
-  // tau_e = J(q)^T f at the force frame (zero without a force)
-  auto tau_at = [&](const Vec& qq, const double* f, Vec& out_tau) {
-    if (!io.f_tick) {
+  // tau = J(qq)^T f_e(c, p, v) at the state (qq, vv), the world's time part c; zero without one
+  auto tau_at = [&](const Vec& qq, const Vec& vv, const double* c, Vec& out_tau) {
+    if (!env) {
       out_tau.setZero(n);
       return;
     }
     P.frame_jacobian3(qq, io.fid, J3);
-    out_tau.noalias() = J3.transpose() * Eigen::Map<const Eigen::Vector3d>(f);
+    p = P.data.oMf[io.fid].translation();
+    v.noalias() = J3 * vv;
+    f = W.force(Eigen::Map<const V3>(c), p, v);
+    out_tau.noalias() = J3.transpose() * f;
+  };
+  // the plant's input besides u: tau_e and the Coulomb friction at the stage's state
+  auto stage = [&](const Vec& qq, const Vec& vv, const double* c, Vec& extra) {
+    tau_at(qq, vv, c, extra);
+    W.coulomb_torque(vv, coul);
+    extra += coul;
   };
   for (int i = 0; i < io.count; ++i) {
     const int k = io.k0 + i;
     const double t = k * io.dt;
     io.done[1] = k;
-    tau_at(q, io.f_tick ? io.f_tick + 3L * i : nullptr, tau_e);
+    tau_at(q, dq, env ? io.f_tick + 3L * i : nullptr, tau_e);
+    if (!env) p.setZero(), v.setZero(), f.setZero();
     const double* d = io.desired + 3L * n * i;
     qd = MapVec(d, n);
     dqd = MapVec(d + n, n);
     ddqd = MapVec(d + 2 * n, n);
-    if (k == 0) C.reset(q, dq, tau_e, qd, dqd, ddqd);
-    C.step(t, q, dq, tau_e, qd, dqd, ddqd, u);
-    if (!u.allFinite()) throw SimulationError("non-finite or misshaped torque " + vec_str(u));
-    if (io.limit) u = u.cwiseMax(-MapVec(io.limit, n)).cwiseMin(MapVec(io.limit, n));
+    if (io.noise) {
+      W.measure(q, dq, f, io.noise + (2L * n + 3) * i, io.dt, io.fid, env, qc, dqc, tauc, fc);
+    } else {
+      qc = q, dqc = dq, tauc = tau_e, fc = f;
+    }
+    if (k == 0) C.reset(qc, dqc, tauc, qd, dqd, ddqd);
+    C.step(t, qc, dqc, tauc, qd, dqd, ddqd, u_cmd);
+    if (!u_cmd.allFinite()) throw SimulationError("non-finite or misshaped torque " + vec_str(u_cmd));
+    W.apply(u_cmd, io.dt, u);
     // the logged acceleration (previous torque still held) and RK4's first stage share M, h
-    P.forward_dynamics2(q, dq, (k == 0 ? u : u_prev) + tau_e, u + tau_e, ddq, a1);
+    W.coulomb_torque(dq, coul);
+    tau_c = tau_e + coul;
+    P.forward_dynamics2(q, dq, (k == 0 ? u : u_prev) + tau_c, u + tau_c, ddq, a1);
     u_prev = u;
     Eigen::Map<Vec>(io.out + 3L * n * i, n) = q;
     Eigen::Map<Vec>(io.out + 3L * n * i + n, n) = dq;
     Eigen::Map<Vec>(io.out + 3L * n * i + 2 * n, n) = ddq;
     Eigen::Map<Vec>(io.u_out + (long)n * i, n) = u;
     Eigen::Map<Vec>(io.tau_out + (long)n * i, n) = tau_e;
+    double* wo = io.world_out + (long)ww * i;
+    Eigen::Map<Vec>(wo, n) = qc;
+    Eigen::Map<Vec>(wo + n, n) = dqc;
+    Eigen::Map<Vec>(wo + 2 * n, n) = u_cmd;
+    Eigen::Map<V3>(wo + 3 * n) = fc;
+    Eigen::Map<V3>(wo + 3 * n + 3) = f;
+    Eigen::Map<V3>(wo + 3 * n + 6) = p;
+    Eigen::Map<V3>(wo + 3 * n + 9) = v;
     C.telemetry(io.telem + (long)tw * i);
     io.done[0] = i + 1;
     if (k == io.ticks - 1) break;
     for (int j = 0; j < io.substeps; ++j) {  // Simulator._rk4
-      const double* fs = io.f_stage ? io.f_stage + 9L * (io.substeps * (long)i + j) : nullptr;
+      const double* fs = env ? io.f_stage + 9L * (io.substeps * (long)i + j) : nullptr;
       if (j == 0) {
         k1a = a1;
       } else {
-        tau_at(q, fs, tau_s);
+        stage(q, dq, fs, tau_s);
         P.forward_dynamics(q, dq, u + tau_s, k1a);
       }
       q2 = q + 0.5 * h * dq;
       v2 = dq + 0.5 * h * k1a;
-      tau_at(q2, fs ? fs + 3 : nullptr, tau_s);
+      stage(q2, v2, fs ? fs + 3 : nullptr, tau_s);
       P.forward_dynamics(q2, v2, u + tau_s, k2a);
       q3 = q + 0.5 * h * v2;
       v3 = dq + 0.5 * h * k2a;
-      tau_at(q3, fs ? fs + 3 : nullptr, tau_s);
+      stage(q3, v3, fs ? fs + 3 : nullptr, tau_s);
       P.forward_dynamics(q3, v3, u + tau_s, k3a);
       q4 = q + h * v3;
       v4 = dq + h * k3a;
-      tau_at(q4, fs ? fs + 6 : nullptr, tau_s);
+      stage(q4, v4, fs ? fs + 6 : nullptr, tau_s);
       P.forward_dynamics(q4, v4, u + tau_s, k4a);
       q += h / 6 * (dq + 2 * v2 + 2 * v3 + v4);
       dq += h / 6 * (k1a + 2 * k2a + 2 * k3a + k4a);

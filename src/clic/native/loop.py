@@ -1,11 +1,13 @@
 """The sampled-data loop of :meth:`clic.sim.Simulator.run`, compiled, for a :class:`NativeCLIC`.
 
-The run goes in chunks of :data:`clic.sim.CHUNK_TICKS` ticks. For each chunk Python evaluates
-what the user supplies (the desired motion at every tick, the force profile at every tick and
-RK4 stage time, with the same expressions as the Python loop); the kernel then runs controller,
-torque limit and RK4 plant over the chunk in one call and fills preallocated arrays, which go
-to the simulator's recorder (log decimation, metrics) and divergence guard. Between chunks
-Python handles signals, so Ctrl-C stops a run within one chunk's time.
+The run goes in chunks of :data:`clic.sim.CHUNK_TICKS` ticks, cut where the plant changes (a
+payload's attachment). For each chunk Python evaluates what the user supplies (the desired
+motion at every tick, the environment's time part at every tick and RK4 stage time, the
+sensors' noise, with the same expressions as the Python loop); the kernel then runs sensors,
+controller, drives and RK4 plant with the environment's state-dependent part over the chunk in
+one call and fills preallocated arrays, which go to the simulator's recorder (log decimation,
+metrics) and divergence guard. Between chunks Python handles signals, so Ctrl-C stops a run
+within one chunk's time.
 """
 
 from __future__ import annotations
@@ -17,13 +19,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import ClicError, ShapeError, SimulationError
-from ..forces import ForceProfile, sample_forces
 from ..impedance import ImpedanceModel
+from ..plant import Plant
 from ..recording import CHUNK_TICKS, Recorder
+from ..sensors import Noise, Sensors
 from ..trajectory import sample
+from ..world import Environment
 from . import kernel
 from .controller import NativeCLIC, split_telemetry, telemetry_width
-from .robot import NativeRobot
+from .robot import NativeRobot, kernel_model
 
 __all__ = ["LoopHost", "run_native"]
 
@@ -33,11 +37,19 @@ class LoopHost(Protocol):
 
     controller: object
     impedance: ImpedanceModel
-    force: ForceProfile | None
+    environment: Environment | None
+    true_plant: Plant
+    native_phases: list[NativeRobot]
+    sensors: Sensors | None
+    revolute: NDArray[np.bool_]
     frame_id: int
     dt: float
     substeps: int
     torque_limit: NDArray[np.float64] | None
+    rate_limit: NDArray[np.float64] | None
+
+    def switch_ticks(self) -> list[tuple[int, int]]:
+        """[(first tick, phase index)] of the plant's phases."""
 
     def check_guard(self, k0: int, q: NDArray, dq: NDArray, u: NDArray) -> None:
         """Raise if a logged row is outside the divergence guard."""
@@ -47,19 +59,52 @@ class LoopHost(Protocol):
 
 
 def _forces(sim: LoopHost, t: NDArray, ticks: int) -> tuple[NDArray | None, NDArray | None]:
-    """f_e at the ticks ``t`` and at their RK4 stage times t + j h + {0, h/2, h}.
+    """The environment's time part c(t) at the ticks ``t`` and their RK4 stage times.
 
-    The run's last tick has no RK4 period: its stage rows stay zero (not evaluated).
+    The stage times are t + j h + {0, h/2, h}. The run's last tick has no RK4 period: its
+    stage rows stay zero (not evaluated).
     """
-    if sim.force is None:
+    env = sim.environment
+    if env is None:
         return None, None
     dt, sub = sim.dt, sim.substeps
     h = dt / sub
     periods = t[t < (ticks - 1.5) * dt]  # every tick but the run's last
     tj = periods[:, None] + np.arange(sub) * h  # (periods, substeps)
     stages = np.zeros((t.size, sub, 3, 3))
-    stages[:periods.size] = sample_forces(sim.force, np.stack([tj, tj + 0.5 * h, tj + h], axis=-1))
-    return np.ascontiguousarray(sample_forces(sim.force, t)), stages
+    stages[:periods.size] = env.time_part(np.stack([tj, tj + 0.5 * h, tj + h], axis=-1))
+    return np.ascontiguousarray(env.time_part(t), dtype=float), stages
+
+
+def make_world(sim: LoopHost) -> object:
+    """The kernel's World of ``sim``: environment, sensors, drives, Coulomb friction."""
+    env, sens, plant = sim.environment, sim.sensors, sim.true_plant
+    empty = np.zeros(0)
+    K = env.spring_K if env is not None else np.zeros((3, 3))
+    D = env.spring_D if env is not None else np.zeros((3, 3))
+    walls = env.wall_rows() if env is not None else np.zeros((0, 12))
+    s = sens or Sensors()
+    return kernel().World(
+        kernel_model(plant.first.description), np.asarray(K, dtype=float),
+        np.asarray(D, dtype=float), walls, sens is not None, s.resolution(sim.revolute),
+        s.q_noise, s.dq_noise, s.force_noise, s.velocity_cutoff is not None,
+        Sensors.weight(s.velocity_cutoff, sim.dt), Sensors.weight(s.force_cutoff, sim.dt),
+        np.asarray(s.force_bias, dtype=float), s.delay, sim.actuators.delay,
+        empty if sim.torque_limit is None else sim.torque_limit,
+        empty if sim.rate_limit is None else sim.rate_limit,
+        empty if plant.coulomb is None else plant.coulomb, plant.coulomb_velocity)
+
+
+def _chunks(ticks: int, switches: list[tuple[int, int]]) -> list[tuple[int, int, int]]:
+    """(k0, count, phase) of the chunks: CHUNK_TICKS long, cut at the plant's changes."""
+    cuts = sorted({k for k, _ in switches if 0 < k < ticks} | set(range(0, ticks, CHUNK_TICKS)))
+    bounds = [*cuts, ticks]
+    phase_at = dict(switches)
+    out, phase = [], 0
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        phase = phase_at.get(a, phase)
+        out.append((a, b - a, phase))
+    return out
 
 
 def run_native(sim: LoopHost, plant: NativeRobot, q0: NDArray, dq0: NDArray, ticks: int,
@@ -75,15 +120,17 @@ def run_native(sim: LoopHost, plant: NativeRobot, q0: NDArray, dq0: NDArray, tic
     assert isinstance(ctrl, NativeCLIC)
     n, p, dt = plant.n, ctrl.p, sim.dt
     simulate = kernel().simulate
-    limit = None if sim.torque_limit is None else np.ascontiguousarray(sim.torque_limit, dtype=float)
+    world = make_world(sim)
+    noise = Noise(sim.sensors.seed, n) if sim.sensors is not None else None
+    ww = kernel().world_width(n)
     q = np.array(q0, dtype=float)
     dq = np.array(dq0, dtype=float)
     u_prev = np.zeros(n)
     done = np.zeros(2, dtype=np.int32)
     imp = sim.impedance
     tel = np.zeros(0)
-    for k0 in range(0, ticks, CHUNK_TICKS):
-        count = min(CHUNK_TICKS, ticks - k0)
+    for k0, count, phase in _chunks(ticks, sim.switch_ticks()):
+        plant = sim.native_phases[phase]
         t = (k0 + np.arange(count)) * dt
         # what the user supplies is checked before it crosses into the kernel: the chunk stops
         # before the first tick with a non-finite input, which then fails as in the Python loop
@@ -114,9 +161,12 @@ def run_native(sim: LoopHost, plant: NativeRobot, q0: NDArray, dq0: NDArray, tic
         out = np.zeros((count, 3 * n))
         u, tau_e = np.zeros((count, n)), np.zeros((count, n))
         tel = np.zeros((count, telemetry_width(n, p)))
+        wout = np.zeros((count, ww))
+        draws = None if noise is None else noise.rows(k0, count)
         try:
-            simulate(plant.state, ctrl.kernel, k0, count, ticks, dt, sim.substeps, sim.frame_id,
-                     q, dq, u_prev, desired, f_tick, f_stage, limit, out, u, tau_e, tel, done)
+            simulate(plant.state, ctrl.kernel, world, k0, count, ticks, dt, sim.substeps,
+                     sim.frame_id, q, dq, u_prev, desired, f_tick, f_stage, draws, out, u, tau_e,
+                     tel, wout, done)
             failed = None
         except ClicError as exc:
             failed = exc
@@ -125,8 +175,11 @@ def run_native(sim: LoopHost, plant: NativeRobot, q0: NDArray, dq0: NDArray, tic
         if failed is not None:
             raise sim.failure(int(done[1]) * dt, str(failed)) from failed
         series = {"t": t, "q": out[:, :n], "dq": out[:, n:2 * n], "ddq": out[:, 2 * n:], "u": u,
-                  "tau_e": tau_e, "f_e": np.zeros((count, 3)) if f_tick is None else f_tick,
-                  "q_d": desired[:, :n], "dq_d": desired[:, n:2 * n], "ddq_d": desired[:, 2 * n:]}
+                  "tau_e": tau_e, "f_e": wout[:, 3 * n + 3:3 * n + 6],
+                  "q_d": desired[:, :n], "dq_d": desired[:, n:2 * n], "ddq_d": desired[:, 2 * n:],
+                  "u_cmd": wout[:, 2 * n:3 * n], "q_meas": wout[:, :n], "dq_meas": wout[:, n:2 * n],
+                  "f_e_meas": wout[:, 3 * n:3 * n + 3], "p_frame": wout[:, 3 * n + 6:3 * n + 9],
+                  "v_frame": wout[:, 3 * n + 9:]}
         series["e"] = imp.error(series["q"], series["dq"], series["ddq"], series["q_d"],
                                 series["dq_d"], series["ddq_d"], tau_e)
         telemetry = split_telemetry(tel, n, p)

@@ -129,6 +129,12 @@ class NativeRobot:
         fid = self.description.frame_id(frame)
         return self.state.frame_jacobian3(self._vec("q", q), fid)
 
+    def frame_state(self, q: ArrayLike, frame: str | int) -> tuple[NDArray, NDArray]:
+        """(3, n) linear Jacobian and [m] world position of a frame, from one kinematics pass."""
+        fid = self.description.frame_id(frame)
+        J, p = self.state.frame_state(self._vec("q", q), fid)
+        return J, p
+
     def forward_dynamics(self, q: ArrayLike, dq: ArrayLike, tau: ArrayLike) -> NDArray[np.float64]:
         """Acceleration ddq of M ddq + C dq + g + F = tau, as :meth:`Robot.forward_dynamics`."""
         return self.state.forward_dynamics(self._vec("q", q), self._vec("dq", dq),

@@ -1,0 +1,212 @@
+"""The plant: the true robot, which need not be the controller's model.
+
+A :class:`Plant` is the URDF plus what the controller's model does not know (docs/design.md
+section 7):
+
+* a :class:`Payload` (mass, centre of mass and inertia at a named frame), rigidly attached at
+  ``t_on`` and optionally removed at ``t_off``: the plant switches between two descriptions at
+  those instants, with the state (q, dq) continuous;
+* link inertias scaled by given factors (mass and rotational inertia, centre of mass kept);
+* armature (rotor inertia reflected through the gear) on the actuated joints, added to the
+  mass matrix by Pinocchio's CRBA and RNEA;
+* Coulomb friction on the actuated joints, tau_c = -f_c tanh(dq / v_c), smooth so that RK4
+  integrates it, added by the simulator to the plant's input on both backends.
+
+The changes are applied to the Pinocchio model before the description's base parameters are
+identified, so ``Plant.robot_at(t).theta`` is the plant's true parameter vector in its own
+base; :meth:`Plant.theta_in` expresses it in the controller's base.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import InvalidGainError, ShapeError
+from .model import Robot, RobotModel
+from .validation import positive
+
+__all__ = ["Payload", "Plant", "PlantChanges"]
+
+
+@dataclass(frozen=True)
+class Payload:
+    """A rigid body attached to the robot at ``frame``.
+
+    Attributes:
+        mass: [kg] (> 0); frame: the frame it is attached at (a tool or link frame).
+        com: [m] its centre of mass in ``frame``'s axes and origin.
+        inertia: [kg m^2] its rotational inertia about the centre of mass, in ``frame``'s axes
+            (3x3, or 3 diagonal entries; default zero: a point mass).
+        t_on: [s] when it is attached; t_off: when it is removed (None: never).
+
+    """
+
+    mass: float
+    frame: str
+    com: ArrayLike = (0.0, 0.0, 0.0)
+    inertia: ArrayLike = (0.0, 0.0, 0.0)
+    t_on: float = 0.0
+    t_off: float | None = None
+
+    def __post_init__(self) -> None:
+        positive("mass", self.mass)
+        com = np.asarray(self.com, dtype=float)
+        if com.shape != (3,) or not np.all(np.isfinite(com)):
+            raise ShapeError(f"com={self.com!r} must be 3 finite numbers [m]")
+        inertia = np.asarray(self.inertia, dtype=float)
+        inertia = np.diag(inertia) if inertia.shape == (3,) else inertia
+        if inertia.shape != (3, 3) or not np.all(np.isfinite(inertia)) or \
+                np.abs(inertia - inertia.T).max() > 1e-12 or np.linalg.eigvalsh(inertia)[0] < 0:
+            raise InvalidGainError("inertia must be a symmetric positive semi-definite 3x3 "
+                                   "matrix (or 3 diagonal entries) [kg m^2]")
+        object.__setattr__(self, "com", com)
+        object.__setattr__(self, "inertia", inertia)
+        positive("t_on", self.t_on, allow_zero=True)
+        if self.t_off is not None and not self.t_off > self.t_on:
+            raise InvalidGainError(f"t_off={self.t_off!r} must be after t_on={self.t_on!r} "
+                                   "(or None: never removed)")
+
+
+@dataclass(frozen=True)
+class PlantChanges:
+    """What the plant has and the controller's model does not (module docstring).
+
+    Attributes:
+        payload: a :class:`Payload` or None.
+        coulomb: [N m] Coulomb friction level per actuated joint (scalar or n values).
+        coulomb_velocity: [rad/s] v_c of tanh(dq / v_c) (> 0).
+        armature: [kg m^2] per actuated joint (scalar or n values).
+        inertia_scale: joint name -> factor (> 0) on the inertial parameters of the body that
+            joint moves (its link and the fixed links merged into it): mass and rotational
+            inertia scaled, centre of mass kept.
+
+    """
+
+    payload: Payload | None = None
+    coulomb: ArrayLike | None = None
+    coulomb_velocity: float = 0.01
+    armature: ArrayLike | None = None
+    inertia_scale: dict[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        positive("coulomb_velocity", self.coulomb_velocity)
+        for joint, factor in self.inertia_scale.items():
+            positive(f"inertia_scale[{joint!r}]", factor)
+
+    @property
+    def any(self) -> bool:
+        """Whether anything differs from the URDF."""
+        return (self.payload is not None or self.coulomb is not None or self.armature is not None
+                or bool(self.inertia_scale))
+
+
+def _per_joint(name: str, value: ArrayLike, n: int) -> NDArray[np.float64]:
+    arr = np.asarray(value, dtype=float)
+    arr = np.full(n, float(arr)) if arr.ndim == 0 else arr
+    if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        raise InvalidGainError(f"{name} must be a scalar or {n} finite values >= 0")
+    return arr
+
+
+def _changed_model(base: RobotModel, changes: PlantChanges, with_payload: bool) -> pin.Model:
+    """The base description's Pinocchio model with ``changes`` applied."""
+    model = pin.Model(base.model)
+    for joint, factor in changes.inertia_scale.items():
+        if not model.existJointName(joint):
+            raise InvalidGainError(f"inertia_scale: {joint!r} is not a joint of {base.name} "
+                                   f"(joints: {', '.join(list(model.names)[1:])})")
+        j = model.getJointId(joint)
+        inertia = model.inertias[j]
+        model.inertias[j] = pin.Inertia(factor * inertia.mass, inertia.lever,
+                                        factor * inertia.inertia)
+    if changes.armature is not None:
+        arm = _per_joint("armature", changes.armature, base.n)
+        model.armature[base.independent] = arm
+    if with_payload and changes.payload is not None:
+        pl = changes.payload
+        fid = base.frame_id(pl.frame)
+        frame = model.frames[fid]
+        body = pin.Inertia(pl.mass, pl.com, pl.inertia)
+        model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + \
+            frame.placement.act(body)
+    return model
+
+
+class Plant:
+    """The true robot of a simulation: one description, or two around a payload's change.
+
+    Args:
+        robot: the URDF's robot (a :class:`~clic.model.Robot`); it is not modified.
+        changes: a :class:`PlantChanges` (None: the plant is the URDF).
+
+    Attributes:
+        phases: [(t_start, Robot)] in time order; the robot of the last phase whose t_start
+            is <= t is the plant at t.
+        coulomb: [N m] per actuated joint, or None; coulomb_velocity: [rad/s].
+
+    """
+
+    def __init__(self, robot: Robot, changes: PlantChanges | None = None) -> None:
+        self.changes = changes = changes or PlantChanges()
+        self.urdf = robot
+        n = robot.n
+        self.coulomb = None if changes.coulomb is None else _per_joint("coulomb", changes.coulomb, n)
+        self.coulomb_velocity = float(changes.coulomb_velocity)
+        without = with_ = robot
+        if changes.any and (changes.armature is not None or changes.inertia_scale):
+            without = Robot(RobotModel.with_model(robot.description,
+                                                  _changed_model(robot.description, changes, False)))
+        pl = changes.payload
+        if pl is not None:
+            robot.frame_id(pl.frame)  # unknown frame: FrameNotFoundError listing the frames
+            with_ = Robot(RobotModel.with_model(robot.description,
+                                                _changed_model(robot.description, changes, True)))
+            self.phases = [(0.0, without), (pl.t_on, with_)] if pl.t_on > 0 else [(0.0, with_)]
+            if pl.t_off is not None:
+                self.phases.append((pl.t_off, without))
+        else:
+            self.phases = [(0.0, without)]
+
+    @classmethod
+    def of(cls, plant: Robot | Plant) -> Plant:
+        """``plant`` itself, or an unchanged plant of a :class:`~clic.model.Robot`."""
+        return plant if isinstance(plant, Plant) else cls(plant)
+
+    @property
+    def first(self) -> Robot:
+        """The plant at t = 0."""
+        return self.phases[0][1]
+
+    @property
+    def events(self) -> list[float]:
+        """[s] the instants at which the plant changes (after 0)."""
+        return [t for t, _ in self.phases[1:]]
+
+    def robot_at(self, t: float) -> Robot:
+        """The plant's description in force at time t."""
+        current = self.phases[0][1]
+        for start, robot in self.phases:
+            if start <= t:
+                current = robot
+        return current
+
+    def coulomb_torque(self, dq: NDArray[np.float64]) -> NDArray[np.float64]:
+        """tau_c = -f_c tanh(dq / v_c) (zero without Coulomb friction)."""
+        if self.coulomb is None:
+            return np.zeros_like(dq)
+        return -self.coulomb * np.tanh(dq / self.coulomb_velocity)
+
+    def theta_in(self, model: Robot, t: float) -> NDArray[np.float64]:
+        """The plant's true parameters at t in ``model``'s base parameters (B_model pi_plant).
+
+        Meaningful when the plant's changes keep the model's structure (a payload, scaled
+        inertias); armature and Coulomb friction have no column in the model's regressor.
+        """
+        return model.base.B @ self.robot_at(t).pi
+
+    def __repr__(self) -> str:
+        return f"Plant({self.urdf.name!r}, {self.changes})"
