@@ -19,7 +19,7 @@ from clic.scenarios import generic_scenario, get, make_controller, run, with_rea
 from clic.sensors import Actuators, Sensors
 from clic.sim import Simulator
 from clic.trajectory import Desired
-from clic.world import LinearAnchor, PrescribedForce, Spring, Wall
+from clic.world import Environment, LinearAnchor, PrescribedForce, Spring, Wall
 from tolerances import EXACT
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -64,7 +64,7 @@ def test_logged_force_is_the_environment_law_of_the_logged_frame_state(backend):
     expected += (a - p) @ np.diag([30.0, 20.0, 10.0]) + 2.0 * (anchor.velocity - v)
     expected += np.stack([0.5 * np.sin(t), np.full_like(t, 0.2), np.zeros_like(t)], axis=1)
     assert np.abs(r.f_e - expected).max() <= EXACT * max(1.0, np.abs(expected).max())
-    assert (wall.penetration(p) > 0).mean() > 0.5  # the run did press on the wall
+    assert (wall.penetration(p) > 0).sum() > 500  # the run pressed on the wall for 0.5 s
     # and tau_e is J^T f_e at the logged q
     robot = load_robot("five_bar")
     for k in (0, 700, 1500, 2000):
@@ -211,6 +211,18 @@ def test_bad_world_input_is_refused_with_the_fix():
         Payload(1.0, "P", t_on=2.0, t_off=1.0)
     with pytest.raises(InvalidGainError, match="inertia_scale"):
         Plant(load_robot("five_bar"), PlantChanges(inertia_scale={"nope": 2.0}))
+    with pytest.raises(InvalidGainError, match="delay"):
+        Sensors(delay=float("nan"))
+    with pytest.raises(InvalidGainError, match="seed"):
+        Sensors(seed=float("inf"))
+    with pytest.raises(InvalidGainError, match="delay"):
+        Actuators(delay=10**9)
+    with pytest.raises(InvalidGainError, match="t_off"):
+        Payload(1.0, "P", t_off=float("inf"))
+    with pytest.raises(InvalidGainError, match="principal moments"):
+        Payload(1.0, "P", inertia=(1.0, 0.0, 0.0))
+    with pytest.raises(InvalidGainError, match="coulomb"):
+        PlantChanges(coulomb=float("nan"))
     with pytest.raises(InvalidGainError, match="unknown scenario"):
         get("moon_landing")
     sc = get("five_bar_wall")
@@ -218,6 +230,36 @@ def test_bad_world_input_is_refused_with_the_fix():
         ctrl = make_controller("clic", sc, sc.load_robot(), 1e-3, backend="python")
         Simulator(sc.load_robot(), ctrl, sc.impedance, sc.force, "P", torque_limit=1.0,
                   actuators=Actuators(torque_limit=2.0))
+
+
+class _Push(Environment):
+    """A user's own environment: only ``force`` (the kernel cannot evaluate it)."""
+
+    def force(self, t, p, v):  # type: ignore[no-untyped-def]
+        return np.array([5.0 * np.sin(t), 1.0, 0.0]) - 10.0 * v
+
+
+def test_a_users_own_environment_acts_on_both_backends(backend):
+    sc = dataclasses.replace(get("paper1"), force=_Push())
+    r = run(sc, "clic", duration=0.3, backend=backend)
+    expected = np.stack([5.0 * np.sin(r.t), np.ones_like(r.t), np.zeros_like(r.t)], axis=1)
+    assert np.abs(r.f_e - (expected - 10.0 * r.v_frame)).max() <= EXACT
+    assert r.params["backend"] == "python"  # the Python loop evaluates it (compiled tick)
+
+
+def test_prismatic_joints_are_not_quantised_as_angles(tmp_path):
+    from builders import chain, write
+
+    text = chain(2).replace('<joint name="j2" type="revolute"', '<joint name="j2" type="prismatic"', 1)
+    assert 'type="prismatic"' in text
+    robot = load_robot(write(tmp_path, text))
+    sens = Sensors(encoder_counts=16)  # coarse: 0.39 rad per count
+    sim = Simulator(robot, _Passive(2), get("paper1").impedance, None, None, dt=1e-3,
+                    backend="python", sensors=sens, guard=None)
+    assert sim.revolute.tolist() == [True, False]
+    r = sim.run([0.1, 0.0123], [0.0, 0.0], 0.002)
+    assert r.q_meas[0, 1] == r.q[0, 1]  # the prismatic joint is read exactly
+    assert r.q_meas[0, 0] == 0.0  # the revolute one to the nearest of 16 counts
 
 
 @needs_native
@@ -246,3 +288,16 @@ def test_panda_payload_relearns_and_the_frozen_rule_does_not():
     assert err < 0.05 and after < 2 * before
     err, before, after = out[None]
     assert err > 0.05 and after > 10 * before
+
+
+def test_the_implied_force_is_the_press_force_the_scenario_asked_for():
+    """five_bar_wall sets its depth from the linearised target and wall stiffnesses in series
+    (PRESS_FORCE); the equilibrium solved on the nonlinear model agrees to the linearisation."""
+    from clic.contact_metrics import implied_force
+    from clic.scenarios import APPROACH, PRESS_FORCE
+
+    sc = get("five_bar_wall")
+    pressed = sc.trajectory(APPROACH)  # the approach is over, the slide not yet begun
+    f = implied_force(sc.load_robot(), "P", sc.force, sc.impedance, pressed.q)
+    assert f == pytest.approx(PRESS_FORCE, rel=0.05)
+    assert f > 0

@@ -8,11 +8,14 @@ component, delta the penetration of the logged frame position):
 * ``contact_losses``: how many times contact is lost after the first contact;
 * ``force_overshoot``: (max f_n - f*) / f* with f* the force the target impedance implies at
   the end of the run (below);
-* ``force_error_ss`` [N]: mean |f_n - f*(t)| over the last ``window`` seconds, where f*(t) is
-  the static equilibrium of the target impedance with the wall: the q solving
-  Kd (q - q_d(t)) = J(q)^T f_w(q) with f_w the wall's force at rest (v = 0) at the frame's
-  position, i.e. what a perfect impedance controller would press with (the target (3) at rest,
-  dq = ddq = 0). ``force_target`` [N]: f* at the end.
+* ``force_error_ss`` [N]: mean |f_n - f*(t)| over EQUILIBRIUM_SAMPLES ticks evenly spread
+  over the last ``window`` seconds, where f*(t) is the equilibrium of the target impedance with
+  the wall while the robot follows q_d's velocity: the q solving
+  Kd (q - q_d(t)) = J(q)^T f_w(q, J(q) dq_d(t)), f_w the wall's law (friction and damping
+  included) at the frame's position and velocity, i.e. what a perfect impedance controller would
+  press with once dq = dq_d and ddq = ddq_d (the target (3) then reduces to its stiffness term).
+  It leaves out the transient of the normal motion, so it is the quasi-static reference of a
+  slow task. ``force_target`` [N]: f* at the end.
 
 Re-learning (after a change of the plant at ``t_change``):
 
@@ -43,23 +46,46 @@ __all__ = ["contact_metrics", "implied_force", "relearning_metrics"]
 
 #: [s] the steady-state window of the contact and re-learning metrics
 WINDOW = 2.0
+#: relative residual of the equilibrium accepted (of the joint torques Kd q)
+EQUILIBRIUM_TOL = 1e-9
 #: ticks of the last window at which the static equilibrium is solved
 EQUILIBRIUM_SAMPLES = 20
 
 
 def implied_force(robot: Robot, frame: str, wall: Wall, impedance: ImpedanceModel,
-                  q_d: NDArray[np.float64]) -> float:
-    """[N] f*: the wall's normal force at the static equilibrium of the target impedance."""
-    zero = np.zeros(3)
+                  q_d: NDArray[np.float64], dq_d: NDArray[np.float64] | None = None) -> float:
+    """[N] f*: the wall's normal force at the equilibrium of the target impedance (docstring)."""
+    dq_d = np.zeros_like(q_d) if dq_d is None else dq_d
+
+    def force(q: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        J = robot.frame_jacobian(q, frame)[:3]
+        return J, wall.contact_force(robot.frame_position(q, frame), J @ dq_d)
 
     def residual(q: NDArray[np.float64]) -> NDArray[np.float64]:
-        f = wall.contact_force(robot.frame_position(q, frame), zero)
-        return impedance.kd * (q - q_d) - robot.frame_jacobian(q, frame)[:3].T @ f
+        J, f = force(q)
+        return impedance.kd * (q - q_d) - J.T @ f
 
-    sol = scipy.optimize.root(residual, q_d, method="hybr", options={"xtol": 1e-12})
-    if not sol.success:
-        raise ShapeError(f"the static equilibrium with the wall was not found ({sol.message})")
-    return float(wall.contact_force(robot.frame_position(sol.x, frame), zero) @ wall.normal)
+    # start: the minimum of the potential 1/2 (q - q_d)^T Kd (q - q_d) + k delta^(e+1)/(e+1)
+    # (the equilibrium at rest; BFGS does not stall where the contact law kinks), then the
+    # root with the whole law (friction and damping at the sliding velocity)
+    e = wall.exponent
+
+    def energy(q: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
+        J = robot.frame_jacobian(q, frame)[:3]
+        delta = max(0.0, float(wall.penetration(robot.frame_position(q, frame))))
+        spring = impedance.kd * (q - q_d)
+        value = 0.5 * float((q - q_d) @ spring) + wall.stiffness * delta ** (e + 1) / (e + 1)
+        return value, spring - J.T @ (wall.stiffness * delta**e * wall.normal)
+
+    rest = scipy.optimize.minimize(energy, q_d, jac=True, method="BFGS", options={"gtol": 1e-12})
+    tol = EQUILIBRIUM_TOL * max(1.0, float(np.abs(impedance.kd * q_d).max()))
+    for start in (rest.x, q_d):
+        sol = scipy.optimize.root(residual, start, method="hybr", options={"xtol": 1e-12})
+        if np.abs(sol.fun).max() <= tol:
+            break
+    else:
+        raise ShapeError(f"the equilibrium with the wall was not found ({sol.message})")
+    return float(force(sol.x)[1] @ wall.normal)
 
 
 def contact_metrics(result: Result, environment: Environment, robot: Robot,
@@ -78,8 +104,8 @@ def contact_metrics(result: Result, environment: Environment, robot: Robot,
     losses = int(np.count_nonzero(after[:-1] & ~after[1:])) if after.size > 1 else 0
     last = np.flatnonzero(t >= t[-1] - window)
     picks = last[np.linspace(0, last.size - 1, min(EQUILIBRIUM_SAMPLES, last.size)).astype(int)]
-    target = np.array([implied_force(robot, frame, wall, impedance, trajectory(float(t[k])).q)
-                       for k in picks])
+    desired = [trajectory(float(t[k])) for k in picks]
+    target = np.array([implied_force(robot, frame, wall, impedance, d.q, d.dq) for d in desired])
     f_star = float(target[-1])
     return {
         "peak_penetration": float(delta.max()),

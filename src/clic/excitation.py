@@ -44,6 +44,20 @@ def window_periods(dt: float, tau_d: float) -> int:
     return max(1, int(round(positive("tau_d", tau_d) / positive("dt", dt))))
 
 
+def _exceeds(Q: NDArray[np.float64], level: float) -> bool:
+    """Whether lambda_min(Q) > level: Q - level I has a Cholesky factor.
+
+    The T_e search's test at every tick: a Cholesky costs a tenth of the eigenvalues of a
+    50 x 50 window (Panda's), and lambda_min itself is computed only when it passes (and every
+    stride ticks for the log).
+    """
+    try:
+        np.linalg.cholesky(Q - level * np.eye(Q.shape[0]))
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
 class SlidingWindow:
     """Trapezoidal integrals of W^T W and W^T y over the last ``tau_d`` seconds.
 
@@ -150,6 +164,8 @@ class Excitation:
         searching = self.T_e is None or self.rule == "max"
         if not (searching and win.full) and self._ticks % self.stride:
             return  # lambda_min is only logged here: every stride ticks is enough
+        if self._ticks % self.stride and not _exceeds(win.Q, max(self.rho, self.lambda_e)):
+            return  # a search tick: the window does not pass the test (a Cholesky, not eig)
         self.lambda_min = float(np.linalg.eigvalsh(win.Q)[0])
         if win.full and self.lambda_min >= self.rho and (
             self.T_e is None or (self.rule == "max" and self.lambda_min > self.lambda_e)

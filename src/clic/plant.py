@@ -66,7 +66,11 @@ class Payload:
         object.__setattr__(self, "com", com)
         object.__setattr__(self, "inertia", inertia)
         positive("t_on", self.t_on, allow_zero=True)
-        if self.t_off is not None and not self.t_off > self.t_on:
+        eig = np.linalg.eigvalsh(inertia)
+        if eig[2] > eig[0] + eig[1] + 1e-12 * max(eig[2], 1e-30):
+            raise InvalidGainError(f"inertia has principal moments {eig}: a rigid body's "
+                                   "largest may not exceed the sum of the other two")
+        if self.t_off is not None and not (positive("t_off", self.t_off) > self.t_on):
             raise InvalidGainError(f"t_off={self.t_off!r} must be after t_on={self.t_on!r} "
                                    "(or None: never removed)")
 
@@ -94,6 +98,12 @@ class PlantChanges:
 
     def __post_init__(self) -> None:
         positive("coulomb_velocity", self.coulomb_velocity)
+        for name in ("coulomb", "armature"):
+            value = getattr(self, name)
+            if value is not None:
+                arr = np.asarray(value, dtype=float)
+                if not np.all(np.isfinite(arr)) or np.any(arr < 0):
+                    raise InvalidGainError(f"{name}={value!r} must be finite and >= 0")
         for joint, factor in self.inertia_scale.items():
             positive(f"inertia_scale[{joint!r}]", factor)
 

@@ -35,8 +35,9 @@ from .scenarios import Scenario, get, realism, run, with_realism
 __all__ = ["CONTACT_FACTORS", "CONTROLLERS", "FACTORS", "RELEARN_RULES", "relearning_rows",
            "render", "render_relearning", "run_study"]
 
-#: the controllers compared, with the paper's gains
-CONTROLLERS = ("clic", "adaptive", "smc", "robust")
+#: the controllers compared, with the paper's gains (CLIC without beta: what the encouragement
+#: term costs under noise)
+CONTROLLERS = ("clic", "clic_no_beta", "adaptive", "smc", "robust")
 #: [N m] the torque limit of the "torque limit" factor (the ideal CLIC's peak is ~22 N m)
 TORQUE_LIMIT = 10.0
 #: [kg] the payload at P from t = 5 s (the five-bar's links weigh 0.2-0.6 kg)
@@ -79,16 +80,15 @@ def _one(job: Job) -> dict[str, Any]:
     row: dict[str, Any] = {"table": table, "factor": factor, "controller": controller}
     try:
         r = run(sc, controller)
+        m = r.params["metrics"]
+        row.update(e_max_last2s=m["e_max_last2s"], e_rms=m["e_rms"],
+                   theta_rel_error=m["theta_rel_error"], u_peak=m["u_peak"],
+                   wall_time_s=r.params["wall_time_s"])
+        if table == "contact":
+            row.update(contact_metrics(r, sc.force, sc.load_robot(), sc.impedance,
+                                       sc.trajectory, sc.frame or "P"))
     except ClicError as exc:
         row["failed"] = str(exc).split(". Likely cause")[0]
-        return row
-    m = r.params["metrics"]
-    row.update(e_max_last2s=m["e_max_last2s"], e_rms=m["e_rms"],
-               theta_rel_error=m["theta_rel_error"], u_peak=m["u_peak"],
-               wall_time_s=r.params["wall_time_s"])
-    if table == "contact":
-        robot = sc.load_robot()
-        row.update(contact_metrics(r, sc.force, robot, sc.impedance, sc.trajectory, sc.frame or "P"))
     return row
 
 
@@ -146,7 +146,9 @@ def render(rows: list[dict[str, Any]]) -> str:
     lines = []
     for table, key, fmt, title in (
             ("tracking", "e_max_last2s", ".4f", "paper1 (Case 1, 18 s): max |e| over the last 2 s [N m]"),
-            ("tracking", "theta_rel_error", ".3f", "paper1: final parameter error ||theta~|| / ||theta||"),
+            ("tracking", "theta_rel_error", ".3f", "paper1: final parameter error ||theta~|| / "
+                                                   "||theta|| (against the URDF's theta: the "
+                                                   "payload row's truth moved)"),
             ("contact", "force_error_ss", ".3f", "five_bar_wall (12 s): steady-state normal-force "
                                                   "error against the target impedance's [N]"),
             ("contact", "peak_penetration", ".2e", "five_bar_wall: peak penetration [m]"),
@@ -211,7 +213,7 @@ def render_relearning(rows: list[dict[str, Any]]) -> str:
         name = "paper (frozen)" if r["relearn"] is None else f"relearn r* = {r['relearn']:g}"
         rec = "never" if r["recovery_time"] is None else f"{r['recovery_time']:.2f}"
         lines.append(f"| {name} | {', '.join(f'{t:.3f}' for t in r['rearm_times']) or '-'} | "
-                     f"{r['T_e'] if r['T_e'] is not None else '-'} | "
+                     f"{'-' if r['T_e'] is None else format(r['T_e'], '.3f')} | "
                      f"{r['theta_error_before']:.3f} / {r['theta_error_after']:.2e} | "
                      f"{r['e_before']:.3f} / {r['e_after']:.3f} | {rec} |")
     return "\n".join(lines) + "\n"

@@ -18,8 +18,10 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
+import scipy.optimize
 from numpy.typing import NDArray
 
+from .contact_metrics import implied_force
 from .controllers import (
     CLIC,
     AdaptiveImpedance,
@@ -349,8 +351,9 @@ def generic_scenario(robot_name: str, frame: str | None = None, duration: float 
 APPROACH = 1.0
 #: [m] gap between the tool and the surface at the start
 START_GAP = 0.003
-#: [N] the contact force the target impedance implies at the pressed posture
-PRESS_FORCE = 5.0
+#: [N] the contact force the target impedance implies at the pressed posture; [m] the depth's
+#: tolerance; the bracket's doublings at most
+PRESS_FORCE, PRESS_TOL, PRESS_ITERATIONS = 5.0, 1e-7, 10
 #: the sliding motion: amplitudes [m] and periods [s] of two sines along the surface
 SLIDE_AMPLITUDE, SLIDE_PERIOD = (0.02, 0.01), (2.0, 0.9)
 
@@ -387,8 +390,12 @@ def _press_and_slide(robot: Robot, frame: str, home: NDArray[np.float64], normal
 
     The surface (outward ``normal``) lies START_GAP from the frame at ``home``; q_d blends in
     APPROACH s from ``home`` to the posture whose frame is ``depth`` behind the surface, with
-    depth such that the target stiffness (Kd seen at the frame, (J Kd^-1 J^T)^-1 along the
-    normal) in series with the surface's gives PRESS_FORCE; then two sines along ``tangent``
+    depth such that the target impedance's equilibrium with the surface presses PRESS_FORCE
+    (:func:`clic.contact_metrics.implied_force`, the posture by IK from ``home``; bracketed from
+    the target stiffness at the frame, (J Kd^-1 J^T)^-1 along the normal, in series with the
+    surface's, then Brent's method; where the equilibrium jumps between branches, as Panda's
+    soft wrist makes it do near 5 N, the depth is that of the jump and the force the lower
+    branch's, 4.87 N); then two sines along ``tangent``
     (SLIDE_AMPLITUDE, SLIDE_PERIOD, mapped to the joints by J^+ at the pressed posture) fade in
     over one second.
     """
@@ -399,8 +406,27 @@ def _press_and_slide(robot: Robot, frame: str, home: NDArray[np.float64], normal
     compliance = Jr @ np.diag(1.0 / kd) @ Jr.T  # frame displacement per unit force (rows)
     k_target = 1.0 / float(normal[rows] @ compliance @ normal[rows])
     k_series = 1.0 / (1.0 / k_target + 1.0 / stiffness)
-    depth = PRESS_FORCE / k_series  # of q_d's frame behind the surface
     surface = p_home - START_GAP * normal
+    wall = Wall(surface, normal, stiffness=stiffness, damping=_damping(stiffness),
+                law="hunt_crossley", exponent=1.0, mu=0.2, v_slip=1e-3)
+    # the depth of q_d's frame behind the surface at which the target impedance's equilibrium
+    # presses PRESS_FORCE (clic.contact_metrics.implied_force; IK from home each time, so the
+    # posture is a function of the depth): bracketed from the linear estimate, then Brent
+    imp = ImpedanceModel(kd, kd, kd)
+
+    def excess(depth: float) -> float:
+        q = inverse_kinematics(robot, frame, surface - depth * normal, home)
+        return implied_force(robot, frame, wall, imp, q) - PRESS_FORCE
+
+    lo, hi = 0.0, PRESS_FORCE / k_series
+    for _ in range(PRESS_ITERATIONS):
+        if excess(hi) >= 0:
+            break
+        lo, hi = hi, 2.0 * hi
+    else:
+        raise AssemblyError(f"{robot.name}: no posture presses {PRESS_FORCE} N on the surface "
+                            f"(up to a depth of {hi:.3f} m)")
+    depth = float(scipy.optimize.brentq(excess, lo, hi, xtol=PRESS_TOL))
     q_in = inverse_kinematics(robot, frame, surface - depth * normal, home)
     Jin = robot.frame_jacobian(q_in, frame)[:3]
     along = np.linalg.pinv(Jin) @ tangent  # joint motion per metre along the surface
@@ -411,8 +437,6 @@ def _press_and_slide(robot: Robot, frame: str, home: NDArray[np.float64], normal
                        np.tile(SLIDE_PERIOD, (n, 1)), np.tile([0.0, 0.5], (n, 1)))
     still = SumOfSines(np.zeros(n), np.zeros((n, 1)), np.ones((n, 1)), np.zeros((n, 1)))
     traj = Sum(Phased(rest, pressed, 0.0, APPROACH), Phased(still, slide, APPROACH, 1.0))
-    wall = Wall(surface, normal, stiffness=stiffness, damping=_damping(stiffness),
-                law="hunt_crossley", exponent=1.0, mu=0.2, v_slip=1e-3)
     return wall, traj, home, depth
 
 

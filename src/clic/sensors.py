@@ -46,9 +46,20 @@ __all__ = ["LIBFRANKA_RATE_LIMIT", "ActuatorChain", "Actuators", "MeasurementCha
 LIBFRANKA_RATE_LIMIT = 1000.0
 
 
+#: [ticks] the longest delay accepted (10 s at 1 kHz; the kernel holds that many readings)
+MAX_DELAY = 10_000
+
+
+def _whole(value: object) -> bool:
+    """Whether ``value`` is a whole number (an int, or a float without fraction), not a bool."""
+    return (not isinstance(value, bool) and isinstance(value, (int, float, np.integer, np.floating))
+            and bool(np.isfinite(value)) and float(value) == int(value))
+
+
 def _ticks(name: str, value: int) -> int:
-    if isinstance(value, bool) or int(value) != value or value < 0:
-        raise InvalidGainError(f"{name}={value!r} must be a whole number of ticks >= 0")
+    if not _whole(value) or not 0 <= value <= MAX_DELAY:
+        raise InvalidGainError(f"{name}={value!r} must be a whole number of ticks in "
+                               f"0..{MAX_DELAY}")
     return int(value)
 
 
@@ -84,8 +95,8 @@ class Sensors:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.encoder_counts is not None and (isinstance(self.encoder_counts, bool) or int(
-                self.encoder_counts) != self.encoder_counts or self.encoder_counts < 1):
+        if self.encoder_counts is not None and (not _whole(self.encoder_counts)
+                                                or self.encoder_counts < 1):
             raise InvalidGainError(f"encoder_counts={self.encoder_counts!r} must be a whole "
                                    "number >= 1 (counts per revolution) or None")
         for name in ("q_noise", "dq_noise", "force_noise"):
@@ -98,7 +109,7 @@ class Sensors:
             raise ShapeError(f"force_bias={self.force_bias!r} must be 3 finite numbers [N]")
         object.__setattr__(self, "force_bias", bias)
         _ticks("delay", self.delay)
-        if isinstance(self.seed, bool) or int(self.seed) != self.seed or self.seed < 0:
+        if not _whole(self.seed) or self.seed < 0:
             raise InvalidGainError(f"seed={self.seed!r} must be a whole number >= 0")
 
     def resolution(self, revolute: NDArray[np.bool_]) -> NDArray[np.float64]:
@@ -232,7 +243,7 @@ class MeasurementChain:
         self._f = x_f if self._f is None else self.a_f * self._f + (1 - self.a_f) * x_f
         return q_m, dq_m, self._f.copy()
 
-    def delayed(self, values: tuple[NDArray, NDArray, NDArray]) -> tuple[NDArray, NDArray, NDArray]:
+    def delayed(self, values: tuple[NDArray, ...]) -> tuple[NDArray, ...]:
         """What the controller gets this tick: the values of ``delay`` ticks ago (or the first)."""
         self.history.append(values)
         d = self.s.delay

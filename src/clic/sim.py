@@ -41,7 +41,7 @@ from .recording import CHUNK_TICKS, Recorder, check_force
 from .result import REQUIRED, Result
 from .sensors import ActuatorChain, Actuators, MeasurementChain, Sensors
 from .validation import as_vector, positive
-from .world import Environment, as_environment
+from .world import KERNEL_ENVIRONMENTS, Environment, as_environment
 
 __all__ = ["REQUIRED", "Result", "Simulator"]
 
@@ -107,7 +107,7 @@ class Simulator:
                                        self.actuators.delay)
         self.torque_limit, self.rate_limit = self.actuators.limits(plant.effort_limit)
         self.sensors = sensors
-        self.revolute = np.array(["Prismatic" not in plant.model.joints[j].shortname()
+        self.revolute = np.array([plant.model.joints[j].shortname().startswith("JointModelR")
                                   for j in _joint_ids(plant)], dtype=bool)
         self.guard = guard
         self.bounds: GuardBounds | None = guard.bounds(plant) if guard is not None else None
@@ -145,7 +145,18 @@ class Simulator:
         """Whether run() goes through the compiled loop (a compiled plant and a NativeCLIC)."""
         from .native.controller import NativeCLIC
 
-        return self.native_plant is not None and isinstance(self.controller, NativeCLIC)
+        return (self.native_plant is not None and isinstance(self.controller, NativeCLIC)
+                and self.kernel_environment)
+
+    @property
+    def kernel_environment(self) -> bool:
+        """Whether the kernel evaluates the environment (built from clic.world's classes only).
+
+        A user's own :class:`~clic.world.Environment` subclass is evaluated by its ``force``
+        method, so its runs take the Python loop (with the compiled plant and controller tick).
+        """
+        env = self.environment
+        return env is None or all(type(part) in KERNEL_ENVIRONMENTS for part in env.parts)
 
     def frame_state(self, q: NDArray, dq: NDArray) -> tuple[NDArray, NDArray, NDArray]:
         """The force frame's (3, n) Jacobian J, position p [m] and velocity v = J dq [m/s]."""

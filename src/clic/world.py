@@ -29,8 +29,8 @@ from .errors import InvalidGainError, ShapeError
 from .forces import ForceProfile, sample_forces
 from .validation import positive
 
-__all__ = ["WALL_LAWS", "WALL_ROW", "Combined", "Environment", "LinearAnchor", "PrescribedForce",
-           "Spring", "Wall", "as_environment"]
+__all__ = ["KERNEL_ENVIRONMENTS", "WALL_LAWS", "WALL_ROW", "Combined", "Environment",
+           "LinearAnchor", "PrescribedForce", "Spring", "Wall", "as_environment"]
 
 #: the normal laws of a :class:`Wall`
 WALL_LAWS = ("kelvin_voigt", "hunt_crossley")
@@ -262,8 +262,11 @@ class Spring(Environment):
 
     def time_part(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
         """K a(t) + D da/dt(t)."""
-        a, da = self.anchor(np.asarray(t, dtype=float))  # type: ignore[operator]
-        return np.asarray(a) @ self.stiffness.T + np.asarray(da) @ self.damping.T
+        t = np.asarray(t, dtype=float)
+        a, da = self.anchor(t)  # type: ignore[operator]
+        shape = (*t.shape, 3)  # an anchor may return one (3,) point for every time
+        return (np.broadcast_to(np.asarray(a, dtype=float), shape) @ self.stiffness.T
+                + np.broadcast_to(np.asarray(da, dtype=float), shape) @ self.damping.T)
 
     @property
     def spring_K(self) -> NDArray[np.float64]:
@@ -309,6 +312,11 @@ class Combined(Environment):
     def parts(self) -> tuple[Environment, ...]:
         """The members."""
         return self.members
+
+
+#: the environments the compiled loop evaluates itself (time part, linear part, walls); any
+#: other Environment subclass runs in the Python loop, through its ``force`` method
+KERNEL_ENVIRONMENTS = (PrescribedForce, Wall, Spring)
 
 
 def as_environment(value: Environment | ForceProfile | Sequence[Environment] | None

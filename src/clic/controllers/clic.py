@@ -182,6 +182,11 @@ class CLIC(ImpedanceController):
         return self.excitation.T_e
 
     @property
+    def relearn_residual(self) -> float:
+        """The re-learning rule's last relative residual r (0 before it is first computed)."""
+        return self.excitation.residual
+
+    @property
     def rearm_times(self) -> list[float]:
         """[s] the instants the re-learning rule re-armed the excitation window."""
         return list(self.excitation.rearms)

@@ -179,7 +179,8 @@ NB_MODULE(_kernel, m) {
       .def_prop_rw("theta", [](const clic::Clic& c) { return Vec(c.theta); },
                    [](clic::Clic& c, const Vec& th) { c.set_theta(th); })
       .def_ro("p", &clic::Clic::p)
-      .def_ro("rearms", &clic::Clic::rearms, "instants the re-learning rule re-armed the window");
+      .def_ro("rearms", &clic::Clic::rearms, "instants the re-learning rule re-armed the window")
+      .def_ro("residual", &clic::Clic::residual, "the re-learning rule's last relative residual");
 
   nb::class_<clic::World>(m, "World",
                           "The world around the loop (loop.cpp): environment, sensors, drives")

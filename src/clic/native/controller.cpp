@@ -141,6 +141,12 @@ void Clic::excitation_push(double t, const Mat& Wk, const Vec& yk) {
   const bool full = count > k.m;
   const bool searching = !has_Te || k.rule_max;
   if (!(searching && full) && (ticks % k.stride)) return;
+  if (ticks % k.stride) {  // a search tick: Excitation._exceeds, a Cholesky instead of eig
+    Qshift = Q.selfadjointView<Eigen::Lower>();
+    Qshift.diagonal().array() -= std::max(k.rho, lambda_e);
+    llt.compute(Qshift);
+    if (llt.info() != Eigen::Success) return;
+  }
   Eigen::SelfAdjointEigenSolver<Mat> es(Q, Eigen::EigenvaluesOnly);
   lambda_min = es.eigenvalues()[0];
   if (full && lambda_min >= k.rho && (!has_Te || (k.rule_max && lambda_min > lambda_e))) {

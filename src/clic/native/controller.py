@@ -99,6 +99,11 @@ class NativeCLIC(ImpedanceSetup):
         return series
 
     @property
+    def relearn_residual(self) -> float:
+        """The re-learning rule's last relative residual r (0 before it is first computed)."""
+        return float(self.kernel.residual)
+
+    @property
     def rearm_times(self) -> list[float]:
         """[s] the instants the re-learning rule re-armed the excitation window."""
         return list(self.kernel.rearms)

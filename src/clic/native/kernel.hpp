@@ -22,6 +22,7 @@
 #include <pinocchio/multibody/data.hpp>
 #include <pinocchio/multibody/model.hpp>
 
+#include <Eigen/Cholesky>
 #include <Eigen/LU>
 #include <Eigen/SVD>
 
@@ -220,7 +221,8 @@ struct Clic {
   // estimate and telemetry
   Vec theta, theta_logged, e2, beta, e_p;
   // workspace
-  Mat Yb, Ypb, Yob, Y, Yp, Z, W;
+  Mat Yb, Ypb, Yob, Y, Yp, Z, W, Qshift;
+  Eigen::LLT<Mat> llt;
 
   Clic(Robot* robot, ClicConstants constants);
   void reset_state();

@@ -27,7 +27,7 @@ World::World(std::shared_ptr<const Model> plant_model, WorldSettings settings)
   auto bad = [](const std::string& what) { throw std::invalid_argument("kernel world: " + what); };
   if (s.K.rows() != 3 || s.K.cols() != 3 || s.D.rows() != 3 || s.D.cols() != 3)
     bad("K and D are 3x3");
-  if (s.walls.size() && s.walls.cols() != 12) bad("a wall has 12 numbers");
+  if (s.walls.rows() > 0 && s.walls.cols() != 12) bad("a wall has 12 numbers");
   if (s.res.size() != n) bad("res has n entries");
   if ((s.limit.size() && s.limit.size() != n) || (s.rate.size() && s.rate.size() != n) ||
       (s.coulomb.size() && s.coulomb.size() != n))
