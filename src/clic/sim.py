@@ -169,7 +169,11 @@ class Simulator:
         env = self.environment
         if env is None:
             return np.zeros(self.plant.n), np.zeros(3)
-        J, p, v = self.frame_state(q, np.zeros(self.plant.n) if dq is None else dq)
+        if env.state_dependent:
+            J, p, v = self.frame_state(q, np.zeros(self.plant.n) if dq is None else dq)
+        else:  # a force of time only: no frame position needed at the RK4 stages
+            J, p = self._jac(q, self.frame_id), np.zeros(3)
+            v = p
         f = np.asarray(env.force(t, p, v), dtype=float)
         check_force(f, (3,))
         return J.T @ f, f

@@ -90,6 +90,11 @@ class Environment:
         """The elementary environments summed here."""
         return (self,)
 
+    @property
+    def state_dependent(self) -> bool:
+        """Whether the force depends on the frame's position or velocity (True unless known)."""
+        return not all(isinstance(part, PrescribedForce) for part in self.parts)
+
     def __add__(self, other: Environment) -> Combined:
         if not isinstance(other, Environment):
             return NotImplemented

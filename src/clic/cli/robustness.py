@@ -4,7 +4,8 @@ The paper's gains on paper1 (Case 1) and on five_bar_wall, one factor at a time:
 at three levels, a measurement delay of 1 and 2 ticks, a command delay, a torque limit, a
 torque-rate limit, Coulomb friction, a payload (clic.robustness). Writes into --out:
 robustness.md (the tables, and panda_payload's re-learning table), robustness.json (every row)
-and robustness.png (the figure). About 80 runs; --jobs worker processes (default 2).
+and robustness.png (the figure). 98 runs, about 4 min on 2 cores; --jobs worker processes
+(default 2).
 """
 
 from __future__ import annotations
