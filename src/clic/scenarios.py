@@ -477,7 +477,12 @@ def panda_surface() -> Scenario:
     below the tool; the desired motion of :func:`_press_and_slide`; the drives limited to the
     URDF effort; 10 s. (libfranka's rate limit, ``--rate-limit 1000``, is not on by default:
     CLIC's commanded torque at the paper's gains moves faster than 1 N m/ms in the first
-    0.2 s and the lagging drive destabilises joint 7; docs/robustness.md measures it.)
+    0.2 s and the lagging drive destabilises joint 7. Sensor effects do the same: a 200 Hz
+    force filter alone, differentiated encoders or 0.1 N of force noise make the contact loop
+    through the wrist's small joint inertias (diag M = 0.0067 kg m^2 on joint 7, the target Md)
+    diverge within 0.5 s, for CLIC with or without beta: a joint-space target impedance with
+    per-joint inertia is a poor model of a tool on a stiff table, and a Cartesian one is not in
+    clic yet.)
     """
     sc = generic_scenario("panda", duration=10.0, excitation="none")
     robot = load_robot("panda")
