@@ -82,7 +82,8 @@ def test_benchmark_robot_table(tmp_path):
     assert row["after"]["theta_rel_error_10s"] < 0.05 < row["before"]["theta_rel_error_10s"]
 
 
-@pytest.mark.parametrize("command", ["clic-validate", "clic-reproduce", "clic-bench", "clic-animate"])
+@pytest.mark.parametrize("command", ["clic-validate", "clic-reproduce", "clic-bench", "clic-animate",
+                                     "clic-robustness", "clic-study"])
 def test_entry_points_are_installed_and_answer_help(command):
     import shutil
 

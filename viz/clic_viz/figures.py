@@ -12,7 +12,7 @@ from clic.sim import Result
 
 from ._deps import require
 
-__all__ = ["excitation_figure", "paper_figure", "robustness_figure"]
+__all__ = ["excitation_figure", "paper_figure", "robustness_figure", "study_figure"]
 
 _COLORS = ("tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:pink")
 
@@ -149,5 +149,62 @@ def robustness_figure(rows: list[dict], path: str | os.PathLike[str]) -> Path:
     fig.suptitle("Robustness with the paper's gains (x: the run diverged)")
     try:
         return write_with(path, lambda tmp: fig.savefig(tmp, dpi=90))
+    finally:
+        plt.close(fig)
+
+
+def study_figure(study, rows: list[dict], path: str | os.PathLike[str]) -> Path:  # type: ignore[no-untyped-def]
+    """Write a study's figure (clic.study) and return its path.
+
+    One row of panels per axis (seed axes left out): the distribution of each metric per value
+    (box plots, log scale; successful runs only) and the success rate; an axis with more than
+    12 values is binned by quartiles.
+    """
+    mpl = require("matplotlib")
+    mpl.use("Agg")
+    plt = require("matplotlib.pyplot")
+    # a seed is not a setting to read a trend from: its axis is left out
+    axes_names = [a for a in study.axes if not a.endswith("_seed")] or ["scenario"]
+    metrics = list(study.metrics)
+    fig, grid = plt.subplots(len(axes_names), len(metrics) + 1, squeeze=False,
+                             figsize=(3.2 * (len(metrics) + 1), 2.6 * len(axes_names)),
+                             constrained_layout=True)
+    for i, axis in enumerate(axes_names):
+        raw = [r.get(axis, "") for r in rows]
+        values = list(dict.fromkeys(raw))
+        if len(values) > 12:  # continuous: quartile bins
+            x = np.array([float(v) for v in raw])
+            edges = np.quantile(x, [0, 0.25, 0.5, 0.75, 1.0])
+            labels = [f"{edges[k]:.3g}-{edges[k + 1]:.3g}" for k in range(4)]
+            key = [labels[min(int(np.searchsorted(edges, xi, side="right")) - 1, 3)] for xi in x]
+            values = labels
+        else:
+            key = raw
+        for j, m in enumerate(metrics):
+            ax = grid[i][j]
+            data = [[float(r[m]) for r, k in zip(rows, key, strict=True) if k == v
+                     and r["status"] == "ok" and r.get(m) not in ("", None) and float(r[m]) > 0]
+                    for v in values]
+            ax.boxplot([d if d else [np.nan] for d in data], tick_labels=[str(v) for v in values])
+            ax.set_yscale("log")
+            if m == "e_max_last2s":  # the paper's claim (1): |e| < 0.002 in steady state
+                ax.axhline(0.002, color="tab:red", ls="--", lw=0.8)
+                ax.text(0.02, 0.002, "claim (1)", color="tab:red", fontsize=7, va="bottom",
+                        transform=ax.get_yaxis_transform())
+            ax.set_title(m, fontsize=9)
+            ax.set_xlabel(axis, fontsize=8)
+            ax.tick_params(axis="x", labelsize=7, rotation=30)
+            ax.grid(alpha=0.3, axis="y")
+        ax = grid[i][-1]
+        rate = [np.mean([r["status"] == "ok" for r, k in zip(rows, key, strict=True) if k == v])
+                for v in values]
+        ax.bar(range(len(values)), rate, color="tab:green")
+        ax.set_xticks(range(len(values)), [str(v) for v in values], fontsize=7, rotation=30)
+        ax.set_ylim(0, 1.05)
+        ax.set_title("success rate", fontsize=9)
+        ax.set_xlabel(axis, fontsize=8)
+    fig.suptitle(f"study {study.name}: {len(rows)} runs")
+    try:
+        return write_with(path, lambda tmp: fig.savefig(tmp, dpi=55))
     finally:
         plt.close(fig)

@@ -40,7 +40,29 @@ def main(argv: list[str] | None = None) -> int:
                    help="instead: the README's robot table (generic scenario, CLIC, 1 kHz, 10 s, "
                         "the task alone with the paper's k_p before, the designed excitation with "
                         "rate-set k_p after) for these robots (default: " + " ".join(ROBOTS) + ")")
+    p.add_argument("--study", action="store_true",
+                   help="instead: the throughput of a 200-run study of 2 s Case 1 runs on a "
+                        "local Dask cluster of 1 and 2 workers (clic.study.throughput)")
     args = p.parse_args(argv)
+    if args.study:
+        from ..study import throughput
+
+        res = throughput()
+        for w in (1, 2):
+            r = res[f"workers_{w}"]
+            print(f"{w} worker(s): {r['runs_per_s']:.2f} runs/s ({r['elapsed_s']:.1f} s for "
+                  f"{res['runs']} runs of {r['run_mean_s']:.3f} s), Dask overhead per run "
+                  f"{r['overhead_per_run']:.1%}")
+        print(f"2 workers / 1 worker: {res['speedup']:.2f}x (target >= 1.7)")
+        from ..study import client_memory
+
+        mem = client_memory()
+        res["client_rss_mib"] = mem
+        print("client memory [MiB] after N runs of a 1000-run study: "
+              + ", ".join(f"{n}: {m:.0f}" for n, m in mem))
+        if args.json is not None:
+            write_text(args.json, json.dumps(res, indent=1) + "\n")
+        return 0
     if args.reps < 10 or args.sim_duration <= 0:
         p.error("--reps must be >= 10 and --sim-duration > 0")
     if args.json is not None:
