@@ -54,8 +54,9 @@ def main(argv: list[str] | None = None) -> int:
 
         def dashboard(client) -> None:  # type: ignore[no-untyped-def]
             link = getattr(client, "dashboard_link", None)
+            local = args.scheduler is None  # a remote scheduler's dashboard is its own
             print(f"Dask: {len(client.scheduler_info()['workers'])} workers"
-                  + (f", dashboard {link}" if link else ""), flush=True)
+                  + (f", dashboard {link}" if link and local else ""), flush=True)
 
         try:
             table = run_study(study, out, workers=args.workers, scheduler=args.scheduler,
