@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import InvalidGainError, ShapeError
 from .model import Robot, RobotModel
-from .validation import positive
+from .validation import positive, positive_gain
 
 __all__ = ["Payload", "Plant", "PlantChanges"]
 
@@ -114,14 +114,6 @@ class PlantChanges:
                 or bool(self.inertia_scale))
 
 
-def _per_joint(name: str, value: ArrayLike, n: int) -> NDArray[np.float64]:
-    arr = np.asarray(value, dtype=float)
-    arr = np.full(n, float(arr)) if arr.ndim == 0 else arr
-    if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
-        raise InvalidGainError(f"{name} must be a scalar or {n} finite values >= 0")
-    return arr
-
-
 def _changed_model(base: RobotModel, changes: PlantChanges, with_payload: bool) -> pin.Model:
     """The base description's Pinocchio model with ``changes`` applied."""
     model = pin.Model(base.model)
@@ -134,7 +126,7 @@ def _changed_model(base: RobotModel, changes: PlantChanges, with_payload: bool) 
         model.inertias[j] = pin.Inertia(factor * inertia.mass, inertia.lever,
                                         factor * inertia.inertia)
     if changes.armature is not None:
-        arm = _per_joint("armature", changes.armature, base.n)
+        arm = positive_gain("armature", changes.armature, base.n, allow_zero=True)
         model.armature[base.independent] = arm
     if with_payload and changes.payload is not None:
         pl = changes.payload
@@ -164,7 +156,8 @@ class Plant:
         self.changes = changes = changes or PlantChanges()
         self.urdf = robot
         n = robot.n
-        self.coulomb = None if changes.coulomb is None else _per_joint("coulomb", changes.coulomb, n)
+        self.coulomb = (None if changes.coulomb is None
+                        else positive_gain("coulomb", changes.coulomb, n, allow_zero=True))
         self.coulomb_velocity = float(changes.coulomb_velocity)
         without = with_ = robot
         if changes.any and (changes.armature is not None or changes.inertia_scale):

@@ -42,7 +42,7 @@ from .regressor import Parametrisation
 from .sensors import Actuators, Sensors
 from .sim import Result, Simulator
 from .trajectory import PaperTrajectory, Phased, Sum, SumOfSines, Trajectory
-from .validation import positive
+from .validation import as_vector, positive
 from .world import Wall
 
 __all__ = ["CONTROLLERS", "EXCITATIONS", "SCENARIOS", "Scenario", "default_frame",
@@ -254,7 +254,8 @@ def designed_excitation(robot: Robot, backend: str = "auto") -> ExcitationDesign
 
 def generic_scenario(robot_name: str, frame: str | None = None, duration: float = 5.0,
                      locked_joints: list[str] | None = None, excitation: str = "designed",
-                     rate: float | None = 1.0) -> Scenario:
+                     rate: float | None = 1.0, home: NDArray[np.float64] | None = None
+                     ) -> Scenario:
     """A scenario for any robot, with rules instead of per-robot numbers.
 
     * task: two sines per joint around the home posture (:func:`home_posture`),
@@ -277,7 +278,9 @@ def generic_scenario(robot_name: str, frame: str | None = None, duration: float 
       k_p = 4, eps = 0.01; tau_d = 2 s (a window holds a period of the designed motion), T_e by
       the paper's rule with rho = 1e-6; ``rate`` [1/s]: k_p set at T_e from Q_e so that the
       parameter error decays at this rate (None: k_p = 4, the paper's); adaptive: K = k2;
-    * theta_hat(0) = the true base parameters scaled by 1.3 and 0.7 alternately.
+    * theta_hat(0) = the true base parameters scaled by 1.3 and 0.7 alternately;
+    * ``home``: the posture all this is set around (default :func:`home_posture`; a posture of
+      your own needs ``excitation="none"``).
 
     Raises:
         InvalidGainError: for an unknown ``excitation``.
@@ -289,7 +292,13 @@ def generic_scenario(robot_name: str, frame: str | None = None, duration: float 
     n = robot.n
     frame = frame or default_frame(robot)
     robot.frame_id(frame)  # unknown frame: FrameNotFoundError listing the frames
-    home = home_posture(robot)
+    if home is None:
+        home = home_posture(robot)
+    elif excitation != "none":
+        raise InvalidGainError("a home posture of your own goes with excitation='none' (the "
+                               "designed excitation is made around home_posture)")
+    else:
+        home = as_vector("home", home, n)
     rng_ = np.where((robot.upper > robot.lower) & (robot.upper - robot.lower < 1e3),
                     robot.upper - robot.lower, 2 * np.pi)
     a = np.minimum(0.4, 0.15 * rng_)
@@ -384,7 +393,7 @@ def _planar_rows(robot: Robot, frame: str, q: NDArray[np.float64]) -> NDArray[np
 
 
 def _press_and_slide(robot: Robot, frame: str, home: NDArray[np.float64], normal: NDArray,
-                     tangent: NDArray, kd: NDArray[np.float64], stiffness: float
+                     tangent: NDArray, impedance: ImpedanceModel, stiffness: float
                      ) -> tuple[Wall, Trajectory, NDArray[np.float64], float]:
     """The surface, the desired motion and the start posture of a press-and-slide task.
 
@@ -403,7 +412,7 @@ def _press_and_slide(robot: Robot, frame: str, home: NDArray[np.float64], normal
     J = robot.frame_jacobian(home, frame)[:3]
     rows = _planar_rows(robot, frame, home)
     Jr = J[rows]
-    compliance = Jr @ np.diag(1.0 / kd) @ Jr.T  # frame displacement per unit force (rows)
+    compliance = Jr @ np.diag(1.0 / impedance.kd) @ Jr.T  # frame displacement per unit force
     k_target = 1.0 / float(normal[rows] @ compliance @ normal[rows])
     k_series = 1.0 / (1.0 / k_target + 1.0 / stiffness)
     surface = p_home - START_GAP * normal
@@ -412,11 +421,9 @@ def _press_and_slide(robot: Robot, frame: str, home: NDArray[np.float64], normal
     # the depth of q_d's frame behind the surface at which the target impedance's equilibrium
     # presses PRESS_FORCE (clic.contact_metrics.implied_force; IK from home each time, so the
     # posture is a function of the depth): bracketed from the linear estimate, then Brent
-    imp = ImpedanceModel(kd, kd, kd)
-
     def excess(depth: float) -> float:
         q = inverse_kinematics(robot, frame, surface - depth * normal, home)
-        return implied_force(robot, frame, wall, imp, q) - PRESS_FORCE
+        return implied_force(robot, frame, wall, impedance, q) - PRESS_FORCE
 
     lo, hi = 0.0, PRESS_FORCE / k_series
     for _ in range(PRESS_ITERATIONS):
@@ -463,7 +470,7 @@ def five_bar_wall() -> Scenario:
     robot = load_robot("five_bar")
     home = np.array([0.0, 1.0])
     wall, traj, q0, _ = _press_and_slide(robot, "P", home, np.array([-1.0, 0.0, 0.0]),
-                                         np.array([0.0, 1.0, 0.0]), sc.impedance.kd, 2e4)
+                                         np.array([0.0, 1.0, 0.0]), sc.impedance, 2e4)
     return dataclasses.replace(sc, name="five_bar_wall", trajectory=traj, force=wall, q0=q0,
                                duration=12.0)
 
@@ -484,19 +491,12 @@ def panda_surface() -> Scenario:
     per-joint inertia is a poor model of a tool on a stiff table, and a Cartesian one is not in
     clic yet.)
     """
-    sc = generic_scenario("panda", duration=10.0, excitation="none")
-    robot = load_robot("panda")
-    frame = sc.frame or "panda_hand_tcp"
-    home = PANDA_READY.copy()
-    md = np.diag(robot.mass_matrix(home)).copy()
-    imp = ImpedanceModel(md, 10.0 * md, 21.0 * md)
-    gains = {name: {**g, "k2": 2.0 * md} if "k2" in g else {**g, "K": 2.0 * md}
-             for name, g in sc.gains.items()}
-    wall, traj, q0, _ = _press_and_slide(robot, frame, home, np.array([0.0, 0.0, 1.0]),
-                                         np.array([1.0, 0.0, 0.0]), imp.kd, 3e4)
-    return dataclasses.replace(sc, name="panda_surface", impedance=imp, trajectory=traj,
-                               force=wall, q0=q0, gains=gains, task=None,
-                               actuators=Actuators("urdf"))
+    sc = generic_scenario("panda", duration=10.0, excitation="none", home=PANDA_READY)
+    wall, traj, q0, _ = _press_and_slide(sc.load_robot(), sc.frame or "panda_hand_tcp",
+                                         PANDA_READY, np.array([0.0, 0.0, 1.0]),
+                                         np.array([1.0, 0.0, 0.0]), sc.impedance, 3e4)
+    return dataclasses.replace(sc, name="panda_surface", trajectory=traj, force=wall, q0=q0,
+                               task=None, actuators=Actuators("urdf"))
 
 
 #: [kg], [m], [kg m^2] the unknown payload of panda_payload: a 10 cm aluminium-like cube, 5 cm

@@ -37,10 +37,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import InvalidGainError, ShapeError
 from .recording import CHUNK_TICKS
-from .validation import positive
+from .validation import positive, positive_gain
 
 __all__ = ["LIBFRANKA_RATE_LIMIT", "ActuatorChain", "Actuators", "MeasurementChain", "Noise",
-           "Sensors", "joint_limit", "noise_block"]
+           "Sensors", "noise_block"]
 
 #: [N m/s] libfranka's documented limit on the commanded torque's rate (1000 N m/s = 1 N m/ms)
 LIBFRANKA_RATE_LIMIT = 1000.0
@@ -157,23 +157,9 @@ class Actuators:
                                        f"on joints {np.flatnonzero(effort <= 0).tolist()}: "
                                        "give the limits")
             torque = effort
-        t_lim = None if torque is None else joint_limit("torque_limit", torque, n)
-        r_lim = None if self.rate_limit is None else joint_limit("rate_limit", self.rate_limit, n)
+        t_lim = None if torque is None else positive_gain("torque_limit", torque, n)
+        r_lim = None if self.rate_limit is None else positive_gain("rate_limit", self.rate_limit, n)
         return t_lim, r_lim
-
-
-def joint_limit(name: str, value: ArrayLike, n: int) -> NDArray[np.float64]:
-    """A limit ``name`` as n finite, strictly positive entries (a scalar applies to every joint)."""
-    arr = np.asarray(value, dtype=float)
-    if arr.ndim == 0:
-        arr = np.full(n, float(arr))
-    if arr.shape != (n,):
-        raise ShapeError(f"{name} has shape {arr.shape} but the robot has n={n}: pass a "
-                         f"scalar or {n} values")
-    if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-        raise InvalidGainError(f"{name}={arr} must be finite and > 0 on every joint "
-                               "(None for no limit)")
-    return arr
 
 
 def noise_block(seed: int, block: int, n: int) -> NDArray[np.float64]:

@@ -158,28 +158,30 @@ class Simulator:
         env = self.environment
         return env is None or all(type(part) in KERNEL_ENVIRONMENTS for part in env.parts)
 
-    def frame_state(self, q: NDArray, dq: NDArray) -> tuple[NDArray, NDArray, NDArray]:
-        """The force frame's (3, n) Jacobian J, position p [m] and velocity v = J dq [m/s]."""
-        J, p = self._jac_p(q, self.frame_id)
-        return J, p, J @ dq
+    def interaction(self, t: float, q: NDArray, dq: NDArray, frame_needed: bool = False
+                    ) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+        """(tau_e = J^T f_e, f_e, p, v) at time t and state (q, dq).
 
-    def tau_e(self, t: float, q: NDArray, dq: NDArray | None = None
-              ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Interaction torque J^T f_e and the force f_e at time t and state (q, dq)."""
+        p [m] and v = J dq [m/s] are the force frame's position and velocity; they are computed
+        when the environment depends on them or ``frame_needed`` (the logged ticks), else zero.
+        """
         env = self.environment
         if env is None:
-            return np.zeros(self.plant.n), np.zeros(3)
-        if env.state_dependent:
-            J, p, v = self.frame_state(q, np.zeros(self.plant.n) if dq is None else dq)
+            zero = np.zeros(3)
+            return np.zeros(self.plant.n), zero, zero, zero
+        if frame_needed or env.state_dependent:
+            J, p = self._jac_p(q, self.frame_id)
+            v = J @ dq
         else:  # a force of time only: no frame position needed at the RK4 stages
             J, p = self._jac(q, self.frame_id), np.zeros(3)
             v = p
         f = np.asarray(env.force(t, p, v), dtype=float)
         check_force(f, (3,))
-        return J.T @ f, f
+        return J.T @ f, f, p, v
 
     def _accel(self, t: float, q: NDArray, dq: NDArray, u: NDArray) -> NDArray[np.float64]:
-        return self._fd(q, dq, u + self.tau_e(t, q, dq)[0] + self.true_plant.coulomb_torque(dq))
+        return self._fd(q, dq, u + self.interaction(t, q, dq)[0]
+                        + self.true_plant.coulomb_torque(dq))
 
     def _rk4(self, t: float, q: NDArray, dq: NDArray, u: NDArray, h: float):  # type: ignore[no-untyped-def]
         a1 = self._accel(t, q, dq, u)
@@ -256,14 +258,7 @@ class Simulator:
             if k in switches:
                 self._use(switches[k])
             try:
-                if self.environment is not None:
-                    J, p, v = self.frame_state(q, dq)
-                    f_e = np.asarray(self.environment.force(t, p, v), dtype=float)
-                    check_force(f_e, (3,))
-                    tau_e = J.T @ f_e
-                else:
-                    p = v = f_e = np.zeros(3)
-                    tau_e = np.zeros(n)
+                tau_e, f_e, p, v = self.interaction(t, q, dq, frame_needed=True)
                 if sensing is not None:
                     q_m, dq_m, f_m = sensing.measure(k, q, dq, f_e)
                     tau_m = (self._sensor_robot.frame_jacobian(q_m, self.frame_id)[:3].T @ f_m

@@ -67,12 +67,18 @@ def positive(name: str, value: float, *, allow_zero: bool = False) -> float:
     return v
 
 
-def positive_gain(name: str, value: ArrayLike, n: int) -> NDArray[np.float64]:
-    """A scalar or per-joint gain as a vector of n finite positive entries."""
+def positive_gain(name: str, value: ArrayLike, n: int, *,
+                  allow_zero: bool = False) -> NDArray[np.float64]:
+    """A scalar or per-joint value (gain, limit, level) as n finite positive entries.
+
+    ``allow_zero`` accepts zero entries too (a friction level, an armature).
+    """
     arr = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy() if np.ndim(value) == 0 \
         else as_vector(name, value, n)
-    if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-        raise InvalidGainError(f"{name}={value!r} must be finite and > 0 (scalar or {n} entries)")
+    if not np.all(np.isfinite(arr)) or np.any(arr < 0 if allow_zero else arr <= 0):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise InvalidGainError(f"{name}={value!r} must be finite and {bound} (scalar or {n} "
+                               "entries)")
     return arr
 
 

@@ -26,7 +26,6 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 from clic.cli import add_backend, positive, progress_bar, run_main
@@ -43,26 +42,6 @@ def _scenario_names() -> list[str]:
     from clic.scenarios import SCENARIOS
 
     return list(SCENARIOS)
-
-
-def _number(kind: type, name: str, strict: bool = False) -> Callable[[str], object]:
-    """An argparse type: a finite number of ``kind``, >= 0 (> 0 if ``strict``).
-
-    The error message names the option.
-    """
-    import math
-
-    def parse(text: str) -> object:
-        try:
-            value = kind(text)
-        except ValueError:
-            what = "a whole number" if kind is int else "a number"
-            raise argparse.ArgumentTypeError(f"{name} must be {what}, got {text!r}") from None
-        if not (math.isfinite(value) and (value > 0 if strict else value >= 0)):
-            raise argparse.ArgumentTypeError(
-                f"{name} must be a finite number {'>' if strict else '>='} 0, got {text!r}")
-        return value
-    return parse
 
 
 def _torque_limit(text: str) -> object:
@@ -119,20 +98,21 @@ def main(argv: list[str] | None = None) -> int:
                    help="a named scenario instead of --case / --robot: "
                         + ", ".join(_scenario_names()) + " (its own duration by default)")
     real = p.add_argument_group("realism (override the scenario's; default: keep them)")
-    real.add_argument("--noise", type=_number(float, "--noise"), metavar="LEVEL",
+    real.add_argument("--noise", type=positive(float, "--noise", allow_zero=True), metavar="LEVEL",
                       help="sensor noise level (0: exact sensing, 1: a typical arm's encoders "
                            "and force sensor)")
-    real.add_argument("--delay", type=_number(int, "--delay"), metavar="TICKS",
+    real.add_argument("--delay", type=positive(int, "--delay", allow_zero=True), metavar="TICKS",
                       help="measurement delay [control ticks]")
-    real.add_argument("--command-delay", type=_number(int, "--command-delay"), metavar="TICKS",
+    real.add_argument("--command-delay", type=positive(int, "--command-delay", allow_zero=True),
+                      metavar="TICKS",
                       help="command delay [control ticks]")
     real.add_argument("--torque-limit", type=_torque_limit, metavar="{urdf,none,NUMBER}",
                       help="drive torque limit: the URDF effort, none, or N m on every joint")
-    real.add_argument("--rate-limit", type=_number(float, "--rate-limit", strict=True), metavar="NMS",
+    real.add_argument("--rate-limit", type=positive(float, "--rate-limit"), metavar="NMS",
                       help="drive torque rate limit [N m/s] (libfranka: 1000)")
-    real.add_argument("--seed", type=_number(int, "--seed"), metavar="N",
+    real.add_argument("--seed", type=positive(int, "--seed", allow_zero=True), metavar="N",
                       help="seed of the sensor noise")
-    real.add_argument("--coulomb", type=_number(float, "--coulomb"), metavar="NM",
+    real.add_argument("--coulomb", type=positive(float, "--coulomb", allow_zero=True), metavar="NM",
                       help="Coulomb friction [N m] on every joint of the plant")
     add_backend(p)
     args = p.parse_args(argv)

@@ -9,6 +9,7 @@ The programs: ``clic-validate``, ``clic-reproduce``, ``clic-bench`` (the viz lay
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Callable
 
@@ -19,15 +20,22 @@ from ..progress import progress_bar
 __all__ = ["add_backend", "positive", "progress_bar", "run_main"]
 
 
-def positive(kind: type, name: str) -> Callable[[str], object]:
-    """An argparse type: a number of ``kind`` that must be > 0 (the message names the option)."""
+def positive(kind: type, name: str, *, allow_zero: bool = False) -> Callable[[str], object]:
+    """An argparse type: a finite number of ``kind``, > 0 (>= 0 with ``allow_zero``).
+
+    The error message names the option.
+    """
     def parse(text: str) -> object:
         try:
             value = kind(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not value > 0:
-            raise argparse.ArgumentTypeError(f"{name} must be > 0, got {text!r}")
+            what = "a whole number" if kind is int else "a number"
+            raise argparse.ArgumentTypeError(f"{name} must be {what}, got {text!r}") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
+        if not (value >= 0 if allow_zero else value > 0):
+            bound = ">= 0" if allow_zero else "> 0"
+            raise argparse.ArgumentTypeError(f"{name} must be {bound}, got {text!r}")
         return value
     return parse
 

@@ -265,6 +265,7 @@ struct World {
   Vec q_prev, v_f;
   Eigen::Vector3d f_f;
   Mat ring_q, ring_dq, ring_tau, ring_f;  // the last delay_m + 1 measurements, by column
+  Mat J3;                                 // workspace: the sensor state's frame Jacobian
   long measured = 0;
   // drive state
   Mat ring_u;

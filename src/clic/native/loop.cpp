@@ -21,6 +21,10 @@ namespace clic {
 
 int world_width(int n) { return 3 * n + 12; }
 
+// the ring's slot holding what was pushed `slots - 1` pushes ago (a delay of slots - 1 ticks),
+// or the first push while fewer have come
+static int oldest(long pushed, int slots) { return pushed > slots ? (int)(pushed % slots) : 0; }
+
 World::World(std::shared_ptr<const Model> plant_model, WorldSettings settings)
     : s(std::move(settings)), sensor(std::move(plant_model)) {
   const int n = sensor.n;
@@ -75,13 +79,19 @@ void World::measure(const Vec& q, const Vec& dq, const Eigen::Vector3d& f, const
                     double dt, int fid, bool has_force, Vec& qc, Vec& dqc, Vec& tauc,
                     Eigen::Vector3d& fc) {
   const int n = sensor.n;
-  Vec qm = q, dqm;
+  const int slots = s.delay_m + 1;
+  const int slot = (int)(measured % slots);
+  // this tick's readings go straight into the ring's slot (no temporaries per tick)
+  auto qm = ring_q.col(slot), dqm = ring_dq.col(slot), taum = ring_tau.col(slot);
+  qm = q;
   for (int j = 0; j < n; ++j)
     if (s.res[j] > 0) qm[j] = s.res[j] * std::nearbyint(q[j] / s.res[j]);
   qm += s.q_sigma * Eigen::Map<const Vec>(noise, n);
   if (s.diff_velocity) {
-    Vec x = started ? Vec((qm - q_prev) / dt) : dq;
-    v_f = started ? Vec(s.a_v * v_f + (1 - s.a_v) * x) : x;
+    if (started)
+      v_f = s.a_v * v_f + (1 - s.a_v) * ((qm - q_prev) / dt);
+    else
+      v_f = dq;
     dqm = v_f;
   } else {
     dqm = dq + s.dq_sigma * Eigen::Map<const Vec>(noise + n, n);
@@ -90,21 +100,15 @@ void World::measure(const Vec& q, const Vec& dq, const Eigen::Vector3d& f, const
   const Eigen::Vector3d xf = f + s.bias + s.f_sigma * Eigen::Map<const Eigen::Vector3d>(noise + 2 * n);
   f_f = started ? Eigen::Vector3d(s.a_f * f_f + (1 - s.a_f) * xf) : xf;
   started = true;
-  Vec taum = Vec::Zero(n);
   if (has_force) {
-    Mat J3;
-    sensor.frame_jacobian3(qm, fid, J3);
+    sensor.frame_jacobian3(q_prev, fid, J3);
     taum.noalias() = J3.transpose() * f_f;
+  } else {
+    taum.setZero();
   }
-  const int slots = s.delay_m + 1;
-  const int slot = (int)(measured % slots);
-  ring_q.col(slot) = qm;
-  ring_dq.col(slot) = dqm;
-  ring_tau.col(slot) = taum;
   ring_f.col(slot) = f_f;
   ++measured;
-  // the oldest held: `delay_m` ticks ago, or the first measurement before then
-  const int old = measured > slots ? (int)(measured % slots) : 0;
+  const int old = oldest(measured, slots);
   qc = ring_q.col(old);
   dqc = ring_dq.col(old);
   tauc = ring_tau.col(old);
@@ -116,7 +120,7 @@ void World::apply(const Vec& u_cmd, double dt, Vec& u) {
   const int slots = s.delay_u + 1;
   ring_u.col((int)(commanded % slots)) = u_cmd;
   ++commanded;
-  u = ring_u.col(commanded > slots ? (int)(commanded % slots) : 0);
+  u = ring_u.col(oldest(commanded, slots));
   if (s.limit.size()) u = u.cwiseMax(-s.limit).cwiseMin(s.limit);
   if (s.rate.size() && has_applied) {
     const Vec step = s.rate * dt;
