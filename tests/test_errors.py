@@ -107,7 +107,9 @@ def test_non_finite_inputs(five_bar, value):
 
 def test_errors_share_a_base():
     for name in errors.__all__:
-        assert issubclass(getattr(errors, name), errors.ClicError)
+        cls = getattr(errors, name)
+        base = errors.ClicWarning if issubclass(cls, Warning) else errors.ClicError
+        assert issubclass(cls, base), name
 
 
 def test_lock_unknown_joint():

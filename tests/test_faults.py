@@ -291,8 +291,9 @@ def test_simulator_options_are_checked(backend):
     for dt in (0.0, -1e-3, np.nan):
         with pytest.raises(InvalidGainError):
             sim(dt=dt)
-    with pytest.raises(ShapeError):
-        sim(substeps=0)
+    for sub in (0, 1.5, "2", 10**6):
+        with pytest.raises(InvalidGainError, match="substeps"):
+            sim(substeps=sub)
     with pytest.raises(FrameNotFoundError):
         Simulator(plant, ctrl, sc.impedance, sc.force, "nope", backend=backend)
     s = sim()
@@ -330,10 +331,14 @@ def _failure(backend: str, **kw) -> SimulationError:  # type: ignore[no-untyped-
 
 
 def test_rate_too_low_is_stopped_by_the_guard_on_both_backends():
-    msgs = [str(_failure(b, rate_hz=1.0)) for b in BOTH]
-    for msg in msgs:
+    errors = [_failure(b, rate_hz=1.0) for b in BOTH]
+    msgs = [str(e) for e in errors]
+    for e, msg in zip(errors, msgs, strict=True):
         assert "diverged at t=2.0000 s" in msg and "outside its limits" in msg, msg
-        assert "control rate too low" in msg and "(1 Hz)" in msg
+        # the sampled-data bound of the stiffest joint: dt k2 / m = 1 s x 2 / 0.824 kg m^2
+        assert e.time == 2.0 and "outside its limits" in e.reason and ". Likely" not in e.reason
+        assert e.hint.startswith("the control rate 1 Hz is too low for the gains: dt k / m = 2.43 "
+                                 "on joint q1"), e.hint
     assert msgs[0] == msgs[1]
 
 

@@ -187,7 +187,7 @@ def learning_summary(name: str, excitation: str = "designed", rate: float | None
     off_task = res.q - sample(sc.task or sc.trajectory, res.t).q
     if tick:
         replayed = replay(make_controller("clic", sc, robot, 1e-3, backend=backend), res)  # type: ignore[arg-type]
-    rel = np.linalg.norm(res.theta_hat - robot.theta, axis=1) / np.linalg.norm(robot.theta)
+    rel = res.theta_error  # against the plant's parameters in the controller's base
     last = res.t >= res.t[-1] - 2.0
     e_last = float(np.max(np.abs(res.e[last])))
     peak_u = float(np.max(np.abs(res.u)))
@@ -196,6 +196,7 @@ def learning_summary(name: str, excitation: str = "designed", rate: float | None
     row: dict[str, Any] = {
         "robot": name, "excitation": excitation, "rate": rate, "n": robot.n,
         "base_parameters": robot.base.rank, "T_e": te,
+        "theta_truth": res.params["theta_truth"],
         "lambda_e": float(lam[np.searchsorted(res.t, te)]) if te is not None else None,
         "theta_rel_error_0": float(rel[0]), "theta_rel_error_5s": float(rel[np.searchsorted(res.t, 5.0)]),
         "theta_rel_error_10s": float(rel[-1]), "e_max_last2s": e_last, "peak_u": peak_u,

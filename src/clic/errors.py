@@ -12,8 +12,10 @@ import numpy as np
 __all__ = [
     "AssemblyError",
     "ClicError",
+    "ClicWarning",
     "ClosureError",
     "FactorisationError",
+    "FloatingBaseWarning",
     "FrameNotFoundError",
     "InvalidGainError",
     "NativeUnavailableError",
@@ -24,6 +26,7 @@ __all__ = [
     "ShapeError",
     "SimulationError",
     "SingularInertiaError",
+    "StudyError",
     "UrdfError",
     "UrdfNotFoundError",
 ]
@@ -31,6 +34,14 @@ __all__ = [
 
 class ClicError(Exception):
     """Base class of every error raised by clic."""
+
+
+class ClicWarning(UserWarning):
+    """Base class of the warnings clic gives (the programs print them as one line each)."""
+
+
+class FloatingBaseWarning(ClicWarning):
+    """A robot that looks floating-base (legged, mobile) is loaded fixed-base, as clic does."""
 
 
 class UrdfNotFoundError(ClicError, FileNotFoundError):
@@ -81,7 +92,46 @@ class ResultFileError(ClicError, ValueError):
 
 
 class SimulationError(ClicError, RuntimeError):
-    """A closed-loop simulation diverged (non-finite state) or left the workspace."""
+    """A closed-loop simulation diverged (non-finite state) or left the workspace.
+
+    The message is built from the fields, which programs read instead of parsing it.
+
+    Attributes:
+        reason: what happened, without the time (``"joint q1 is at -501.3, more than ..."``).
+        time: [s] the simulated time it happened at (None: not known).
+        hint: the likely cause, found from the state and the inputs, with the way out (None:
+            no diagnosis).
+        controller: the controller's name (None: not known).
+        verb: ``"failed"``, or ``"diverged"`` for the divergence guard.
+
+    """
+
+    def __init__(self, reason: str, *, time: float | None = None, hint: str | None = None,
+                 controller: str | None = None, verb: str = "failed") -> None:
+        self.reason, self.time, self.hint = str(reason), time, hint
+        self.controller, self.verb = controller, verb
+        super().__init__(self.describe())
+
+    def describe(self, hint: bool = True) -> str:
+        """The message: controller, time, reason and (with ``hint``) the likely cause."""
+        head = f"{self.controller}: " if self.controller else ""
+        when = (f"the closed loop {self.verb} at t={self.time:.4f} s: " if self.time is not None
+                else "")
+        tail = f". Likely cause: {self.hint}" if hint and self.hint else ""
+        return f"{head}{when}{self.reason}{tail}"
+
+    def __reduce__(self) -> tuple:  # the fields survive pickling (worker processes)
+        return (_simulation_error, (self.reason, self.time, self.hint, self.controller,
+                                    self.verb))
+
+
+def _simulation_error(reason: str, time: float | None, hint: str | None,
+                      controller: str | None, verb: str) -> SimulationError:
+    return SimulationError(reason, time=time, hint=hint, controller=controller, verb=verb)
+
+
+class StudyError(ClicError, RuntimeError):
+    """A study cannot run: its output folder is in use, its scheduler cannot be reached, ..."""
 
 
 class OutputPathError(ClicError, OSError):

@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import InvalidGainError
-from .validation import positive
+from .validation import check_allocation, positive
 
 __all__ = ["TE_RULES", "Excitation", "SlidingWindow", "window_periods"]
 
@@ -39,9 +39,27 @@ __all__ = ["TE_RULES", "Excitation", "SlidingWindow", "window_periods"]
 TE_RULES = ("first", "max")
 
 
-def window_periods(dt: float, tau_d: float) -> int:
-    """Control periods in a window of tau_d seconds (at least one)."""
-    return max(1, int(round(positive("tau_d", tau_d) / positive("dt", dt))))
+#: [periods] the longest window (the kernel counts its samples in 32-bit integers)
+MAX_WINDOW = 2**31 - 2
+
+
+def window_periods(dt: float, tau_d: float, n: int, p: int) -> int:
+    """Control periods in a window of tau_d seconds (at least one), for n x p regressors W.
+
+    Raises:
+        InvalidGainError: if the window's samples (W and y, kept on both backends) would not
+            fit in memory or in the kernel's counters: before anything is allocated.
+
+    """
+    periods = positive("tau_d", tau_d) / positive("dt", dt)
+    fix = "shorten tau_d or lower the control rate"
+    if not periods <= MAX_WINDOW:
+        raise InvalidGainError(f"the excitation window tau_d={tau_d:g} s at dt={dt:g} s holds "
+                               f"{periods:.4g} samples, more than {MAX_WINDOW}: {fix}")
+    m = max(1, int(round(periods)))
+    check_allocation(f"the excitation window (tau_d={tau_d:g} s at {1 / dt:g} Hz, {m} samples)",
+                     m + 1, 8 * n * (p + 1), fix)
+    return m
 
 
 def _exceeds(Q: NDArray[np.float64], level: float) -> bool:
@@ -71,7 +89,7 @@ class SlidingWindow:
 
     def __init__(self, n: int, p: int, dt: float, tau_d: float) -> None:
         self.dt = positive("dt", dt)
-        self.m = window_periods(dt, tau_d)
+        self.m = window_periods(dt, tau_d, n, p)
         self.W = np.zeros((self.m + 1, n, p))
         self.y = np.zeros((self.m + 1, n))
         self.count = 0  # samples pushed

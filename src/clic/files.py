@@ -11,17 +11,69 @@ from __future__ import annotations
 
 import contextlib
 import os
+import stat
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO
 
-from .errors import OutputPathError
+from .errors import ClicError, OutputPathError
 
 __all__ = ["TEMP_PREFIX", "atomic_write", "check_output_dir", "check_output_file",
-           "remove_stale_temporaries", "write_text", "write_with"]
+           "open_regular", "read_regular", "remove_stale_temporaries", "write_text", "write_with"]
 
 #: temporary files start with this (and end in ``.tmp``), so a batch can clean up after a kill
 TEMP_PREFIX = ".clic-tmp-"
+
+
+def open_regular(path: str | os.PathLike[str], what: str, max_bytes: int,
+                 error: type[ClicError]) -> IO[bytes]:
+    """Open ``path`` for reading if it is a regular file of at most ``max_bytes``.
+
+    A device (``/dev/zero``), a FIFO, a socket or a folder is refused before anything is read
+    (a FIFO is opened without blocking, and checked again once open).
+
+    Raises:
+        error: naming the file and what it is instead (missing, a folder, not a regular
+            file, too large), as ``error`` (a ClicError subclass of the caller's).
+
+    """
+    path = Path(path)
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except FileNotFoundError:
+        raise error(f"{what} {path} does not exist: check the path") from None
+    except IsADirectoryError:
+        raise error(f"{what} {path} is a folder, not a regular file") from None
+    except OSError as exc:
+        raise error(f"{what} {path} cannot be opened ({exc.strerror})") from None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            kind = ("a folder" if stat.S_ISDIR(info.st_mode) else "a FIFO" if
+                    stat.S_ISFIFO(info.st_mode) else "a device" if stat.S_ISCHR(info.st_mode)
+                    or stat.S_ISBLK(info.st_mode) else "a socket" if stat.S_ISSOCK(info.st_mode)
+                    else "something else")
+            raise error(f"{what} {path} is {kind}, not a regular file")
+        if info.st_size > max_bytes:
+            raise error(f"{what} {path} holds {info.st_size / 2**20:.1f} MB, more than the "
+                        f"{max_bytes / 2**20:.1f} MB accepted")
+        if hasattr(os, "set_blocking"):
+            os.set_blocking(fd, True)
+        return os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+def read_regular(path: str | os.PathLike[str], what: str, max_bytes: int,
+                 error: type[ClicError]) -> bytes:
+    """The bytes of a regular file of at most ``max_bytes`` (see :func:`open_regular`)."""
+    with open_regular(path, what, max_bytes, error) as fh:
+        # what the file holds when opened (read() would preallocate max_bytes)
+        data = fh.read(min(max_bytes, os.fstat(fh.fileno()).st_size) + 1)
+    if len(data) > max_bytes:  # it grew while being read
+        raise error(f"{what} {path} holds more than the {max_bytes / 2**20:.1f} MB accepted")
+    return data
 
 
 def _temp_name(path: Path) -> Path:

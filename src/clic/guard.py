@@ -11,8 +11,9 @@ cause. A tick has diverged when, on some independent joint,
   (joints with a finite range only; continuous joints have none);
 * |dq| exceeds ``velocity_factor`` times its URDF velocity limit (where the URDF gives one),
   or ``max_speed`` whatever the URDF says;
-* |u| exceeds ``torque_factor`` times its URDF effort limit (where the URDF gives one). u is
-  the applied torque, after ``torque_limit``: a saturated robot is bounded by its limit.
+* |u| exceeds ``torque_factor`` times its URDF effort limit (where the URDF gives one, and
+  ``torque_factor`` is not None). u is the applied torque, after ``torque_limit``: a saturated
+  robot is bounded by its limit.
 
 The bounds are generous on purpose: they separate "diverged" from "aggressive", not a good
 run from a bad one. Both backends check the same rows (the compiled loop after each chunk of
@@ -26,10 +27,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from .errors import ClicError, NonFiniteError, SimulationError
 from .model import Robot
 from .validation import positive
 
-__all__ = ["DivergenceGuard", "GuardBounds"]
+__all__ = ["DivergenceGuard", "GuardBounds", "gravity_over_effort", "ran_away"]
 
 # URDF limits at or beyond this are "no limit" (clic writes 1e6 for continuous joints)
 _UNLIMITED = 1e5
@@ -42,19 +44,21 @@ class DivergenceGuard:
     Attributes:
         position_margin: allowed excursion beyond the position limits, in ranges.
         velocity_factor: allowed multiple of the URDF velocity limit.
-        torque_factor: allowed multiple of the URDF effort limit.
+        torque_factor: allowed multiple of the URDF effort limit (None: no torque bound, for
+            a URDF whose effort limits are placeholders).
         max_speed: [rad/s or m/s] speed no joint of any robot reaches.
 
     """
 
     position_margin: float = 0.5
     velocity_factor: float = 10.0
-    torque_factor: float = 10.0
+    torque_factor: float | None = 10.0
     max_speed: float = 1e3
 
     def __post_init__(self) -> None:
         for name in ("position_margin", "velocity_factor", "torque_factor", "max_speed"):
-            positive(name, getattr(self, name))
+            if getattr(self, name) is not None or name != "torque_factor":
+                positive(name, getattr(self, name))
 
     def bounds(self, robot: Robot) -> GuardBounds:
         """The per-joint bounds for ``robot``."""
@@ -70,7 +74,8 @@ class DivergenceGuard:
             names=tuple(robot.joint_names),
             q_lo=np.where(limited, lo - margin, -np.inf), q_hi=np.where(limited, hi + margin, np.inf),
             dq_max=np.minimum(np.where(vel_ok, self.velocity_factor * vel, np.inf), self.max_speed),
-            u_max=np.where(eff_ok, self.torque_factor * eff, np.inf),
+            u_max=(np.where(eff_ok, self.torque_factor * eff, np.inf)
+                   if self.torque_factor is not None else np.full(robot.n, np.inf)),
             lower=lo, upper=hi, velocity=np.where(vel_ok, vel, np.nan),
             effort=np.where(eff_ok, eff, np.nan), guard=self)
 
@@ -90,8 +95,13 @@ class GuardBounds:
     effort: NDArray[np.float64]
     guard: DivergenceGuard
 
-    def first_violation(self, q: NDArray, dq: NDArray, u: NDArray) -> tuple[int, str] | None:
-        """(row, reason) of the first row (of (rows, n) arrays) outside the bounds, or None."""
+    def first_violation(self, q: NDArray, dq: NDArray, u: NDArray
+                        ) -> tuple[int, str, str, int] | None:
+        """(row, reason, bound, joint) of the first row (of (rows, n) arrays) outside the bounds.
+
+        ``bound`` is ``"position"``, ``"velocity"`` or ``"torque"``; None if every row is
+        inside.
+        """
         bad_q = (q < self.q_lo) | (q > self.q_hi)
         bad_dq = np.abs(dq) > self.dq_max
         bad_u = np.abs(u) > self.u_max
@@ -101,17 +111,42 @@ class GuardBounds:
         k = int(np.argmax(bad))
         g = self.guard
         if bad_q[k].any():
+            kind = "position"
             j = int(np.argmax(bad_q[k]))
             why = (f"joint {self.names[j]} is at {q[k, j]:.4g}, more than {g.position_margin:g} "
                    f"x its range outside its limits [{self.lower[j]:.4g}, {self.upper[j]:.4g}]")
         elif bad_dq[k].any():
+            kind = "velocity"
             j = int(np.argmax(bad_dq[k]))
             limit = (f"{g.velocity_factor:g} x its velocity limit {self.velocity[j]:.4g}"
                      if np.isfinite(self.velocity[j]) and g.velocity_factor * self.velocity[j]
                      <= g.max_speed else f"{g.max_speed:g}")
             why = f"joint {self.names[j]} moves at {dq[k, j]:.4g} /s, faster than {limit}"
         else:
+            kind = "torque"
             j = int(np.argmax(bad_u[k]))
             why = (f"the torque on joint {self.names[j]} is {u[k, j]:.4g}, more than "
                    f"{g.torque_factor:g} x its effort limit {self.effort[j]:.4g}")
-        return k, why
+        return k, why, kind, j
+
+
+def gravity_over_effort(robot: Robot, q: NDArray[np.float64]) -> list[tuple[str, float, float]]:
+    """The joints whose gravity torque at q exceeds the URDF's effort limit.
+
+    Returns [(joint, |g| [N m], effort [N m])]: limits that cannot be the drives' (they look
+    like placeholders).
+    """
+    g = np.abs(robot.gravity(q))
+    eff = robot.effort_limit
+    known = (eff > 0) & (eff < _UNLIMITED)
+    return [(robot.joint_names[j], float(g[j]), float(eff[j]))
+            for j in np.flatnonzero(known & (g > eff))]
+
+
+def ran_away(exc: ClicError) -> bool:
+    """Whether an error inside the loop means the state ran away (diagnosed, not just reported).
+
+    A non-finite torque or state, or an overflow, is a divergence; a posture outside the
+    workspace or a bad user input is not.
+    """
+    return isinstance(exc, (SimulationError, NonFiniteError))

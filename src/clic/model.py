@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import warnings
 
 import numpy as np
 import pinocchio as pin
@@ -28,7 +29,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from .closure import Assembly, ClosureSet, continuation
 from .consistency import check_massless, check_physical, check_readers, read_reference
-from .errors import AssemblyError, FrameNotFoundError, SingularInertiaError, UrdfError
+from .errors import (
+    AssemblyError,
+    FloatingBaseWarning,
+    FrameNotFoundError,
+    SingularInertiaError,
+    UrdfError,
+)
 from .regressor import BaseParameters, Parametrisation, compute_base_parameters
 from .urdf import RobotSource, UrdfDocument, parse_urdf, resolve_robot
 from .validation import as_vector, finite_output
@@ -154,6 +161,10 @@ class RobotModel:
         self.locked_joints = tuple(locked_joints or ())
         self.check_inertia = bool(check_inertia)
         self.doc: UrdfDocument = parse_urdf(source.path)
+        if self.doc.floating is not None:
+            warnings.warn(f"{source.name}: loaded as a fixed-base robot (its root link bolted to "
+                          f"the world), but it looks floating-base: {self.doc.floating}; clic "
+                          "models fixed-base robots only", FloatingBaseWarning, stacklevel=3)
         self.name = source.name
         built = self._build_tree(self.doc, [*source.locked_joints, *self.locked_joints],
                                  self.check_inertia)
@@ -296,7 +307,11 @@ class RobotModel:
             )
         if locked:
             ids = [model.getJointId(j) for j in locked]
-            model = pin.buildReducedModel(model, ids, pin.neutral(model))
+            try:
+                model = pin.buildReducedModel(model, ids, pin.neutral(model))
+            except ValueError as exc:  # e.g. a joint named as a link: two frames of one name
+                raise UrdfError(f"{doc.path}: Pinocchio cannot lock {locked} ({exc}); rename "
+                                "the joint or the link that shares its name") from None
         if model.nv == 0:
             raise UrdfError(f"{doc.path}: the robot has no movable joint; nothing to control")
         return model

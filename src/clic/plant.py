@@ -25,11 +25,15 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import InvalidGainError, ShapeError
+from .errors import InvalidGainError, ShapeError, UrdfError
 from .model import Robot, RobotModel
-from .validation import positive, positive_gain
+from .regressor import Parametrisation
+from .validation import positive, positive_gain, real_array
 
-__all__ = ["Payload", "Plant", "PlantChanges"]
+__all__ = ["Payload", "Plant", "PlantChanges", "PlantTruth"]
+
+#: relative residual above which a parametrisation does not express the plant's parameters
+EXPRESS_RTOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -53,11 +57,13 @@ class Payload:
     t_off: float | None = None
 
     def __post_init__(self) -> None:
-        positive("mass", self.mass)
-        com = np.asarray(self.com, dtype=float)
+        object.__setattr__(self, "mass", positive("mass", self.mass))
+        if not isinstance(self.frame, str):
+            raise InvalidGainError(f"frame={self.frame!r} must be a frame name (a str)")
+        com = real_array("com", self.com)
         if com.shape != (3,) or not np.all(np.isfinite(com)):
             raise ShapeError(f"com={self.com!r} must be 3 finite numbers [m]")
-        inertia = np.asarray(self.inertia, dtype=float)
+        inertia = real_array("inertia", self.inertia)
         inertia = np.diag(inertia) if inertia.shape == (3,) else inertia
         if inertia.shape != (3, 3) or not np.all(np.isfinite(inertia)) or \
                 np.abs(inertia - inertia.T).max() > 1e-12 or np.linalg.eigvalsh(inertia)[0] < 0:
@@ -65,7 +71,7 @@ class Payload:
                                    "matrix (or 3 diagonal entries) [kg m^2]")
         object.__setattr__(self, "com", com)
         object.__setattr__(self, "inertia", inertia)
-        positive("t_on", self.t_on, allow_zero=True)
+        object.__setattr__(self, "t_on", positive("t_on", self.t_on, allow_zero=True))
         eig = np.linalg.eigvalsh(inertia)
         if eig[2] > eig[0] + eig[1] + 1e-12 * max(eig[2], 1e-30):
             raise InvalidGainError(f"inertia has principal moments {eig}: a rigid body's "
@@ -101,11 +107,30 @@ class PlantChanges:
         for name in ("coulomb", "armature"):
             value = getattr(self, name)
             if value is not None:
-                arr = np.asarray(value, dtype=float)
+                arr = real_array(name, value)
                 if not np.all(np.isfinite(arr)) or np.any(arr < 0):
                     raise InvalidGainError(f"{name}={value!r} must be finite and >= 0")
+        if not isinstance(self.inertia_scale, dict):
+            raise InvalidGainError(f"inertia_scale={self.inertia_scale!r} must be a dict "
+                                   "{joint name: factor}")
         for joint, factor in self.inertia_scale.items():
             positive(f"inertia_scale[{joint!r}]", factor)
+
+    def summary(self) -> str:
+        """What differs from the URDF, in words (for messages and tables)."""
+        parts = []
+        if self.payload is not None:
+            parts.append(f"a payload of {self.payload.mass:g} kg at {self.payload.frame}")
+        if self.inertia_scale:
+            parts.append("inertias scaled by " + ", ".join(
+                f"{f:g} on {j}" for j, f in self.inertia_scale.items()))
+        if self.armature is not None:
+            parts.append(f"armature {np.array2string(np.asarray(self.armature), precision=3)} "
+                         "kg m^2")
+        if self.coulomb is not None:
+            parts.append(f"Coulomb friction {np.array2string(np.asarray(self.coulomb), precision=3)}"
+                         " N m")
+        return ", ".join(parts) or "none"
 
     @property
     def any(self) -> bool:
@@ -161,18 +186,39 @@ class Plant:
         self.coulomb_velocity = float(changes.coulomb_velocity)
         without = with_ = robot
         if changes.any and (changes.armature is not None or changes.inertia_scale):
-            without = Robot(RobotModel.with_model(robot.description,
-                                                  _changed_model(robot.description, changes, False)))
+            without = self._changed(robot, False)
         pl = changes.payload
         if pl is not None:
             robot.frame_id(pl.frame)  # unknown frame: FrameNotFoundError listing the frames
-            with_ = Robot(RobotModel.with_model(robot.description,
-                                                _changed_model(robot.description, changes, True)))
+            with_ = self._changed(robot, True)
             self.phases = [(0.0, without), (pl.t_on, with_)] if pl.t_on > 0 else [(0.0, with_)]
             if pl.t_off is not None:
                 self.phases.append((pl.t_off, without))
         else:
             self.phases = [(0.0, without)]
+
+    def _changed(self, robot: Robot, with_payload: bool) -> Robot:
+        """The URDF's robot with the changes (and the payload, if ``with_payload``) applied.
+
+        Raises:
+            InvalidGainError: if the changed robot cannot be simulated (the URDF itself loaded,
+                so the changes are the cause: a payload or a scale beyond double precision).
+
+        """
+        model = _changed_model(robot.description, self.changes, with_payload)
+        try:
+            return Robot(RobotModel.with_model(robot.description, model))
+        except UrdfError:
+            mass = sum(float(i.mass) for i in robot.model.inertias)
+            with np.errstate(all="ignore"):
+                M = pin.crba(model, model.createData(), pin.neutral(model))
+                eig = np.linalg.eigvalsh(0.5 * (M + M.T)) if np.all(np.isfinite(M)) else None
+            spread = ("not finite" if eig is None else
+                      f"eigenvalues from {eig[0]:.3g} to {eig[-1]:.3g}")
+            raise InvalidGainError(
+                f"{robot.name}: the plant's changes ({self.changes.summary()}; the URDF's links "
+                f"weigh {mass:.4g} kg) give an inertia matrix double precision cannot invert "
+                f"({spread}): check their units and size") from None
 
     @classmethod
     def of(cls, plant: Robot | Plant) -> Plant:
@@ -211,5 +257,73 @@ class Plant:
         """
         return model.base.B @ self.robot_at(t).pi
 
+    def truth(self, model: Robot, parametrisation: Parametrisation) -> PlantTruth:
+        """The plant's true parameters as the controller (``model``, ``parametrisation``) sees them.
+
+        Per phase of the plant: B_model pi_plant expressed in the parametrisation
+        (:meth:`~clic.regressor.Parametrisation.express`), and everything the controller's
+        parameters cannot express: armature and Coulomb friction (no column in its regressor),
+        and the part of the base parameters the parametrisation misses.
+        """
+        p = parametrisation.size
+        names = list(model.full_parameter_names)
+        unmodelled: list[str] = []
+        starts, thetas, residuals = [], [], []
+        for start, robot in self.phases:
+            starts.append(float(start))
+            if list(robot.full_parameter_names) != names:
+                thetas.append(np.full(p, np.nan))
+                residuals.append(float("nan"))
+                continue
+            theta, res = parametrisation.express(model.base.B @ robot.pi)
+            thetas.append(theta)
+            residuals.append(res)
+        if any(np.isnan(r) for r in residuals):
+            unmodelled.append(f"the plant ({self.urdf.name}) is not the controller's robot "
+                              f"({model.name}): its parameters have no place in the "
+                              "controller's base")
+        for (start, _), res in zip(self.phases, residuals, strict=True):
+            if res > EXPRESS_RTOL:
+                unmodelled.append(f"from t={start:g} s the controller's {p} parameters express "
+                                  f"the plant's base parameters only to a relative residual of "
+                                  f"{res:.3g}")
+        ch = self.changes
+        if ch.armature is not None and np.any(np.asarray(ch.armature, dtype=float) > 0):
+            unmodelled.append(f"armature {np.array2string(np.asarray(ch.armature, dtype=float), precision=3)}"
+                              " kg m^2 (no armature column in the controller's regressor)")
+        if self.coulomb is not None and np.any(self.coulomb > 0):
+            unmodelled.append(f"Coulomb friction {np.array2string(self.coulomb, precision=3)} N m "
+                              "(no Coulomb column in the controller's regressor)")
+        return PlantTruth(tuple(starts), np.array(thetas, dtype=float).reshape(len(starts), p),
+                          tuple(residuals), tuple(unmodelled))
+
     def __repr__(self) -> str:
         return f"Plant({self.urdf.name!r}, {self.changes})"
+
+
+@dataclass(frozen=True)
+class PlantTruth:
+    """The plant's parameters in the controller's parametrisation, phase by phase.
+
+    Attributes:
+        starts: [s] when each phase of the plant begins (the first at 0).
+        theta: (phases, p) the plant's parameters in each phase (NaN: not expressible at all).
+        residuals: per phase, the relative part of the plant's base parameters the
+            parametrisation cannot express (0 to rounding: all of it is expressed).
+        unmodelled: what the controller's parameters leave out, in words (empty: nothing).
+
+    """
+
+    starts: tuple[float, ...]
+    theta: NDArray[np.float64]
+    residuals: tuple[float, ...]
+    unmodelled: tuple[str, ...]
+
+    def describe(self) -> str:
+        """Which truth the parameter error is measured against, in one sentence."""
+        text = ("the plant's parameters in the controller's base"
+                + (" (they change at t = " + ", ".join(f"{s:g}" for s in self.starts[1:])
+                   + " s)" if len(self.starts) > 1 else ""))
+        if self.unmodelled:
+            text += "; not in that base: " + "; ".join(self.unmodelled)
+        return text

@@ -125,6 +125,20 @@ class Parametrisation:
         """Number of parameters p'."""
         return int(self.T.shape[1])
 
+    def express(self, theta_b: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:
+        """Base parameters theta_b in this parametrisation: (theta', relative residual).
+
+        theta' is the least-squares solution of T theta' = theta_b; the residual
+        ||theta_b - T theta'|| / ||theta_b|| is zero (to rounding) when the parametrisation
+        can express theta_b, and says how much of it it cannot otherwise (a plant whose
+        change breaks the prior structure, as a payload does the paper's 5-parameter model).
+        """
+        theta_b = np.asarray(theta_b, dtype=float)
+        theta = np.linalg.lstsq(self.T, theta_b, rcond=None)[0]
+        norm = float(np.linalg.norm(theta_b))
+        residual = float(np.linalg.norm(theta_b - self.T @ theta)) / norm if norm > 0 else 0.0
+        return theta, residual
+
     @classmethod
     def identity(cls, names: tuple[str, ...], theta_b: NDArray[np.float64]) -> Parametrisation:
         """The base parametrisation itself."""

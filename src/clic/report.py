@@ -141,6 +141,8 @@ def render_report(claims: list[Claim], metrics: dict[str, dict[str, Any]], notes
         lines.append(f"| {cell(c.claim)} | {cell(c.criterion)} | {c.rate_hz} Hz | {cell(c.measured)} "
                      f"| {word[c.holds]} |")
     lines += ["", "## Metrics of every run", "",
+              "(rel. theta error: against the plant's parameters in the controller's base; the "
+              "plant is the URDF, as in the paper)", "",
               "| run | max abs e last 2 s | RMS e [0,8] s | RMS e | settle 0.05 [s] | settle 0.01 [s] "
               "| rel. theta error end | peak abs u | chattering [N m/s] | T_e [s] | wall [s] |",
               "|---|---|---|---|---|---|---|---|---|---|---|"]

@@ -1,16 +1,20 @@
 """The record of a closed-loop run: its time series, parameters and metrics, and its file.
 
 A :class:`Result` is saved as a ``.npz`` (a zip of ``.npy`` arrays, no pickle): every series,
-``theta_true``, ``params`` as JSON text and ``schema``. :meth:`Result.load` checks a file
-before it trusts it: the archive, the member list, every array header against the size the
-archive declares for it (a header may not ask for more memory than its data holds), the shapes
-(one row per tick in every series), the total size against the memory available, and each
-member's checksum while it is read. Anything wrong is one :class:`~clic.errors.ResultFileError`
-naming the file and the problem.
+``theta_true``, ``params`` as JSON text, ``schema`` and ``digest`` (a SHA-256 of every other
+member's name, dtype, shape and bytes). :meth:`Result.load` checks a file before it trusts
+it: a regular file (not a device or a FIFO), the archive, the member list, every array header
+against the size the archive declares for it (a header may not ask for more memory than its
+data holds), the shapes (one row per tick in every series), the total size against the memory
+available, each member's CRC while it is read, and the digest over all of them. Anything wrong
+is one :class:`~clic.errors.ResultFileError` naming the file and the problem, whatever the
+damage (a flipped byte in the central directory, in the compressed data, a member compressed
+with bzip2 or lzma is read).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import zipfile
@@ -22,30 +26,32 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import ResultFileError
-from .files import atomic_write
-from .metrics import compute_metrics
+from .files import atomic_write, open_regular
+from .metrics import compute_metrics, relative_error
+from .validation import available_memory
 
 __all__ = ["REQUIRED", "SCHEMA", "Result"]
 
 #: series every Result holds (one row per logged tick)
 REQUIRED = ("t", "q", "dq", "ddq", "u", "tau_e", "f_e", "q_d", "dq_d", "ddq_d", "q_r", "e",
             "e2", "theta_hat")
-#: the file format written by :meth:`Result.save`
-SCHEMA = "clic.result/1"
+#: the file format written by :meth:`Result.save` (1: without theta_plant and digest)
+SCHEMA = "clic.result/2"
 # deflate cannot expand data by more than about 1032:1; a member claiming more is forged
 _DEFLATE_MAX_RATIO = 1100
 _READ_CHUNK = 1 << 22  # [bytes]
 
 
-def _available_memory() -> int:
-    """[bytes] memory available to this process (MemAvailable), or 8 GiB if unknown."""
-    try:
-        for line in Path("/proc/meminfo").read_text().splitlines():
-            if line.startswith("MemAvailable:"):
-                return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    return 8 << 30
+def _digest(arrays: dict[str, NDArray]) -> str:
+    """SHA-256 of every member but the digest: its name, dtype, shape and bytes, by name."""
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        if name == "digest":
+            continue
+        a = np.ascontiguousarray(arrays[name])
+        h.update(f"{name}\0{a.dtype.str}\0{a.shape}\0".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
 
 
 def _npy_header(fh: Any) -> tuple[tuple[int, ...], bool, np.dtype]:
@@ -66,7 +72,10 @@ class Result:
             ``tau_e``, ``f_e``, ``q_d``, ``q_r``, ``e`` (impedance error (5)), ``e2``,
             ``theta_hat``, plus what the controller logs: ``lambda_min``, ``beta``, ...). With
             ``log_every = k`` (``params["log_every"]``) every k-th tick and the last are kept.
-        theta_true: true parameters in the controller's parametrisation.
+        theta_true: the plant's true parameters in the controller's parametrisation at the
+            end of the run (the ``theta_plant`` series holds them at every tick: a payload or
+            scaled inertias move them; ``params["theta_truth"]`` and ``params["unmodelled"]``
+            say what they leave out, such as armature or Coulomb friction).
         params: JSON-serialisable description (robot, controller, rate, gains, T_e, and
             ``metrics``: the metrics of the full-rate signal, computed during the run).
 
@@ -87,6 +96,19 @@ class Result:
         """[s] excitation instant (None if never found or not applicable)."""
         return self.params.get("T_e")
 
+    @property
+    def theta_error(self) -> NDArray[np.float64]:
+        """||theta_hat - theta|| / ||theta|| at every logged tick, theta the plant's truth then.
+
+        The truth is the logged ``theta_plant`` (the plant's parameters in the controller's
+        base; ``params["theta_truth"]`` says what it leaves out), or ``theta_true`` for a file
+        written before it was logged. NaN where there is no truth to compare with.
+        """
+        truth = self.series.get("theta_plant", np.broadcast_to(self.theta_true,
+                                                               self.theta_hat.shape))
+        return np.array([np.nan if (r := relative_error(th, tr)) is None else r
+                         for th, tr in zip(self.theta_hat, truth, strict=True)])
+
     def metrics(self) -> dict[str, float | None]:
         """The figures of merit of :mod:`clic.metrics`, on every tick of the run.
 
@@ -98,7 +120,8 @@ class Result:
         if isinstance(stored, dict):
             return dict(stored)
         s = self.series
-        return compute_metrics(s["t"], s["e"], s["u"], s["theta_hat"], self.theta_true, self.T_e)
+        return compute_metrics(s["t"], s["e"], s["u"], s["theta_hat"],
+                               s.get("theta_plant", self.theta_true), self.T_e)
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write a ``.npz`` (no pickle) atomically: every series, ``theta_true``, ``params``.
@@ -108,9 +131,10 @@ class Result:
 
         """
         path = Path(path)
+        members = {**self.series, "theta_true": np.asarray(self.theta_true, dtype=float),
+                   "params": np.array(json.dumps(self.params)), "schema": np.array(SCHEMA)}
         with atomic_write(path) as fh:
-            np.savez_compressed(fh, **self.series, theta_true=self.theta_true,
-                                params=np.array(json.dumps(self.params)), schema=np.array(SCHEMA))
+            np.savez_compressed(fh, **members, digest=np.array(_digest(members)))
         return path
 
     @classmethod
@@ -128,20 +152,21 @@ class Result:
 
         """
         path = Path(path)
-        limit = _available_memory() // 2 if max_bytes is None else int(max_bytes)
+        limit = available_memory() // 2 if max_bytes is None else int(max_bytes)
+        what = "result file"
         try:
-            with zipfile.ZipFile(path) as archive:
+            with open_regular(path, what, max(limit, 1 << 20), ResultFileError) as fh, \
+                    zipfile.ZipFile(fh) as archive:
                 return cls._from_archive(archive, path, limit)
         except ResultFileError:
             raise
-        except FileNotFoundError:
-            raise ResultFileError(f"result file {path} does not exist") from None
-        except IsADirectoryError:
-            raise ResultFileError(f"result file {path} is a folder, not a .npz file") from None
         except zipfile.BadZipFile as exc:
-            raise ResultFileError(f"result file {path} is truncated or corrupt ({exc})") from None
-        except (OSError, EOFError, ValueError, zipfile.LargeZipFile) as exc:
-            raise ResultFileError(f"result file {path} cannot be read ({exc})") from None
+            raise ResultFileError(f"{what} {path} is truncated or corrupt ({exc})") from None
+        except MemoryError:
+            raise ResultFileError(f"{what} {path} needs more memory than is available") from None
+        except Exception as exc:  # a damaged archive makes zipfile raise whatever it meets
+            raise ResultFileError(f"{what} {path} is corrupt or unreadable "
+                                  f"({type(exc).__name__}: {exc})") from None
 
     @classmethod
     def _from_archive(cls, archive: zipfile.ZipFile, path: Path, limit: int) -> Result:
@@ -163,7 +188,7 @@ class Result:
             raise bad(f"series 't' has shape {rows}, expected (ticks,)")
         ticks = rows[0]
         for name, (shape, dtype) in headers.items():
-            if name in ("params", "schema"):
+            if name in ("params", "schema", "digest"):
                 if shape != () or dtype.kind != "U":
                     raise bad(f"member {name!r} is not a text scalar")
             elif dtype != np.float64:
@@ -173,10 +198,16 @@ class Result:
         p = headers["theta_true"][0]
         if len(p) != 1 or headers["theta_hat"][0][1:] != p:
             raise bad(f"theta_hat has shape {headers['theta_hat'][0]} and theta_true {p}")
+        if "theta_plant" in headers and headers["theta_plant"][0][1:] != p:
+            raise bad(f"theta_plant has shape {headers['theta_plant'][0]} and theta_true {p}")
         arrays = {name: cls._read(archive, infos[name], *headers[name]) for name in infos}
         schema = str(arrays.pop("schema", SCHEMA))
         if schema.split("/")[0] != SCHEMA.split("/")[0]:
             raise bad(f"schema {schema!r}, expected {SCHEMA!r}")
+        digest = arrays.pop("digest", None)
+        if digest is not None and str(digest) != _digest({**arrays, "schema": np.array(schema)}):
+            raise bad("its arrays do not match the digest written with them (the file was "
+                      "changed after it was saved)")
         try:
             params = json.loads(str(arrays.pop("params")))
         except json.JSONDecodeError as exc:
@@ -193,8 +224,10 @@ class Result:
         name = info.filename
         if info.compress_type == zipfile.ZIP_DEFLATED:
             plausible = info.file_size <= _DEFLATE_MAX_RATIO * max(info.compress_size, 1)
-        else:
+        elif info.compress_type == zipfile.ZIP_STORED:
             plausible = info.file_size == info.compress_size
+        else:  # bzip2, lzma: no useful bound on the ratio (the total is bounded by the limit)
+            plausible = True
         if not plausible:
             raise bad(f"member {name!r} claims {info.file_size} bytes from {info.compress_size}: "
                       "the archive is corrupt")

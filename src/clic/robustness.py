@@ -27,8 +27,8 @@ from typing import Any
 import numpy as np
 
 from .contact_metrics import contact_metrics, relearning_metrics
-from .errors import ClicError
-from .plant import Payload, Plant, PlantChanges
+from .errors import ClicError, SimulationError
+from .plant import Payload, PlantChanges
 from .process import die_with_parent
 from .scenarios import Scenario, get, realism, run, with_realism
 
@@ -83,12 +83,14 @@ def _one(job: Job) -> dict[str, Any]:
         m = r.params["metrics"]
         row.update(e_max_last2s=m["e_max_last2s"], e_rms=m["e_rms"],
                    theta_rel_error=m["theta_rel_error"], u_peak=m["u_peak"],
-                   wall_time_s=r.params["wall_time_s"])
+                   wall_time_s=r.params["wall_time_s"], unmodelled=r.params["unmodelled"])
         if table == "contact":
             row.update(contact_metrics(r, sc.force, sc.load_robot(), sc.impedance,
                                        sc.trajectory, sc.frame or "P"))
     except ClicError as exc:
-        row["failed"] = str(exc).split(". Likely cause")[0]
+        row["failed"] = exc.describe(hint=False) if isinstance(exc, SimulationError) else str(exc)
+        if isinstance(exc, SimulationError) and exc.hint:
+            row["likely_cause"] = exc.hint
     return row
 
 
@@ -147,8 +149,9 @@ def render(rows: list[dict[str, Any]]) -> str:
     for table, key, fmt, title in (
             ("tracking", "e_max_last2s", ".4f", "paper1 (Case 1, 18 s): max |e| over the last 2 s [N m]"),
             ("tracking", "theta_rel_error", ".3f", "paper1: final parameter error ||theta~|| / "
-                                                   "||theta|| (against the URDF's theta: the "
-                                                   "payload row's truth moved)"),
+                                                   "||theta||, against the plant's parameters in "
+                                                   "the controller's base (with the payload from "
+                                                   "5 s on its row)"),
             ("contact", "force_error_ss", ".3f", "five_bar_wall (12 s): steady-state normal-force "
                                                   "error against the target impedance's [N]"),
             ("contact", "peak_penetration", ".2e", "five_bar_wall: peak penetration [m]"),
@@ -166,10 +169,17 @@ def render(rows: list[dict[str, Any]]) -> str:
                      for c in ctrls]
             lines.append(f"| {factor} | " + " | ".join(cells) + " |")
         lines.append("")
+        if key == "theta_rel_error":  # what that truth leaves out, per factor
+            notes = {r["factor"]: r["unmodelled"] for r in sub if r.get("unmodelled")}
+            lines += [f"- {factor}: not in the controller's base: {'; '.join(what)}"
+                      for factor, what in notes.items()]
+            lines += [""] if notes else []
     failures = [r for r in rows if "failed" in r]
     if failures:
         lines += ["### Runs that diverged", ""]
-        lines += [f"- {r['table']}, {r['factor']}, {r['controller']}: {r['failed']}" for r in failures]
+        lines += [f"- {r['table']}, {r['factor']}, {r['controller']}: {r['failed']}"
+                  + (f". Likely cause: {r['likely_cause']}" if r.get("likely_cause") else "")
+                  for r in failures]
         lines.append("")
     return "\n".join(lines)
 
@@ -196,11 +206,10 @@ def relearning_rows(rules: tuple[float | None, ...] = RELEARN_RULES) -> list[dic
     sc = get("panda_payload")
     assert sc.changes is not None and sc.changes.payload is not None
     t_on = sc.changes.payload.t_on
-    truth = Plant(sc.load_robot(), sc.changes).theta_in(sc.load_robot(), t_on)
     rows = []
     for rule in rules:
-        r = run(sc, "clic", relearn=rule)
-        rows.append({"relearn": rule, **relearning_metrics(r, t_on, truth),
+        r = run(sc, "clic", relearn=rule)  # theta_true: the plant with the payload, at the end
+        rows.append({"relearn": rule, **relearning_metrics(r, t_on, r.theta_true),
                      "T_e": r.params["T_e"]})
     return rows
 

@@ -12,6 +12,7 @@ alpha = 1; adaptive gain 2 and rate 4; sliding-mode gain 5, bound 1.08, boundary
 from __future__ import annotations
 
 import dataclasses
+import inspect
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -31,21 +32,23 @@ from .controllers import (
     RobustImpedance,
     SlidingModeImpedance,
 )
-from .errors import AssemblyError, InvalidGainError
+from .diagnosis import adaptation_load, largest_learning_rate
+from .errors import AssemblyError, InvalidGainError, UrdfError
 from .excitation_design import MAX_TRANSMISSION, ExcitationDesign, design_excitation, max_transmission
 from .forces import ForceProfile, PaperForce, ScaledPaperForce
+from .guard import DivergenceGuard, gravity_over_effort
 from .impedance import ImpedanceModel
 from .model import Robot, load_robot
 from .native import use_native
 from .plant import Payload, Plant, PlantChanges
 from .regressor import Parametrisation
 from .sensors import Actuators, Sensors
-from .sim import Result, Simulator
+from .sim import DEFAULT_GUARD, Result, Simulator
 from .trajectory import PaperTrajectory, Phased, Sum, SumOfSines, Trajectory
 from .validation import as_vector, positive
 from .world import Wall
 
-__all__ = ["CONTROLLERS", "EXCITATIONS", "SCENARIOS", "Scenario", "default_frame",
+__all__ = ["CONTROLLERS", "EXCITATIONS", "SCENARIOS", "Scenario", "controller_gains", "default_frame",
            "designed_excitation", "generic_scenario", "get", "home_posture", "inverse_kinematics",
            "make_controller", "paper_case", "realism", "run", "with_realism"]
 
@@ -62,6 +65,36 @@ CONTROLLERS: dict[str, str] = {
 }
 
 PAPER_THETA_HAT0 = np.array([0.6, 0.8, 1.0, 0.4, 0.4])
+#: the paper's learning rates: CLIC's gamma, the adaptive baseline's Gamma
+PAPER_GAMMA, ADAPTIVE_GAMMA = 2.0, 4.0
+
+#: the class that implements each controller (the CLIC variants: CLIC, or NativeCLIC compiled)
+_CLASSES: dict[str, type] = {"clic": CLIC, "clic_no_beta": CLIC, "clic_kp0": CLIC,
+                             "adaptive": AdaptiveImpedance, "smc": SlidingModeImpedance,
+                             "robust": RobustImpedance, "robust_pure": RobustImpedance,
+                             "ct": ComputedTorqueImpedance}
+#: what each variant fixes itself (not a gain its user may set)
+_FIXED = {"clic_no_beta": ("encourage",), "clic_kp0": ("k_p",), "robust_pure": ("boundary",)}
+
+
+def controller_gains(name: str) -> tuple[str, ...]:
+    """The gains (keyword overrides) controller ``name`` of :data:`CONTROLLERS` accepts.
+
+    Raises:
+        InvalidGainError: for an unknown name (lists the known ones).
+
+    """
+    if not isinstance(name, str) or name not in CONTROLLERS:
+        raise InvalidGainError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}")
+    if name.startswith("clic"):
+        from .controllers.clic import CLICGains
+
+        names = [f.name for f in dataclasses.fields(CLICGains)]
+    else:
+        shared = set(inspect.signature(ImpedanceController.__init__).parameters)
+        names = [p for p in inspect.signature(_CLASSES[name].__init__).parameters
+                 if p not in shared and p != "theta"]
+    return tuple(p for p in names if p not in _FIXED.get(name, ()))
 
 
 @dataclass
@@ -86,6 +119,8 @@ class Scenario:
         sensors, actuators: :class:`~clic.sensors.Sensors`, :class:`~clic.sensors.Actuators`
             (None: ideal); changes: what the plant has that the model has not
             (:class:`~clic.plant.PlantChanges`, None: the plant is the URDF).
+        guard: the divergence guard of its runs (:class:`~clic.guard.DivergenceGuard`, None:
+            none).
 
     """
 
@@ -106,6 +141,7 @@ class Scenario:
     sensors: Sensors | None = None
     actuators: Actuators | None = None
     changes: PlantChanges | None = None
+    guard: DivergenceGuard | None = DEFAULT_GUARD
 
     def load_robot(self) -> Robot:
         """A fresh robot instance (plant and controller each get their own)."""
@@ -146,8 +182,11 @@ def make_controller(name: str, scenario: Scenario, robot: Robot, dt: float,
         FactorisationError: for ``adaptive`` on an impedance without real factorisation.
 
     """
-    if name not in CONTROLLERS:
-        raise InvalidGainError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}")
+    accepted = controller_gains(name)
+    unknown = sorted(set(overrides) - set(accepted))
+    if unknown:
+        raise InvalidGainError(f"{name} has no gain {', '.join(map(repr, unknown))}; its gains "
+                               f"are {', '.join(accepted) or 'none'}")
     par = scenario.make_parametrisation(robot)
     args = (robot, scenario.impedance, scenario.trajectory, dt, par)
     kw: dict[str, Any] = {**scenario.gains.get(name, {}), **overrides}
@@ -177,7 +216,7 @@ def make_controller(name: str, scenario: Scenario, robot: Robot, dt: float,
 
 
 def run(scenario: Scenario, controller: str, rate_hz: float = 1000.0,
-        duration: float | None = None, substeps: int = 1,
+        duration: float | None = None, substeps: int | None = None,
         progress: Callable[[float], None] | None = None, backend: str = "auto",
         log_every: int = 1, **overrides: Any) -> Result:
     """Simulate ``scenario`` with ``controller`` at ``rate_hz``; returns the :class:`Result`.
@@ -195,7 +234,7 @@ def run(scenario: Scenario, controller: str, rate_hz: float = 1000.0,
     ctrl = make_controller(controller, scenario, model, dt, backend, **overrides)
     sim = Simulator(plant, ctrl, scenario.impedance, scenario.force, scenario.frame, dt, substeps,
                     backend=backend, log_every=log_every, sensors=scenario.sensors,
-                    actuators=scenario.actuators)
+                    actuators=scenario.actuators, guard=scenario.guard)
     result = sim.run(scenario.q0, scenario.dq0, duration, progress)
     result.params["scenario"] = scenario.name
     result.params["overrides"] = {k: v for k, v in overrides.items() if np.isscalar(v)}
@@ -252,10 +291,15 @@ def designed_excitation(robot: Robot, backend: str = "auto") -> ExcitationDesign
     return _DESIGNS[key]
 
 
+#: what generic_scenario does with the URDF's effort limits (see its docstring)
+EFFORT_LIMITS = ("urdf", "ignore")
+
+
 def generic_scenario(robot_name: str, frame: str | None = None, duration: float = 5.0,
                      locked_joints: list[str] | None = None, excitation: str = "designed",
-                     rate: float | None = 1.0, home: NDArray[np.float64] | None = None
-                     ) -> Scenario:
+                     rate: float | None = 1.0, home: NDArray[np.float64] | None = None,
+                     effort_limits: str = "urdf", rate_hz: float = 1000.0,
+                     gamma: float | None = None) -> Scenario:
     """A scenario for any robot, with rules instead of per-robot numbers.
 
     * task: two sines per joint around the home posture (:func:`home_posture`),
@@ -278,16 +322,33 @@ def generic_scenario(robot_name: str, frame: str | None = None, duration: float 
       k_p = 4, eps = 0.01; tau_d = 2 s (a window holds a period of the designed motion), T_e by
       the paper's rule with rho = 1e-6; ``rate`` [1/s]: k_p set at T_e from Q_e so that the
       parameter error decays at this rate (None: k_p = 4, the paper's); adaptive: K = k2;
+    * ``gamma``: CLIC's learning rate (the adaptive baseline's Gamma is twice it, as the
+      paper's 2 and 4); None (default): the paper's 2, lowered where the control rate
+      ``rate_hz`` cannot carry it on this robot: the gradient adaptation and the robot close a
+      loop of natural frequency sqrt(gamma lambda_max(M^-1 Y Y^T)) along the desired motion
+      (with the force's reference acceleration, :func:`clic.diagnosis.adaptation_load`),
+      kept sampled at least SAMPLES_PER_PERIOD = 10 times per period
+      (:func:`clic.diagnosis.largest_learning_rate`; the README lists what each robot gets);
+      the composite term's rate is set by ``rate`` at T_e whatever gamma;
     * theta_hat(0) = the true base parameters scaled by 1.3 and 0.7 alternately;
     * ``home``: the posture all this is set around (default :func:`home_posture`; a posture of
-      your own needs ``excitation="none"``).
+      your own needs ``excitation="none"``);
+    * ``effort_limits``: ``"urdf"`` (default): the divergence guard bounds the torque by the
+      URDF's effort limits, and limits that gravity alone exceeds at the start are refused as
+      placeholders (example-parallel-robots' five-bars declare ``effort="1"``);
+      ``"ignore"``: the guard does not bound the torque (the limits are not the drives').
 
     Raises:
-        InvalidGainError: for an unknown ``excitation``.
+        InvalidGainError: for an unknown ``excitation`` or ``effort_limits``.
+        UrdfError: for effort limits below the gravity torque at the start (placeholders),
+            naming the joint, both torques and the way out.
 
     """
     if excitation not in EXCITATIONS:
         raise InvalidGainError(f"excitation={excitation!r}: use one of {', '.join(EXCITATIONS)}")
+    if effort_limits not in EFFORT_LIMITS:
+        raise InvalidGainError(f"effort_limits={effort_limits!r}: use one of "
+                               f"{', '.join(EFFORT_LIMITS)}")
     robot = load_robot(robot_name, locked_joints=locked_joints)
     n = robot.n
     frame = frame or default_frame(robot)
@@ -328,6 +389,16 @@ def generic_scenario(robot_name: str, frame: str | None = None, duration: float 
             dither = SumOfSines(np.zeros(n), DITHER_FRACTION * design.amplitude, design.period,
                                 design.phase)
             traj = Sum(task, Phased(SumOfSines(np.zeros(n), *still), dither, 0.0, EXCITATION_FADE))
+    q0 = traj(0.0).q
+    over = gravity_over_effort(robot, q0) if effort_limits == "urdf" else []
+    if over:
+        joint, g, eff = max(over, key=lambda x: x[1] / x[2])
+        raise UrdfError(f"{robot.name}: the URDF's effort limits look like placeholders: gravity "
+                        f"alone needs {g:.3g} N m on joint {joint} at the start, more than its "
+                        f"effort limit {eff:g} N m ({len(over)} joint(s) so); give the real "
+                        "limits in the URDF, or pass effort_limits='ignore' "
+                        "(clic-animate --ignore-effort) to run without the divergence guard's "
+                        "torque bound")
     md = np.diag(robot.mass_matrix(home)).copy()
     imp = ImpedanceModel(md, 10.0 * md, 21.0 * md)
     mass = sum(float(robot.model.inertias[i].mass) for i in range(1, robot.model.njoints))
@@ -338,16 +409,28 @@ def generic_scenario(robot_name: str, frame: str | None = None, duration: float 
     force = ScaledPaperForce(direction, 0.1 * mass * 9.81)
     signs = np.where(np.arange(robot.base.rank) % 2 == 0, 1.3, 0.7)
     k2 = 2.0 * md
+    dt = 1.0 / positive("rate_hz", rate_hz)
+    horizon = max(duration, EXCITATION_PHASE + EXCITATION_BLEND + 2 * GENERIC_TAU_D)
+
+    def torque(t: float, q: NDArray, dq: NDArray) -> NDArray:
+        return robot.frame_jacobian(q, frame)[:3].T @ force(t)
+
+    if gamma is None:
+        gamma = min(PAPER_GAMMA, largest_learning_rate(adaptation_load(
+            robot, np.eye(robot.base.rank), traj, imp, torque, horizon), dt))
+    gamma = positive("gamma", gamma)
     gains: dict[str, dict[str, Any]] = {
-        name: {"k2": k2, "tau_d": GENERIC_TAU_D, "te_rule": "first", "rho": 1e-6, "rate": rate}
+        name: {"k2": k2, "tau_d": GENERIC_TAU_D, "te_rule": "first", "rho": 1e-6, "rate": rate,
+               "gamma": gamma}
         for name in ("clic", "clic_no_beta", "clic_kp0")}
-    gains["adaptive"] = {"K": k2}
+    gains["adaptive"] = {"K": k2, "Gamma": gamma * ADAPTIVE_GAMMA / PAPER_GAMMA}
     return Scenario(
         name=f"{robot.name}_generic", robot=robot_name, impedance=imp, trajectory=traj,
-        force=force, frame=frame, q0=traj(0.0).q, dq0=np.zeros(n), duration=duration,
+        force=force, frame=frame, q0=q0, dq0=np.zeros(n), duration=duration,
         theta_hat0=robot.theta * signs, parametrisation="base", gains=gains,
         robot_kwargs={"locked_joints": locked_joints} if locked_joints else {},
         task=None if excitation == "none" else task,
+        guard=DEFAULT_GUARD if effort_limits == "urdf" else DivergenceGuard(torque_factor=None),
     )
 
 
@@ -480,7 +563,8 @@ def panda_surface() -> Scenario:
 
     Home: Franka's "ready" posture PANDA_READY (tool pointing down); the generic scenario's
     rules (:func:`generic_scenario`) at that posture: Md = diag M(home), Bd = 10 Md,
-    Kd = 21 Md, k2 = 2 Md, its theta_hat(0) and CLIC gains; the table's normal +z, START_GAP
+    Kd = 21 Md, k2 = 2 Md, its theta_hat(0) and CLIC gains with the paper's gamma = 2 (the
+    figures of this scenario are measured with it); the table's normal +z, START_GAP
     below the tool; the desired motion of :func:`_press_and_slide`; the drives limited to the
     URDF effort; 10 s. (libfranka's rate limit, ``--rate-limit 1000``, is not on by default:
     CLIC's commanded torque at the paper's gains moves faster than 1 N m/ms in the first
@@ -491,7 +575,8 @@ def panda_surface() -> Scenario:
     per-joint inertia is a poor model of a tool on a stiff table, and a Cartesian one is not in
     clic yet.)
     """
-    sc = generic_scenario("panda", duration=10.0, excitation="none", home=PANDA_READY)
+    sc = generic_scenario("panda", duration=10.0, excitation="none", home=PANDA_READY,
+                          gamma=PAPER_GAMMA)
     wall, traj, q0, _ = _press_and_slide(sc.load_robot(), sc.frame or "panda_hand_tcp",
                                          PANDA_READY, np.array([0.0, 0.0, 1.0]),
                                          np.array([1.0, 0.0, 0.0]), sc.impedance, 3e4)
@@ -507,12 +592,13 @@ PAYLOAD_MASS, PAYLOAD_COM, PAYLOAD_T_ON = 1.5, (0.0, 0.0, 0.05), 5.0
 def panda_payload() -> Scenario:
     """Panda takes an unknown 1.5 kg payload at t = 5 s while it moves.
 
-    The generic scenario (impedance, gains, force, theta_hat(0)), with the designed excitation
+    The generic scenario (impedance, gains with the paper's gamma = 2, as the re-learning table
+    is measured, force, theta_hat(0)), with the designed excitation
     kept all along (it fades in from rest over EXCITATION_FADE, then repeats with period
     tau_d): learning before the change and re-learning after it see the same motion. The
     payload: PAYLOAD_MASS at PAYLOAD_COM in the tool frame, inertia of a 10 cm cube; 15 s.
     """
-    sc = generic_scenario("panda", duration=15.0, excitation="designed")
+    sc = generic_scenario("panda", duration=15.0, excitation="designed", gamma=PAPER_GAMMA)
     robot = load_robot("panda")
     n = robot.n
     home = home_posture(robot)
@@ -545,7 +631,7 @@ def get(name: str) -> Scenario:
         InvalidGainError: for an unknown name (lists the known ones).
 
     """
-    if name not in SCENARIOS:
+    if not isinstance(name, str) or name not in SCENARIOS:
         raise InvalidGainError(f"unknown scenario {name!r}; choose from {', '.join(SCENARIOS)}")
     return SCENARIOS[name]()
 
@@ -557,8 +643,7 @@ def realism(level: float, seed: int = 0) -> Sensors:
     encoders through a 100 Hz first-order filter, a force sensor with 0.1 N noise and a
     200 Hz cutoff (orders of magnitude of an arm's joint encoders and a 6-axis F/T sensor).
     """
-    if not (np.isfinite(level) and level >= 0):
-        raise InvalidGainError(f"noise level {level!r} must be >= 0")
+    level = positive("the noise level", level, allow_zero=True)
     if level == 0:
         return Sensors(seed=seed)
     return Sensors(encoder_counts=2**18, q_noise=1e-5 * level, velocity_cutoff=100.0,

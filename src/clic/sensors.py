@@ -37,7 +37,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import InvalidGainError, ShapeError
 from .recording import CHUNK_TICKS
-from .validation import positive, positive_gain
+from .validation import positive, positive_gain, real_array, whole
 
 __all__ = ["LIBFRANKA_RATE_LIMIT", "ActuatorChain", "Actuators", "MeasurementChain", "Noise",
            "Sensors", "noise_block"]
@@ -50,21 +50,8 @@ LIBFRANKA_RATE_LIMIT = 1000.0
 MAX_DELAY = 10_000
 
 
-def _whole(value: object) -> bool:
-    """Whether ``value`` is a whole number (an int, or a float without fraction), not a bool."""
-    return (not isinstance(value, bool) and isinstance(value, (int, float, np.integer, np.floating))
-            and bool(np.isfinite(value)) and float(value) == int(value))
-
-
 def _ticks(name: str, value: int) -> int:
-    if not _whole(value) or not 0 <= value <= MAX_DELAY:
-        raise InvalidGainError(f"{name}={value!r} must be a whole number of ticks in "
-                               f"0..{MAX_DELAY}")
-    return int(value)
-
-
-def _sigma(name: str, value: float) -> float:
-    return positive(name, value, allow_zero=True)
+    return whole(f"{name} [ticks]", value, 0, MAX_DELAY)
 
 
 @dataclass(frozen=True)
@@ -95,22 +82,22 @@ class Sensors:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.encoder_counts is not None and (not _whole(self.encoder_counts)
-                                                or self.encoder_counts < 1):
-            raise InvalidGainError(f"encoder_counts={self.encoder_counts!r} must be a whole "
-                                   "number >= 1 (counts per revolution) or None")
+        # every value is stored as the type the loops use (a delay of 2.0 is the int 2)
+        if self.encoder_counts is not None:
+            object.__setattr__(self, "encoder_counts",
+                               whole("encoder_counts (counts per revolution, or None)",
+                                     self.encoder_counts, 1))
         for name in ("q_noise", "dq_noise", "force_noise"):
-            _sigma(name, getattr(self, name))
+            object.__setattr__(self, name, positive(name, getattr(self, name), allow_zero=True))
         for name in ("velocity_cutoff", "force_cutoff"):
             if getattr(self, name) is not None:
-                positive(name, getattr(self, name))
-        bias = np.asarray(self.force_bias, dtype=float)
+                object.__setattr__(self, name, positive(name, getattr(self, name)))
+        bias = real_array("force_bias", self.force_bias)
         if bias.shape != (3,) or not np.all(np.isfinite(bias)):
             raise ShapeError(f"force_bias={self.force_bias!r} must be 3 finite numbers [N]")
         object.__setattr__(self, "force_bias", bias)
-        _ticks("delay", self.delay)
-        if not _whole(self.seed) or self.seed < 0:
-            raise InvalidGainError(f"seed={self.seed!r} must be a whole number >= 0")
+        object.__setattr__(self, "delay", _ticks("delay", self.delay))
+        object.__setattr__(self, "seed", whole("seed", self.seed, 0))
 
     def resolution(self, revolute: NDArray[np.bool_]) -> NDArray[np.float64]:
         """[rad] encoder resolution per joint (0: not quantised)."""
@@ -145,7 +132,7 @@ class Actuators:
         if isinstance(self.torque_limit, str) and self.torque_limit != "urdf":
             raise InvalidGainError(f"torque_limit={self.torque_limit!r}: use 'urdf', a number, "
                                    "one per joint, or None")
-        _ticks("delay", self.delay)
+        object.__setattr__(self, "delay", _ticks("delay", self.delay))
 
     def limits(self, effort: NDArray[np.float64]) -> tuple[NDArray | None, NDArray | None]:
         """(torque limit, rate limit) as n positive values each, or None; ``effort``: URDF's."""

@@ -6,6 +6,9 @@ what the controller measures; the controller returns u_cmd, the drives apply u (
 and rate limits); and the plant's true dynamics M ddq + C dq + g + F = u + tau_e + tau_c
 (tau_c: its Coulomb friction, :mod:`clic.plant`) are integrated by RK4 over the period
 (``substeps`` RK4 steps) with u held and f_e evaluated at every stage from the stage's state.
+By default the number of substeps is chosen from the plant at the start so that RK4 is stable
+(:meth:`Simulator.stable_substeps`): a light link with URDF damping (xarm7's seventh joint,
+d / m = 1.5e4 /s) or a stiff wall would otherwise make RK4 itself diverge at 1 ms.
 The plant is the reduced closed-loop model (the passive joints solved at every stage), a
 :class:`~clic.plant.Plant` that may differ from the controller's model (a payload attached at
 the first tick at or after its ``t_on``). Pinocchio's constraint
@@ -23,6 +26,7 @@ run). Whatever fails inside the loop (a controller, the plant, the guard) is one
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 
@@ -32,21 +36,26 @@ from numpy.typing import ArrayLike, NDArray
 from .controllers.base import Controller
 from .errors import ClicError, InvalidGainError, ShapeError, SimulationError
 from .forces import ForceProfile
-from .guard import DivergenceGuard, GuardBounds
+from .guard import DivergenceGuard, GuardBounds, ran_away
 from .impedance import ImpedanceModel
 from .model import Robot
 from .native import use_native
-from .plant import Plant
-from .recording import CHUNK_TICKS, Recorder, check_force
+from .plant import Plant, PlantTruth
+from .recording import CHUNK_TICKS, Recorder, check_force, check_run_size
 from .result import REQUIRED, Result
 from .sensors import ActuatorChain, Actuators, MeasurementChain, Sensors
-from .validation import as_vector, positive
+from .validation import as_vector, positive, whole
 from .world import KERNEL_ENVIRONMENTS, Environment, as_environment
 
 __all__ = ["REQUIRED", "Result", "Simulator"]
 
 #: the divergence guard every simulation uses unless told otherwise
 DEFAULT_GUARD = DivergenceGuard()
+#: h x rate an RK4 step is allowed (RK4 is stable up to 2.785 on a real decay and 2.828 on an
+#: oscillation; the margin keeps it accurate too)
+RK4_STEP = 2.0
+#: the most RK4 steps per control period (beyond it the plant is not meant to be simulated)
+MAX_SUBSTEPS = 1000
 
 
 class Simulator:
@@ -61,7 +70,8 @@ class Simulator:
             or a force profile f_e(t) [N] (world frame), or None.
         frame: frame where the force acts (required with ``force``).
         dt: [s] control period (default 1 ms).
-        substeps: RK4 steps per control period.
+        substeps: RK4 steps per control period (None, the default: as many as the plant
+            needs, :meth:`stable_substeps`).
         torque_limit: [N m] optional symmetric limit on u (scalar or per joint, > 0); the
             same as ``actuators=Actuators(torque_limit=...)``.
         sensors: :class:`~clic.sensors.Sensors` (None: exact measurements).
@@ -77,7 +87,7 @@ class Simulator:
 
     def __init__(self, plant: Robot, controller: Controller, impedance: ImpedanceModel,
                  force: ForceProfile | None = None, frame: str | None = None, dt: float = 1e-3,
-                 substeps: int = 1, torque_limit: ArrayLike | None = None,
+                 substeps: int | None = None, torque_limit: ArrayLike | None = None,
                  backend: str = "auto", log_every: int = 1,
                  guard: DivergenceGuard | None = DEFAULT_GUARD, sensors: Sensors | None = None,
                  actuators: Actuators | None = None) -> None:
@@ -85,9 +95,9 @@ class Simulator:
         plant = self.true_plant.first
         self.plant, self.controller, self.impedance = plant, controller, impedance
         self.dt = positive("dt", dt)
-        if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
-            raise ShapeError(f"substeps={substeps!r} must be an integer >= 1")
-        self.substeps = int(substeps)
+        self._substeps = None if substeps is None else whole("substeps", substeps, 1,
+                                                             MAX_SUBSTEPS)
+        self.substeps = self._substeps or 1
         if isinstance(log_every, bool) or int(log_every) != log_every or log_every < 1:
             raise InvalidGainError(f"log_every={log_every!r} must be an integer >= 1")
         self.log_every = int(log_every)
@@ -119,6 +129,10 @@ class Simulator:
             self.native_phases = [NativeRobot(r) for _, r in self.true_plant.phases]
             self.native_plant = self.native_phases[0]
         self._sensor_robot = plant.create_state()  # J(q_m) of the measured tau_e
+        par, model = getattr(controller, "par", None), getattr(controller, "robot", None)
+        #: the truth theta_hat is measured against: the plant's, phase by phase
+        self.truth = (self.true_plant.truth(model, par) if par is not None and model is not None
+                      else PlantTruth((0.0,), np.zeros((1, 0)), (0.0,), ()))
         self._use(0)
 
     def switch_ticks(self) -> list[tuple[int, int]]:
@@ -131,6 +145,7 @@ class Simulator:
 
     def _use(self, phase: int) -> None:
         """Integrate with the plant of ``phase`` from now on."""
+        self.phase = phase
         self._phase_robot = self.true_plant.phases[phase][1]
         native = self.native_phases[phase] if self.native_phases else None
         self._fd = native.forward_dynamics if native is not None else self._phase_robot.forward_dynamics
@@ -157,6 +172,63 @@ class Simulator:
         """
         env = self.environment
         return env is None or all(type(part) in KERNEL_ENVIRONMENTS for part in env.parts)
+
+    def plant_rates(self, q: NDArray[np.float64]) -> list[tuple[str, float, str]]:
+        """What sets RK4's step at q, per phase of the plant: [(what, rate [1/s], kind)].
+
+        ``kind`` is ``"decay"`` (a real eigenvalue: viscous and Coulomb friction, a wall's or a
+        spring's damping) or ``"oscillation"`` (a frequency: a wall's or a spring's stiffness),
+        each with the robot's inertia at q: eig(M^-1 D) for the joints' damping (the URDF's and
+        the slope f_c / v_c of the Coulomb friction), k n^T J M^-1 J^T n for a wall.
+        """
+        out: list[tuple[str, float, str]] = []
+        env = self.environment
+        n = self.plant.n
+        for start, robot in self.true_plant.phases:
+            Minv = np.linalg.inv(robot.mass_matrix(q))
+            D = np.column_stack([robot.friction(q, e) for e in np.eye(n)])
+            if self.true_plant.coulomb is not None:
+                D = D + np.diag(self.true_plant.coulomb / self.true_plant.coulomb_velocity)
+            lam = float(np.max(np.linalg.eigvals(Minv @ D).real)) if n else 0.0
+            when = f" (from t={start:g} s)" if start > 0 else ""
+            out.append((f"the joints' friction{when}", lam, "decay"))
+            if env is None or self.frame_id < 0:
+                continue
+            J = robot.frame_jacobian(q, self.frame_id)[:3]
+            G = J @ Minv @ J.T  # inverse mass at the frame
+            for wall in env.walls:
+                m_inv = float(wall.normal @ G @ wall.normal)
+                out.append((f"the wall's stiffness {wall.stiffness:.3g} N/m{when}",
+                            math.sqrt(max(wall.stiffness * m_inv, 0.0)), "oscillation"))
+                if wall.law == "kelvin_voigt":
+                    out.append((f"the wall's damping{when}", wall.damping * m_inv, "decay"))
+            if env.spring_K.any():
+                out.append((f"the springs' stiffness{when}", math.sqrt(max(
+                    float(np.max(np.linalg.eigvals(G @ env.spring_K).real)), 0.0)), "oscillation"))
+            if env.spring_D.any():
+                out.append((f"the springs' damping{when}",
+                            float(np.max(np.linalg.eigvals(G @ env.spring_D).real)), "decay"))
+        return out
+
+    def stable_substeps(self, q: NDArray[np.float64]) -> int:
+        """RK4 steps per control period that keep the plant's integration stable from q.
+
+        The largest rate of :meth:`plant_rates` times the step h = dt / substeps stays within
+        RK4_STEP.
+
+        Raises:
+            InvalidGainError: if more than MAX_SUBSTEPS would be needed (the plant cannot be
+                simulated at this rate: a wall of 1e300 N/m).
+
+        """
+        what, rate, _ = max(self.plant_rates(q), key=lambda r: r[1])
+        need = self.dt * rate / RK4_STEP
+        if not need <= MAX_SUBSTEPS:
+            raise InvalidGainError(
+                f"{what} gives the plant a rate of {rate:.3g} /s: RK4 would need {need:.3g} steps "
+                f"per control period to stay stable, more than {MAX_SUBSTEPS}; check its value "
+                "and units")
+        return max(1, math.ceil(need))
 
     def interaction(self, t: float, q: NDArray, dq: NDArray, frame_needed: bool = False
                     ) -> tuple[NDArray, NDArray, NDArray, NDArray]:
@@ -194,10 +266,20 @@ class Simulator:
         return (q + h / 6 * (dq + 2 * v2 + 2 * v3 + v4),
                 dq + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4))
 
-    def failure(self, t: float, why: str) -> SimulationError:
-        """The error of a run that failed at time t [s] (both backends word it so)."""
-        return SimulationError(f"{self.controller.name}: the closed loop failed at t={t:.4f} s: "
-                               f"{why}")
+    def failure(self, t: float, why: str, diverged: bool = False) -> SimulationError:
+        """The error of a run that failed at time t [s] (both backends word it so).
+
+        ``diverged``: the state ran away (a non-finite state, the divergence guard): the error
+        carries the likely cause, from the state and the inputs (:mod:`clic.diagnosis`).
+        """
+        return SimulationError(why, time=t, controller=self.controller.name,
+                               hint=self._diagnose(t) if diverged else None)
+
+    def _diagnose(self, t: float, bound: str | None = None,
+                  q: NDArray[np.float64] | None = None) -> str:
+        from .diagnosis import likely_cause
+
+        return likely_cause(self, self._q0, bound, t, q)
 
     def check_guard(self, k0: int, q: NDArray, dq: NDArray, u: NDArray) -> None:
         """Raise if a row of ticks k0, k0 + 1, ... is outside the divergence guard's bounds."""
@@ -205,12 +287,10 @@ class Simulator:
             return
         hit = self.bounds.first_violation(q, dq, u)
         if hit is not None:
-            k, why = hit
-            raise SimulationError(
-                f"{self.controller.name}: the closed loop diverged at t={(k0 + k) * self.dt:.4f} s: "
-                f"{why}. Likely cause: a control rate too low for the gains ({1 / self.dt:g} Hz), "
-                "or gains too high; the guard (clic.guard.DivergenceGuard) can be relaxed, or "
-                "disabled with guard=None")
+            k, why, bound, _ = hit
+            t = (k0 + k) * self.dt
+            raise SimulationError(why, time=t, controller=self.controller.name,
+                                  hint=self._diagnose(t, bound, q[k]), verb="diverged")
 
     def run(self, q0: ArrayLike, dq0: ArrayLike, duration: float,
             progress: Callable[[float], None] | None = None) -> Result:
@@ -224,11 +304,14 @@ class Simulator:
         n = self.plant.n
         q = as_vector("q0", q0, n).copy()
         dq = as_vector("dq0", dq0, n).copy()
+        self._q0 = q.copy()
+        self.substeps = self._substeps or self.stable_substeps(q)
         duration = positive("duration", duration)
-        ticks = int(round(duration / self.dt)) + 1
-        par = getattr(self.controller, "par", None)
-        theta_true = np.asarray(par.theta_true if par is not None else np.zeros(0), dtype=float)
-        recorder = Recorder(ticks, self.log_every, theta_true, (ticks - 1) * self.dt)
+        p = self.truth.theta.shape[1]
+        # t, 13 n-vectors of the state, references and measurements, 4 of the telemetry, 12
+        # numbers of the force frame, theta_hat, e_p and theta_plant, lambda_min and rearms
+        ticks = check_run_size(duration, self.dt, self.log_every, 8 * (17 * n + 3 * p + 15))
+        recorder = Recorder(ticks, self.log_every, (ticks - 1) * self.dt)
         wall = time.perf_counter()
         if self.compiled_loop:
             from .native.loop import run_native
@@ -239,7 +322,7 @@ class Simulator:
             self._run_python(q, dq, ticks, recorder, progress)
         if progress is not None:
             progress(1.0)
-        return self._result(recorder, duration, wall, ticks, theta_true)
+        return self._result(recorder, duration, wall, ticks)
 
     def _run_python(self, q: NDArray, dq: NDArray, ticks: int, recorder: Recorder,
                     progress: Callable[[float], None] | None) -> None:
@@ -277,14 +360,14 @@ class Simulator:
                 ddq = self._fd(q, dq, (u if u_prev is None else u_prev) + tau_e
                                + self.true_plant.coulomb_torque(dq))
             except ClicError as exc:
-                raise self.failure(t, str(exc)) from exc
+                raise self.failure(t, str(exc), diverged=ran_away(exc)) from exc
             u_prev = u
             d = ctrl.desired
             row = {"t": t, "q": q.copy(), "dq": dq.copy(), "ddq": ddq, "u": u, "tau_e": tau_e,
                    "f_e": f_e, "q_d": d.q, "dq_d": d.dq, "ddq_d": d.ddq,
                    "e": imp.error(q, dq, ddq, d.q, d.dq, d.ddq, tau_e), **ctrl.telemetry,
                    "u_cmd": u_cmd, "q_meas": q_c, "dq_meas": dq_c, "f_e_meas": f_c,
-                   "p_frame": p, "v_frame": v}
+                   "p_frame": p, "v_frame": v, "theta_plant": self.truth.theta[self.phase]}
             for key, value in row.items():
                 buffer.setdefault(key, []).append(np.copy(value))
             self.check_guard(k, q[None], dq[None], u[None])
@@ -297,14 +380,14 @@ class Simulator:
                 for j in range(self.substeps):
                     q, dq = self._rk4(t + j * h, q, dq, u, h)
             except ClicError as exc:
-                raise self.failure(t, f"the plant failed during the period: {exc}") from exc
+                raise self.failure(t, f"the plant failed during the period: {exc}",
+                                   diverged=ran_away(exc)) from exc
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
-                raise self.failure(t, f"the state diverged (q={q})")
+                raise self.failure(t, f"the state diverged (q={q})", diverged=True)
             if progress is not None and k % 200 == 0:
                 progress(k / (ticks - 1))
 
-    def _result(self, recorder: Recorder, duration: float, wall: float, ticks: int,
-                theta_true: NDArray) -> Result:
+    def _result(self, recorder: Recorder, duration: float, wall: float, ticks: int) -> Result:
         ctrl, imp = self.controller, self.impedance
         series = recorder.series()
         missing = [k for k in REQUIRED if k not in series]
@@ -320,13 +403,17 @@ class Simulator:
                   "backend": "native" if self.compiled_loop else "python",
                   "ticks": ticks, "log_every": self.log_every,
                   "metrics": recorder.metrics.result(T_e),
+                  # which truth theta_rel_error (and the logged theta_plant) is measured against
+                  "theta_truth": self.truth.describe(),
+                  "unmodelled": list(self.truth.unmodelled),
+                  "theta_model": (par.theta_true.tolist() if par is not None else []),
                   "rearm_times": list(getattr(ctrl, "rearm_times", [])),
                   "environment": repr(self.environment) if self.environment is not None else None,
                   "sensors": repr(self.sensors) if self.sensors is not None else None,
                   "actuators": repr(self.actuators), "plant_changes": repr(self.true_plant.changes),
                   "plant_events": self.true_plant.events,
                   "wall_time_s": time.perf_counter() - wall}
-        return Result(series, theta_true, params)
+        return Result(series, np.array(series["theta_plant"][-1], dtype=float), params)
 
 
 def _joint_ids(robot: Robot) -> list[int]:

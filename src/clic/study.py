@@ -29,8 +29,11 @@ import itertools
 import json
 import math
 import os
+import re
+import socket
 import time
-from collections.abc import Callable, Iterator
+import warnings
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -38,27 +41,100 @@ from typing import Any
 import numpy as np
 import tomllib
 
-from .errors import ClicError, InvalidGainError, OptionalDependencyError
-from .files import check_output_dir, write_text
+from .errors import (
+    ClicError,
+    ClicWarning,
+    InvalidGainError,
+    OptionalDependencyError,
+    SimulationError,
+    StudyError,
+)
+from .files import check_output_dir, read_regular, write_text
+from .metrics import METRICS
 
-__all__ = ["GAINS", "REALISM", "Study", "expand", "load_study", "read_rows", "run_one",
-           "run_study", "summarise"]
+__all__ = ["GAINS", "MAX_RUNS", "REALISM", "Study", "StudyLock", "StudyWarning", "TableScan",
+           "count_runs", "expand", "load_study", "read_rows", "run_one", "run_study",
+           "scan_table", "summarise"]
 
-#: settings that are controller gains (passed as overrides to clic.scenarios.run)
-GAINS = ("k1", "k2", "gamma", "k_p", "eps", "alpha", "tau_d", "rho", "rate", "relearn",
-         "te_rule", "encourage", "K", "lam", "gain", "bound", "boundary")
+
+def _controller_gains() -> tuple[str, ...]:
+    from .scenarios import CONTROLLERS, controller_gains
+
+    return tuple(dict.fromkeys(g for c in CONTROLLERS for g in controller_gains(c)))
+
+
+#: settings that are controller gains (passed as overrides to clic.scenarios.run): every gain
+#: of every controller (clic.scenarios.controller_gains)
+GAINS = _controller_gains()
 #: settings that are realism (clic.scenarios.with_realism)
 REALISM = ("noise", "delay", "command_delay", "torque_limit", "rate_limit", "sensor_seed",
            "coulomb")
 #: the other settings a run understands
 RUN_SETTINGS = ("scenario", "controller", "rate_hz", "duration", "theta0_spread", "theta0_seed",
                 "backend")
+#: the keys of a study file's [study] section
+STUDY_KEYS = ("name", "metrics", "samples", "seed")
 #: columns every row has besides the settings and the metrics
 STATUS_COLUMNS = ("id", "status", "error", "wall_s")
 #: a run keeps one tick in LOG_EVERY (its metrics use every tick): a worker's memory per run
 LOG_EVERY = 100
 #: runs in flight per worker (enough to keep each busy, few enough to bound memory)
 IN_FLIGHT_PER_WORKER = 2
+#: the most runs a study may have (the table of resumed ids is held in memory)
+MAX_RUNS = 10_000_000
+#: [bytes] the largest study file read
+MAX_STUDY_BYTES = 1 << 20
+#: [s] how long a scheduler has to answer, and to show a first worker
+CONNECT_TIMEOUT, WORKER_WAIT = 10.0, 60.0
+#: the lock file of an output folder (held by the study writing into it)
+LOCK_NAME = ".clic-study.lock"
+_ID = re.compile(r"[0-9a-f]{16}")
+
+
+class StudyWarning(ClicWarning):
+    """Something a study dropped or skipped (a damaged table row, ...), said once per item."""
+
+
+def _ints(name: str, values: object) -> list[int]:
+    if not isinstance(values, list) or not all(
+            isinstance(v, int) and not isinstance(v, bool) for v in values):
+        raise InvalidGainError(f"{name} must be a list of whole numbers, got {values!r}")
+    return values
+
+
+def _range(study: str, name: str, spec: object) -> range:
+    """{range = [a, b]} or [a, b, step]: the integers a, a + step, ... before b (lazily)."""
+    args = _ints(f"study {study!r}: grid axis {name!r} range", spec)
+    if len(args) not in (2, 3) or (len(args) == 3 and args[2] == 0):
+        raise InvalidGainError(f"study {study!r}: grid axis {name!r} range must be [a, b] or "
+                               f"[a, b, step] with step != 0, got {spec!r}")
+    values = range(*args)
+    if not values:
+        raise InvalidGainError(f"study {study!r}: grid axis {name!r} range {spec!r} is empty")
+    return values
+
+
+def _law(study: str, name: str, law: object) -> dict[str, list[Any]]:
+    """A random axis' law, checked: uniform / loguniform [lo, hi], or choice [values]."""
+    where = f"study {study!r}: random axis {name!r}"
+    if not (isinstance(law, dict) and len(law) == 1
+            and next(iter(law)) in ("uniform", "loguniform", "choice")):
+        raise InvalidGainError(f"{where} must be {{uniform = [lo, hi]}}, {{loguniform = [lo, hi]}}"
+                               " or {choice = [...]}")
+    kind, args = next(iter(law.items()))
+    if kind == "choice":
+        if not isinstance(args, list) or not args:
+            raise InvalidGainError(f"{where}: choice needs a non-empty list of values")
+        return law
+    ok = (isinstance(args, list) and len(args) == 2
+          and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                  for v in args) and args[0] < args[1])
+    if not ok:
+        raise InvalidGainError(f"{where}: {kind} needs [lo, hi], two finite numbers with lo < hi, "
+                               f"got {args!r}")
+    if kind == "loguniform" and args[0] <= 0:
+        raise InvalidGainError(f"{where}: loguniform needs 0 < lo < hi, got {args!r}")
+    return law
 
 
 @dataclass(frozen=True)
@@ -68,47 +144,73 @@ class Study:
     Attributes:
         name: a name for the output; fixed: settings shared by every run (``scenario``,
             ``controller``, ``duration``, ``rate_hz``, gains, realism, ...).
-        grid: axis -> list of values, or {"range": [a, b]} for the integers a..b-1 (the runs
-            take every combination).
+        grid: axis -> list of values, or {"range": [a, b]} / {"range": [a, b, step]} for the
+            integers a, a + step, ... before b (the runs take every combination).
         random: axis -> {"uniform": [lo, hi]} or {"loguniform": [lo, hi]} or
             {"choice": [...]}, ``samples`` draws with ``seed`` (each draw is combined with
             every grid point).
         samples: how many random draws; seed: their seed.
         metrics: the metrics of ``Result.params["metrics"]`` to keep (plus ``T_e``).
 
+    Raises:
+        InvalidGainError: for an unknown setting or metric, a malformed axis, a study of more
+            than MAX_RUNS runs (counted, not expanded), ...
+
     """
 
     name: str
     fixed: dict[str, Any] = field(default_factory=dict)
-    grid: dict[str, list[Any]] = field(default_factory=dict)
+    grid: dict[str, Any] = field(default_factory=dict)
     random: dict[str, dict[str, list[Any]]] = field(default_factory=dict)
     samples: int = 0
     seed: int = 0
     metrics: tuple[str, ...] = ("e_max_last2s", "e_rms_transient", "u_peak", "theta_rel_error")
 
     def __post_init__(self) -> None:
+        for what in ("fixed", "grid", "random"):
+            if not isinstance(getattr(self, what), dict):
+                raise InvalidGainError(f"study {self.name!r}: {what} must be a table of settings")
         known = set(GAINS) | set(REALISM) | set(RUN_SETTINGS)
         for name in [*self.fixed, *self.grid, *self.random]:
             if name not in known:
                 raise InvalidGainError(f"study {self.name!r}: unknown setting {name!r}; the "
                                        f"settings are {', '.join(sorted(known))}")
-        for name, values in list(self.grid.items()):
-            if isinstance(values, dict) and list(values) == ["range"]:  # {range = [a, b]}
-                values = list(range(*(int(v) for v in values["range"])))
-                self.grid[name] = values
-            if not isinstance(values, list) or not values:
+        grid = dict(self.grid)
+        for name, values in grid.items():
+            if isinstance(values, dict) and list(values) == ["range"]:
+                grid[name] = _range(self.name, name, values["range"])
+            elif not isinstance(values, (list, range)) or not values:
                 raise InvalidGainError(f"study {self.name!r}: grid axis {name!r} needs a "
-                                       "non-empty list of values")
-        for name, law in self.random.items():
-            if not (isinstance(law, dict) and len(law) == 1
-                    and next(iter(law)) in ("uniform", "loguniform", "choice")):
-                raise InvalidGainError(f"study {self.name!r}: random axis {name!r} must be "
-                                       "{uniform = [lo, hi]}, {loguniform = [lo, hi]} or "
-                                       "{choice = [...]}")
+                                       "non-empty list of values (or {range = [a, b]})")
+        object.__setattr__(self, "grid", grid)
+        object.__setattr__(self, "random", {name: _law(self.name, name, law)
+                                            for name, law in self.random.items()})
+        for key in ("samples", "seed"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise InvalidGainError(f"study {self.name!r}: {key} must be a whole number >= 0, "
+                                       f"got {value!r}")
         if self.random and self.samples < 1:
             raise InvalidGainError(f"study {self.name!r}: random axes need samples >= 1")
+        if isinstance(self.metrics, str) or not all(isinstance(m, str) for m in self.metrics):
+            raise InvalidGainError(f"study {self.name!r}: metrics must be a list of names, got "
+                                   f"{self.metrics!r} (write metrics = [\"u_peak\"])")
+        unknown = [m for m in self.metrics if m not in METRICS]
+        if unknown:
+            raise InvalidGainError(f"study {self.name!r}: unknown metrics {unknown}; the metrics "
+                                   f"are {', '.join(METRICS)}")
+        object.__setattr__(self, "metrics", tuple(dict.fromkeys(m for m in self.metrics
+                                                                 if m != "T_e")))
         if "scenario" not in self.fixed and "scenario" not in self.grid:
             raise InvalidGainError(f"study {self.name!r}: give a scenario (fixed or an axis)")
+        if any("theta0_seed" in part for part in (self.fixed, self.grid, self.random)) and not \
+                any("theta0_spread" in part for part in (self.fixed, self.grid, self.random)):
+            raise InvalidGainError(f"study {self.name!r}: theta0_seed draws theta_hat(0) within "
+                                   "theta0_spread, which is not given: add theta0_spread")
+        total = count_runs(self)
+        if total > MAX_RUNS:
+            raise InvalidGainError(f"study {self.name!r} has {total:.4g} runs, more than the "
+                                   f"{MAX_RUNS} a study may have: split it or draw fewer samples")
 
     @property
     def axes(self) -> list[str]:
@@ -123,19 +225,34 @@ def load_study(path: str | os.PathLike[str]) -> Study:
         InvalidGainError: for a malformed file or an unknown setting (the message names it).
 
     """
+    class _Unreadable(InvalidGainError):
+        pass
+
     try:
-        data = tomllib.loads(Path(path).read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise InvalidGainError(f"{path}: cannot read the study ({exc})") from None
-    head = data.get("study", {})
+        raw = read_regular(path, "study file", MAX_STUDY_BYTES, _Unreadable)
+        data = tomllib.loads(raw.decode("utf-8"))
+    except _Unreadable as exc:
+        raise InvalidGainError(f"cannot read the study: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise InvalidGainError(f"cannot read the study {path}: it is not UTF-8 text ({exc})"
+                               ) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InvalidGainError(f"cannot read the study {path}: {exc}") from None
     unknown = sorted(set(data) - {"study", "fixed", "grid", "random"})
     if unknown:
         raise InvalidGainError(f"{path}: unknown sections {unknown}; use [study], [fixed], "
                                "[grid], [random]")
-    return Study(name=str(head.get("name", Path(path).stem)), fixed=dict(data.get("fixed", {})),
-                 grid=dict(data.get("grid", {})), random=dict(data.get("random", {})),
-                 samples=int(head.get("samples", 0)), seed=int(head.get("seed", 0)),
-                 metrics=tuple(head.get("metrics", Study.__dataclass_fields__["metrics"].default)))
+    head = data.get("study", {})
+    if not isinstance(head, dict):
+        raise InvalidGainError(f"{path}: [study] must be a table")
+    extra = sorted(set(head) - set(STUDY_KEYS))
+    if extra:
+        raise InvalidGainError(f"{path}: unknown keys {extra} in [study]; its keys are "
+                               f"{', '.join(STUDY_KEYS)}")
+    return Study(name=str(head.get("name", Path(path).stem)), fixed=data.get("fixed", {}),
+                 grid=data.get("grid", {}), random=data.get("random", {}),
+                 samples=head.get("samples", 0), seed=head.get("seed", 0),
+                 metrics=head.get("metrics", Study.__dataclass_fields__["metrics"].default))
 
 
 def run_id(settings: dict[str, Any]) -> str:
@@ -154,14 +271,32 @@ def _draw(law: dict[str, list[Any]], rng: np.random.Generator) -> Any:
     return float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
 
 
-def expand(study: Study) -> Iterator[dict[str, Any]]:
-    """Every run's resolved settings (with ``id``), in a deterministic order, lazily."""
+def count_runs(study: Study) -> int:
+    """How many runs ``study`` has, without expanding it."""
+    return math.prod(len(v) for v in study.grid.values()) * (study.samples if study.random
+                                                            else 1)
+
+
+def _draws(study: Study) -> Iterator[dict[str, Any]]:
+    """The random draws in order, generated anew on each call (nothing is kept)."""
+    if not study.random:
+        yield {}
+        return
     rng = np.random.default_rng(study.seed)
-    draws = [{name: _draw(law, rng) for name, law in study.random.items()}
-             for _ in range(study.samples)] if study.random else [{}]
+    for _ in range(study.samples):
+        yield {name: _draw(law, rng) for name, law in study.random.items()}
+
+
+def expand(study: Study) -> Iterator[dict[str, Any]]:
+    """Every run's resolved settings (with ``id``), in a deterministic order, lazily.
+
+    The grid is walked as a product of its axes (a ``range`` axis is never listed) and the
+    random draws are generated again for each grid point from the study's seed, so memory does
+    not grow with the study.
+    """
     names = list(study.grid)
     for combo in itertools.product(*(study.grid[n] for n in names)):
-        for draw in draws:
+        for draw in _draws(study):
             settings = {**study.fixed, **dict(zip(names, combo, strict=True)), **draw}
             yield {"id": run_id(settings), **settings}
 
@@ -169,34 +304,43 @@ def expand(study: Study) -> Iterator[dict[str, Any]]:
 def run_one(settings: dict[str, Any], metrics: tuple[str, ...]) -> dict[str, Any]:
     """Run one study run and return its row (settings, metrics, status, error, wall time).
 
-    A failing simulation does not raise: its error is the row's ``error``.
+    A failing simulation does not raise: its error is the row's ``error`` (a divergence without
+    its diagnosis, which :class:`~clic.errors.SimulationError` keeps apart). A run whose metrics
+    are not finite is a failure too (a table row never holds NaN for "ok").
     """
     from .scenarios import get, run, with_realism
 
     row: dict[str, Any] = dict(settings)
     start = time.perf_counter()
     try:
-        sc = get(str(settings["scenario"]))
+        sc = get(settings["scenario"])
         real = {("seed" if k == "sensor_seed" else k): v for k, v in settings.items()
                 if k in REALISM and v is not None}
         if real:
             sc = with_realism(sc, **real)
         spread = settings.get("theta0_spread")
         if spread is not None:
+            from .validation import positive, whole
+
             truth = sc.make_parametrisation(sc.load_robot()).theta_true
-            u = np.random.default_rng(int(settings.get("theta0_seed", 0))).uniform(
-                -1.0, 1.0, truth.size)
-            sc = replace(sc, theta_hat0=truth * (1.0 + float(spread) * u))
+            u = np.random.default_rng(whole("theta0_seed", settings.get("theta0_seed", 0))
+                                      ).uniform(-1.0, 1.0, truth.size)
+            sc = replace(sc, theta_hat0=truth * (1.0 + positive("theta0_spread", spread,
+                                                                allow_zero=True) * u))
         gains = {k: (None if v == "none" else v) for k, v in settings.items() if k in GAINS}
         result = run(sc, str(settings.get("controller", "clic")),
-                     float(settings.get("rate_hz", 1000.0)), duration=settings.get("duration"),
+                     settings.get("rate_hz", 1000.0), duration=settings.get("duration"),
                      backend=str(settings.get("backend", "auto")), log_every=LOG_EVERY, **gains)
         m = result.params["metrics"]
+        bad = [k for k in metrics if m.get(k) is not None and not math.isfinite(m[k])]
+        if bad:
+            raise SimulationError(f"the metrics {bad} are not finite")
         row.update({k: m.get(k) for k in metrics}, T_e=result.params.get("T_e"), status="ok",
                    error="")
-    except (ClicError, TypeError, ValueError) as exc:  # a gain a controller does not take too
+    except (ClicError, TypeError, ValueError) as exc:
+        text = exc.describe(hint=False) if isinstance(exc, SimulationError) else str(exc)
         row.update({k: None for k in metrics}, T_e=None, status="failed",
-                   error=f"{type(exc).__name__}: {str(exc).split('. Likely cause')[0]}")
+                   error=" ".join(f"{type(exc).__name__}: {text}".split()))  # one line
     row["wall_s"] = time.perf_counter() - start
     return row
 
@@ -207,41 +351,199 @@ def columns(study: Study) -> list[str]:
     return ["id", *dict.fromkeys(settings), *study.metrics, "T_e", "status", "error", "wall_s"]
 
 
-def read_rows(path: Path) -> list[dict[str, str]]:
-    """The complete rows of a study table (a truncated last line is dropped)."""
+@dataclass
+class TableScan:
+    """What :func:`scan_table` found in a study table.
+
+    Attributes:
+        rows: the usable rows, in file order (one per id).
+        lines: the raw text of each usable row, with its newline.
+        dropped: (line number, reason, raw bytes) of every line that was not usable.
+        header: the header's columns (None: no complete header).
+
+    """
+
+    rows: list[dict[str, str]] = field(default_factory=list)
+    lines: list[str] = field(default_factory=list)
+    dropped: list[tuple[int, str, bytes]] = field(default_factory=list)
+    header: list[str] | None = None
+
+
+def _row_problem(row: dict[str, str], metrics: Iterable[str]) -> str | None:
+    """Why a row of the right width cannot be used, or None."""
+    if not _ID.fullmatch(row["id"]):
+        return f"its id {row['id'][:40]!r} is not a run id (16 hex digits)"
+    if row["status"] not in ("ok", "failed"):
+        return f"its status {row['status'][:40]!r} is neither ok nor failed"
+    if row["status"] == "ok":
+        for m in [*metrics, "T_e", "wall_s"]:
+            value = row.get(m, "")
+            if value == "":
+                continue
+            try:
+                if not math.isfinite(float(value)):
+                    return f"it is 'ok' with {m} = {value}"
+            except ValueError:
+                return f"it is 'ok' with {m} = {value[:40]!r}, not a number"
+    return None
+
+
+def scan_table(path: Path, cols: list[str] | None = None,
+               metrics: Iterable[str] = ()) -> TableScan:
+    """Read a study table line by line, keeping what is usable and saying what is not.
+
+    Each row is one line (clic writes no newline inside a field). A line is dropped when it is
+    not complete (no newline: an interrupted write), is not valid UTF-8, does not parse as
+    one CSV record of the header's width (a garbage line, an unterminated quote, too many or
+    too few fields), has an id that is not 16 hex digits or a status that is neither ok nor
+    failed, is "ok" with a metric that is not a finite number, or repeats an id already seen.
+
+    Raises:
+        StudyError: if the table is a folder or another non-file, or its header is not
+            ``cols`` (another study's table).
+
+    """
+    scan = TableScan()
     if not path.exists():
-        return []
-    text = path.read_text()
-    if text and not text.endswith("\n"):  # interrupted mid-line: that run is re-run
-        text = text[:text.rfind("\n") + 1]
-    return list(csv.DictReader(io.StringIO(text)))
+        return scan
+    data = read_regular(path, "study table", 1 << 40, StudyError)
+    raw_lines = data.split(b"\n")
+    last = raw_lines.pop()  # after the final newline: b"" for a complete file
+    if last:
+        raw_lines.append(last)  # marked incomplete below
+    seen: dict[str, int] = {}
+    width = None
+    for number, raw in enumerate(raw_lines, start=1):
+        complete = number < len(raw_lines) or not last
+        if scan.header is None:
+            if not complete:  # an interrupted first write: no header yet
+                break
+            text = raw.decode("utf-8", errors="replace")
+            scan.header = next(csv.reader([text]), [])
+            width = len(scan.header)
+            if cols is not None and scan.header != cols:
+                raise StudyError(f"{path} holds another study's table (its columns differ); "
+                                 "use another --out folder")
+            continue
+        if not complete:
+            scan.dropped.append((number, "an interrupted write: no newline at its end", raw))
+            continue
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError:
+            scan.dropped.append((number, "it is not valid UTF-8", raw))
+            continue
+        try:
+            records = list(csv.reader([text], strict=True))
+        except csv.Error as exc:
+            scan.dropped.append((number, f"it is not a CSV record ({exc})", raw))
+            continue
+        if len(records) != 1 or len(records[0]) != width:
+            got = len(records[0]) if records else 0
+            scan.dropped.append((number, f"it has {got} fields, the header {width}", raw))
+            continue
+        assert scan.header is not None
+        row = dict(zip(scan.header, records[0], strict=True))
+        why = _row_problem(row, metrics)
+        if why is None and row["id"] in seen:
+            why = f"it repeats the id {row['id']} of line {seen[row['id']]}"
+        if why is not None:
+            scan.dropped.append((number, why, raw))
+            continue
+        seen[row["id"]] = number
+        scan.rows.append(row)
+        scan.lines.append(text + "\n")
+    return scan
+
+
+def read_rows(path: str | os.PathLike[str]) -> list[dict[str, str]]:
+    """The usable rows of a study table (:func:`scan_table`: damaged lines left out)."""
+    return scan_table(Path(path)).rows
+
+
+#: the output folders this process holds locked: folder -> (lock file descriptor, depth)
+_HELD: dict[Path, tuple[int, int]] = {}
+
+
+class StudyLock:
+    """An exclusive lock on a study's output folder, held while a study writes into it.
+
+    ``fcntl.flock`` on ``LOCK_NAME`` in the folder, which records who holds it (pid, host,
+    since when); the lock dies with its holder, however it ends (a lock file left by a killed
+    study is free again). A second study on the same folder is refused at once, naming the
+    first. Re-entrant within one process.
+    """
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = Path(folder).resolve()
+        self.path = self.folder / LOCK_NAME
+
+    def __enter__(self) -> StudyLock:
+        import fcntl
+
+        held = _HELD.get(self.folder)
+        if held is not None:
+            _HELD[self.folder] = (held[0], held[1] + 1)
+            return self
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 200, 0).decode("utf-8", "replace").strip() or "another process"
+            os.close(fd)
+            raise StudyError(f"{self.folder} is in use by another study ({holder}): wait for it "
+                             "to finish, or give another --out folder") from None
+        except OSError as exc:
+            os.close(fd)
+            raise StudyError(f"cannot lock {self.path} ({exc.strerror})") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"pid {os.getpid()} on {socket.gethostname()}, since "
+                      f"{time.strftime('%Y-%m-%d %H:%M:%S')}\n".encode(), 0)
+        _HELD[self.folder] = (fd, 1)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        fd, depth = _HELD[self.folder]
+        if depth > 1:
+            _HELD[self.folder] = (fd, depth - 1)
+            return
+        del _HELD[self.folder]
+        with contextlib.suppress(OSError):
+            os.ftruncate(fd, 0)
+        os.close(fd)  # releases the lock
 
 
 class _Table:
-    """The CSV table, appended row by row (one write, flush, fsync each)."""
+    """The CSV table, appended row by row (one write, flush, fsync each); opened under the lock.
 
-    def __init__(self, path: Path, cols: list[str]) -> None:
+    On opening, the lines :func:`scan_table` drops are moved to ``runs.rejected.txt`` (with
+    the reason) and the table is rewritten with the usable rows only, atomically: nothing is
+    lost, and the runs those lines held are run again.
+    """
+
+    def __init__(self, path: Path, cols: list[str], metrics: tuple[str, ...],
+                 say: Callable[[str], None]) -> None:
         self.path, self.cols = path, cols
-        rows = read_rows(path)
-        if rows and list(rows[0]) != cols:
-            raise InvalidGainError(f"{path} holds another study's table (its columns differ); "
-                                   "use another --out folder")
-        self.done = {r["id"] for r in rows}
-        if not rows:  # a fresh table (or only a truncated header): written atomically
-            write_text(path, self._line(dict(zip(cols, cols, strict=True))))
-        else:  # drop a truncated last line by rewriting the complete ones
-            buf = io.StringIO()
-            w = csv.DictWriter(buf, cols, lineterminator="\n")
-            w.writeheader()
-            w.writerows(rows)
-            if buf.getvalue() != path.read_text():
-                write_text(path, buf.getvalue())
+        scan = scan_table(path, cols, metrics)
+        self.done = {r["id"] for r in scan.rows}
+        if scan.dropped:
+            rejected = path.with_name(path.stem + ".rejected.txt")
+            with open(rejected, "ab") as fh:
+                for number, why, raw in scan.dropped:
+                    fh.write(f"# {time.strftime('%Y-%m-%d %H:%M:%S')} {path.name} line "
+                             f"{number}: {why}\n".encode() + raw + b"\n")
+            for number, why, _ in scan.dropped:
+                say(f"{path} line {number} dropped ({why}); its run, if any, is done again "
+                    f"(the line is kept in {rejected.name})")
+        if scan.header is None or scan.dropped:
+            write_text(path, self._line(dict(zip(cols, cols, strict=True))) + "".join(scan.lines))
         self.fh = open(path, "a", buffering=1)  # noqa: SIM115 (closed by close())
 
     def _line(self, row: dict[str, Any]) -> str:
         buf = io.StringIO()
-        csv.DictWriter(buf, self.cols, lineterminator="\n", extrasaction="ignore").writerow(
-            {k: ("" if row.get(k) is None else row.get(k)) for k in self.cols})
+        cells = {k: ("" if row.get(k) is None else " ".join(str(row.get(k)).split()))
+                 for k in self.cols}  # one line per row: no newline inside a field
+        csv.DictWriter(buf, self.cols, lineterminator="\n", extrasaction="ignore").writerow(cells)
         return buf.getvalue()
 
     def append(self, row: dict[str, Any]) -> None:
@@ -254,13 +556,79 @@ class _Table:
         self.fh.close()
 
 
+_ADDRESS = re.compile(r"(?:(tcp|tls|ws|wss|ucx)://)?(\[[0-9a-fA-F:]+\]|[A-Za-z0-9.\-_]+):(\d{1,5})")
+
+
+def check_scheduler_address(address: str) -> tuple[str, str, int]:
+    """(scheme, host, port) of a Dask scheduler address, or a StudyError saying what to give."""
+    how = ("give the scheduler's address, tcp://HOST:PORT (`dask scheduler` prints it; its "
+           "default port is 8786)")
+    if not isinstance(address, str):
+        raise StudyError(f"--scheduler {address!r} is not an address: {how}")
+    if address.startswith(("http://", "https://")):
+        raise StudyError(f"--scheduler {address!r} is a web address (the dashboard's, port 8787 "
+                         f"by default), not the scheduler's: {how}")
+    match = _ADDRESS.fullmatch(address.strip())
+    if match is None or not 0 < int(match.group(3)) < 65536:
+        raise StudyError(f"--scheduler {address!r} is not a Dask scheduler address: {how}")
+    return match.group(1) or "tcp", match.group(2).strip("[]"), int(match.group(3))
+
+
+def probe_scheduler(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
+    """Check that a Dask scheduler answers at ``address`` within ``timeout`` seconds.
+
+    A Dask scheduler greets a new TCP connection with its handshake; a port where nothing
+    listens, a host that does not answer, or a server that is not Dask's (an HTTP server says
+    nothing, or something else) is reported before Dask's client is started (which would wait
+    for ever on a server that accepts the connection and never answers).
+
+    Raises:
+        StudyError: what was found there and how to start a scheduler.
+
+    """
+    scheme, host, port = check_scheduler_address(address)
+    start = ("start a scheduler with `dask scheduler` (it prints its address, tcp://HOST:8786) "
+             "and workers with `dask worker ADDRESS`")
+    if scheme != "tcp":  # TLS and the others are left to Dask's own timeout
+        return
+    try:
+        with socket.create_connection((host, port), timeout=timeout) as sock:
+            sock.settimeout(timeout)
+            try:
+                greeting = sock.recv(4096)
+            except TimeoutError:
+                greeting = None
+    except TimeoutError:
+        raise StudyError(f"no answer from {host}:{port} within {timeout:g} s: {start}") from None
+    except OSError as exc:
+        raise StudyError(f"no Dask scheduler at {address} ({exc.strerror or exc}): {start}"
+                         ) from None
+    if greeting is None:
+        raise StudyError(f"{host}:{port} accepts connections but says nothing within "
+                         f"{timeout:g} s: it is not a Dask scheduler (a scheduler greets its "
+                         f"clients at once); {start}")
+    if b"pickle-protocol" not in greeting:
+        shown = greeting[:40].decode("ascii", "replace").splitlines()[0] if greeting else ""
+        raise StudyError(f"{host}:{port} is not a Dask scheduler (it answered {shown!r}); {start}")
+
+
 @contextlib.contextmanager
-def dask_client(workers: int, scheduler: str | None, dashboard: bool = False) -> Iterator[Any]:
+def dask_client(workers: int, scheduler: str | None, dashboard: bool = False,
+                worker_wait: float = WORKER_WAIT,
+                say: Callable[[str], None] | None = None) -> Iterator[Any]:
     """A Dask client to ``scheduler``, or to a LocalCluster of ``workers`` processes.
 
     The local cluster's workers are single-threaded processes (clic's runs hold the GIL in
-    Python between chunks), its dashboard on a free port of 127.0.0.1 if ``dashboard`` (it
-    needs bokeh); it is shut down on exit.
+    Python between chunks), started ignoring SIGINT (a Ctrl-C at the terminal reaches the
+    whole process group: the client cancels the runs and stops the cluster, the workers do
+    not print tracebacks of their own), its dashboard on a free port of 127.0.0.1 if
+    ``dashboard`` (it needs bokeh); it is shut down on exit. A ``scheduler`` is probed first
+    (:func:`probe_scheduler`), then given ``worker_wait`` seconds to show a worker (``say``
+    is told it waits).
+
+    Raises:
+        StudyError: a scheduler that cannot be reached, is not Dask's, or has no worker.
+
     """
     try:
         from distributed import Client, LocalCluster
@@ -268,22 +636,47 @@ def dask_client(workers: int, scheduler: str | None, dashboard: bool = False) ->
         raise OptionalDependencyError("studies need Dask: pip install -e \".[study]\" "
                                       "(dask[distributed])") from None
     if scheduler is not None:
-        client = Client(scheduler)
+        probe_scheduler(scheduler)
         try:
+            client = Client(scheduler, timeout=CONNECT_TIMEOUT)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise StudyError(f"cannot connect to the Dask scheduler at {scheduler} ({exc})"
+                             ) from None
+        try:
+            if not client.scheduler_info().get("workers"):
+                if say is not None:
+                    say(f"Dask: the scheduler at {scheduler} has no worker yet; waiting up to "
+                        f"{worker_wait:g} s for one")
+                try:
+                    client.wait_for_workers(1, timeout=worker_wait)
+                except TimeoutError:
+                    raise StudyError(f"the Dask scheduler at {scheduler} has no worker after "
+                                     f"{worker_wait:g} s: start some with `dask worker "
+                                     f"{scheduler}`") from None
             yield client
         finally:
             client.close()
         return
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           host="127.0.0.1",
-                           dashboard_address="127.0.0.1:0" if dashboard else None,
-                           silence_logs=40)
+    import signal
+
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # inherited by the worker processes
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the port and memory chatter of a local cluster
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   host="127.0.0.1",
+                                   dashboard_address="127.0.0.1:0" if dashboard else None,
+                                   silence_logs=50)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     client = Client(cluster)
     try:
         yield client
     finally:
-        client.close()
-        cluster.close()
+        with contextlib.suppress(Exception):
+            client.close()
+        with contextlib.suppress(Exception):
+            cluster.close()
 
 
 @dataclass
@@ -296,84 +689,115 @@ class Progress:
     skipped: int = 0
 
 
+def _warn(text: str) -> None:
+    warnings.warn(text, StudyWarning, stacklevel=3)
+
+
 def run_study(study: Study, out: str | os.PathLike[str], *, workers: int = 2,
               scheduler: str | None = None, client: Any = None,
               progress: Callable[[Progress], None] | None = None,
-              on_client: Callable[[Any], None] | None = None) -> Path:
+              on_client: Callable[[Any], None] | None = None,
+              say: Callable[[str], None] | None = None, worker_wait: float = WORKER_WAIT) -> Path:
     """Run the runs of ``study`` that ``out/runs.csv`` does not hold yet; return the table.
 
-    ``workers = 0`` runs them in this process, one after the other (the reference the Dask
-    runs are compared with); otherwise a Dask ``client`` (given, or made by
+    The output folder is locked for the whole study (:class:`StudyLock`): a second study on it
+    is refused. ``workers = 0`` runs them in this process, one after the other (the reference
+    the Dask runs are compared with); otherwise a Dask ``client`` (given, or made by
     :func:`dask_client` from ``workers`` / ``scheduler``; ``on_client`` sees it first, e.g.
-    to print its dashboard). Ctrl-C cancels the runs in flight and raises KeyboardInterrupt;
-    the rows written so far stay.
+    to print its dashboard). The runs are generated lazily (:func:`expand`): the client holds
+    the ones in flight only. ``say`` gets one line per thing worth telling (a damaged table
+    line dropped, a wait for workers; default: a :class:`StudyWarning`). Ctrl-C cancels the
+    runs in flight and raises KeyboardInterrupt; the rows written so far stay.
+
+    Raises:
+        StudyError: the folder is in use, the table is not a file, the scheduler is unusable.
+
     """
+    say = say or _warn
     folder = check_output_dir(out)
-    table = _Table(folder / "runs.csv", columns(study))
-    state = Progress(total=0)
-    todo = []
-    for settings in expand(study):
-        state.total += 1
-        if settings["id"] in table.done:
-            state.skipped += 1
-        else:
-            todo.append(settings)
+    with StudyLock(folder):
+        table = _Table(folder / "runs.csv", columns(study), study.metrics, say)
+        state = Progress(total=count_runs(study))
+        done = table.done
 
-    def record(row: dict[str, Any]) -> None:
-        table.append(row)
-        state.done += 1
-        state.failed += row["status"] != "ok"
-        if progress is not None:
-            progress(state)
+        def todo() -> Iterator[dict[str, Any]]:
+            for settings in expand(study):
+                if settings["id"] in done:
+                    state.skipped += 1
+                    if progress is not None and state.skipped % 1000 == 0:
+                        progress(state)
+                else:
+                    yield settings
 
-    try:
-        if progress is not None:
-            progress(state)
-        if workers == 0 and client is None and scheduler is None:
-            for settings in todo:
-                record(run_one(settings, study.metrics))
-        elif client is not None:
-            _submit_all(client, todo, study.metrics, record)
-        else:
-            with dask_client(workers, scheduler, dashboard=on_client is not None) as c:
-                if on_client is not None:
-                    on_client(c)
-                _submit_all(c, todo, study.metrics, record)
-    finally:
-        table.close()
+        def record(row: dict[str, Any]) -> None:
+            table.append(row)
+            state.done += 1
+            state.failed += row["status"] != "ok"
+            if progress is not None:
+                progress(state)
+
+        try:
+            if progress is not None:
+                progress(state)
+            if workers == 0 and client is None and scheduler is None:
+                for settings in todo():
+                    record(run_one(settings, study.metrics))
+            elif client is not None:
+                _submit_all(client, todo(), study.metrics, record)
+            else:
+                with dask_client(workers, scheduler, dashboard=on_client is not None,
+                                 worker_wait=worker_wait, say=say) as c:
+                    if on_client is not None:
+                        on_client(c)
+                    _submit_all(c, todo(), study.metrics, record)
+            if progress is not None:
+                progress(state)
+        finally:
+            table.close()
     return table.path
 
 
-def _submit_all(client: Any, todo: list[dict[str, Any]], metrics: tuple[str, ...],
+def _submit_all(client: Any, todo: Iterator[dict[str, Any]], metrics: tuple[str, ...],
                 record: Callable[[dict[str, Any]], None]) -> None:
     """Submit ``todo`` with a bounded number in flight; record rows as they complete."""
     from distributed import as_completed
 
     n_workers = max(1, len(client.scheduler_info().get("workers", {})))
     limit = IN_FLIGHT_PER_WORKER * n_workers
-    pending = iter(todo)
     first = [client.submit(run_one, s, metrics, key=f"clic-run-{s['id']}", pure=False)
-             for s in itertools.islice(pending, limit)]
+             for s in itertools.islice(todo, limit)]
     done = as_completed(first)
     try:
         for future in done:
             record(future.result())
             future.release()
-            nxt = next(pending, None)
+            nxt = next(todo, None)
             if nxt is not None:
                 done.add(client.submit(run_one, nxt, metrics, key=f"clic-run-{nxt['id']}",
                                        pure=False))
     except BaseException:
-        client.cancel(list(done.futures))
+        with contextlib.suppress(Exception):
+            client.cancel(list(done.futures))
         raise
 
 
 def summarise(study: Study, rows: list[dict[str, str]]) -> str:
-    """Per axis value: runs, success rate, and the median of each metric (Markdown)."""
+    """Per axis value: runs, success rate, and the median of each metric (Markdown).
+
+    Only the rows of this study count (a table may also hold runs of an earlier version of
+    it, with the same columns).
+    """
+    ids = {s["id"] for s in expand(study)} if count_runs(study) <= 1_000_000 else None
+    if ids is not None:
+        rows = [r for r in rows if r["id"] in ids]
     lines = [f"# Study {study.name}: {len(rows)} runs", ""]
     ok = [r for r in rows if r["status"] == "ok"]
     lines.append(f"{len(ok)} succeeded, {len(rows) - len(ok)} failed.")
     lines.append("")
+    if "theta_rel_error" in study.metrics:
+        lines += ["theta_rel_error is measured against the plant's parameters in the "
+                  "controller's base at the end of each run (a payload or scaled inertias move "
+                  "them; armature and Coulomb friction have no place in that base).", ""]
     for axis in study.axes:
         values = list(dict.fromkeys(r.get(axis, "") for r in rows))
         if len(values) > 12:  # a continuous random axis: by quartile bins

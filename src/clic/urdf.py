@@ -17,6 +17,7 @@ DTD or an entity is refused before anything is resolved.
 from __future__ import annotations
 
 import os
+import re
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,6 +27,7 @@ from lxml import etree
 from numpy.typing import NDArray
 
 from .errors import ClosureError, UrdfError, UrdfNotFoundError
+from .files import read_regular
 
 __all__ = [
     "CONSTRAINT_TYPES",
@@ -82,6 +84,7 @@ class UrdfDocument:
     joints: dict[str, str]  # joint name -> URDF joint type
     constraints: list[ConstraintSpec] = field(default_factory=list)
     actuated: list[str] = field(default_factory=list)
+    floating: str | None = None  # why the robot looks floating-base (None: it does not)
 
 
 @dataclass(frozen=True)
@@ -105,6 +108,10 @@ _ERD_ROBOTS: dict[str, tuple[str, tuple[str, ...]]] = {
     "z1": ("z1_description/urdf/z1.urdf", ("jointGripper",)),
     "xarm7": ("xarm_description/urdf/xarm7.urdf", ()),
     "kinova": ("kinova_description/robots/kinova.urdf", ()),
+    # (their gripper joints share the name of a link: Pinocchio cannot lock them)
+    "so100": ("so_arm_description/urdf/so100.urdf", ()),
+    "so101": ("so_arm_description/urdf/so101.urdf", ()),
+    "finger_edu": ("finger_edu_description/robots/finger_edu.urdf", ()),
 }
 
 # Robots shipped with clic in urdf/.
@@ -162,6 +169,9 @@ def resolve_robot(name_or_path: str | os.PathLike[str]) -> RobotSource:
             text, share / "example-robot-data" / "robots" / rel, (str(share),), locked
         )
     path = Path(text).expanduser()
+    if path.exists() and not path.is_file():
+        kind = "a folder" if path.is_dir() else "not a regular file (a device, a FIFO, ...)"
+        raise UrdfNotFoundError(f"URDF path {text!r} is {kind}: give a URDF file")
     if path.is_file():
         dirs = [str(path.resolve().parent)]
         try:
@@ -244,13 +254,13 @@ def parse_urdf(source: str | os.PathLike[str], *, is_xml: bool = False) -> UrdfD
         label = "<xml text>"
     else:
         path = Path(os.fspath(source))
-        if not path.is_file():
+        if not path.exists():
             raise UrdfNotFoundError(f"URDF file {str(path)!r} does not exist: check the path")
         size = path.stat().st_size
-        if size > MAX_URDF_BYTES:
+        if path.is_file() and size > MAX_URDF_BYTES:
             raise UrdfError(f"{path}: {size / 2**20:.0f} MB is not a URDF (clic reads files up to "
                             f"{MAX_URDF_BYTES >> 20} MB; meshes live in files of their own)")
-        raw = path.read_bytes()
+        raw = read_regular(path, "URDF file", MAX_URDF_BYTES, UrdfError)  # no device or FIFO
         label = str(path)
     dtd = (f"{label}: DTDs and entity declarations are not allowed in URDF files (they can "
            "read local files); remove the <!DOCTYPE ...> block")
@@ -298,6 +308,7 @@ def parse_urdf(source: str | os.PathLike[str], *, is_xml: bool = False) -> UrdfD
                 )
             if jname not in actuated:
                 actuated.append(jname)
+    floating = floating_base_reason(root, path, closed=bool(constraints))
     # urdfdom does not know <constraint>; drop it from the text handed to Pinocchio.
     for el in root.findall("constraint"):
         root.remove(el)
@@ -310,4 +321,66 @@ def parse_urdf(source: str | os.PathLike[str], *, is_xml: bool = False) -> UrdfD
         joints=joints,
         constraints=constraints,
         actuated=actuated,
+        floating=floating,
     )
+
+
+#: movable joints a chain from the root body needs to count as a limb (a leg, an arm)
+LIMB_JOINTS = 2
+
+
+def floating_base_reason(root: etree._Element, path: Path | None, closed: bool = False
+                         ) -> str | None:
+    """Why a URDF looks like a floating-base robot (legged, mobile), or None.
+
+    URDF does not say whether a robot's root is bolted to the world; clic always bolts it
+    (fixed base). Two signs that it should not be: an SRDF beside the URDF (``../srdf/*.srdf``
+    or the URDF's folder, the one named as the URDF if there is one) declaring a floating or
+    planar ``<virtual_joint>``, or (for a tree; the chains of a ``closed`` mechanism meet
+    again) a root body
+    from which several limbs (chains of LIMB_JOINTS or more movable joints) branch, as the legs
+    of a quadruped or a humanoid do.
+    """
+    if path is not None:
+        for folder in (path.parent.parent / "srdf", path.parent):
+            found = sorted(folder.glob("*.srdf"))[:20]
+            for srdf in [s for s in found if s.stem == path.stem] or found:
+                try:
+                    text = srdf.read_text(errors="replace")[: 1 << 20]
+                except OSError:
+                    continue
+                match = re.search(r'<virtual_joint[^>]*type\s*=\s*"(floating|planar)"', text)
+                if match:
+                    return f"its SRDF {srdf.name} declares a {match.group(1)} virtual joint"
+    if closed:
+        return None
+    children: dict[str, list[tuple[str, str]]] = {}
+    has_parent = set()
+    for j in root.findall("joint"):
+        parent, child = j.find("parent"), j.find("child")
+        if parent is None or child is None:
+            continue
+        children.setdefault(parent.get("link", ""), []).append((child.get("link", ""),
+                                                                 j.get("type", "")))
+        has_parent.add(child.get("link", ""))
+    roots = [el.get("name", "") for el in root.findall("link") if el.get("name") not in has_parent]
+    if len(roots) != 1:
+        return None
+
+    def depth(link: str, seen: frozenset[str]) -> int:  # movable joints on the longest chain
+        return max((depth(c, seen | {c}) + (t != "fixed") for c, t in children.get(link, [])
+                    if c not in seen), default=0)
+
+    body, stack, limbs = {roots[0]}, [roots[0]], 0
+    while stack:  # the root body: the links welded to the root link
+        link = stack.pop()
+        for child, jtype in children.get(link, []):
+            if jtype == "fixed" and child not in body:
+                body.add(child)
+                stack.append(child)
+            elif jtype != "fixed" and 1 + depth(child, frozenset(body | {child})) >= LIMB_JOINTS:
+                limbs += 1
+    if limbs >= 2:
+        return (f"{limbs} limbs branch from its root link {roots[0]!r}, as from a legged or "
+                "mobile robot's base")
+    return None

@@ -1,16 +1,29 @@
-"""Checks applied at the library's boundary (shapes, finiteness, positivity)."""
+"""Checks applied at the library's boundary (types, shapes, finiteness, positivity, sizes).
+
+Every setting a user gives goes through one of these helpers, so the same bad value gives the
+same :class:`~clic.errors.ClicError` wherever it enters and on both backends: a string, a bool,
+None or a list where a number is meant, NaN or infinity, a value out of range, a whole number
+that is not whole, or a size that would not fit in memory.
+"""
 
 from __future__ import annotations
+
+import numbers
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .errors import InvalidGainError, NonFiniteError, ShapeError
 
-__all__ = ["all_finite", "as_matrix", "as_vector", "finite_output", "positive", "positive_gain"]
+__all__ = ["all_finite", "as_matrix", "as_vector", "available_memory", "check_allocation",
+           "finite_output", "number", "positive", "positive_gain", "real_array", "unit_vector",
+           "whole"]
 
 
 _F64 = np.dtype(np.float64)
+#: numpy kinds accepted as numbers: signed and unsigned integers, floats (not bool, str, object)
+_NUMERIC_KINDS = "iuf"
 
 
 def all_finite(*arrays: NDArray[np.float64]) -> bool:
@@ -27,18 +40,80 @@ def all_finite(*arrays: NDArray[np.float64]) -> bool:
     return all(bool(np.all(np.isfinite(a))) for a in arrays)
 
 
+def _describe(value: object) -> str:
+    text = repr(value)
+    return f"{text[:60]}{'...' if len(text) > 60 else ''} ({type(value).__name__})"
+
+
+def number(name: str, value: object) -> float:
+    """``value`` as a float, if it is a real number (not a bool, a string, None or a sequence).
+
+    Raises:
+        InvalidGainError: naming ``name`` and what was given.
+
+    """
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value[()]
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise InvalidGainError(f"{name} must be a number, got {_describe(value)}")
+    try:
+        return float(value)
+    except OverflowError:  # an int beyond 1.8e308
+        raise InvalidGainError(f"{name}={value!r} is too large for double precision") from None
+
+
+def whole(name: str, value: object, lo: int = 0, hi: int | None = None) -> int:
+    """``value`` as an int, if it is a whole number in lo..hi (a float without fraction too).
+
+    Raises:
+        InvalidGainError: for anything else (a bool, a fraction, NaN, a string, out of range).
+
+    """
+    span = f"{lo}..{hi}" if hi is not None else f">= {lo}"
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value[()]
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise InvalidGainError(f"{name} must be a whole number ({span}), got {_describe(value)}")
+    if isinstance(value, numbers.Integral):
+        out = int(value)
+    else:
+        v = float(value)
+        if not (np.isfinite(v) and v == int(v)):
+            raise InvalidGainError(f"{name}={value!r} must be a whole number ({span})")
+        out = int(v)
+    if out < lo or (hi is not None and out > hi):
+        raise InvalidGainError(f"{name}={value!r} must be a whole number in {span}")
+    return out
+
+
+def real_array(name: str, value: object) -> NDArray[np.float64]:
+    """``value`` (a number or an array-like of numbers) as a float array, any shape.
+
+    Raises:
+        ShapeError: if it is not numbers (strings, None, ragged lists, objects).
+
+    """
+    try:
+        arr = np.asarray(value)
+    except (ValueError, TypeError) as exc:  # ragged nesting
+        raise ShapeError(f"{name} must be numbers, got {_describe(value)} ({exc})") from None
+    if arr.dtype.kind not in _NUMERIC_KINDS:
+        raise ShapeError(f"{name} must be numbers, got {_describe(value)}")
+    return arr.astype(float, copy=False)
+
+
 def as_vector(name: str, value: ArrayLike, n: int) -> NDArray[np.float64]:
     """Return ``value`` as a finite float vector of length ``n``.
 
     Raises:
-        ShapeError: if the size is not ``n``.
+        ShapeError: if the size is not ``n`` or the entries are not numbers.
         NonFiniteError: if an entry is NaN or infinite.
 
     """
     if type(value) is np.ndarray and value.dtype is _F64 and value.shape == (n,):
         if all_finite(value):  # the control loop's fast path
             return value
-    arr = np.asarray(value, dtype=float)
+    arr = real_array(name, value)
     if arr.ndim == 0 or arr.reshape(-1).size != n or arr.ndim > 1 and arr.squeeze().ndim > 1:
         raise ShapeError(f"{name} has shape {arr.shape} but the robot has n={n}: pass {n} values")
     arr = arr.reshape(n)
@@ -49,7 +124,7 @@ def as_vector(name: str, value: ArrayLike, n: int) -> NDArray[np.float64]:
 
 def as_matrix(name: str, value: ArrayLike, shape: tuple[int, int]) -> NDArray[np.float64]:
     """Return ``value`` as a finite float matrix of the given shape."""
-    arr = np.asarray(value, dtype=float)
+    arr = real_array(name, value)
     if arr.shape != shape:
         raise ShapeError(f"{name}.shape={arr.shape} but {shape} is required")
     if not np.all(np.isfinite(arr)):
@@ -57,9 +132,29 @@ def as_matrix(name: str, value: ArrayLike, shape: tuple[int, int]) -> NDArray[np
     return arr
 
 
-def positive(name: str, value: float, *, allow_zero: bool = False) -> float:
-    """Return ``value`` as a float after checking it is (strictly) positive and finite."""
-    v = float(value)
+def unit_vector(name: str, value: ArrayLike) -> NDArray[np.float64]:
+    """``value`` (3 finite numbers, not all zero) scaled to unit length, without overflow.
+
+    The vector is divided by its largest entry before its norm is taken, so components of any
+    finite size (1e-300 or 1e300) give the same direction.
+
+    Raises:
+        ShapeError: if it is not 3 finite numbers, or is zero (no direction).
+
+    """
+    arr = real_array(name, value)
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ShapeError(f"{name}={value!r} must be 3 finite numbers")
+    scale = float(np.abs(arr).max())
+    if scale == 0.0:
+        raise ShapeError(f"{name} is zero ({value!r}): give a direction")
+    arr = arr / scale
+    return arr / float(np.linalg.norm(arr))
+
+
+def positive(name: str, value: object, *, allow_zero: bool = False) -> float:
+    """Return ``value`` as a float after checking it is a (strictly) positive finite number."""
+    v = number(name, value)
     ok = np.isfinite(v) and (v >= 0.0 if allow_zero else v > 0.0)
     if not ok:
         bound = ">= 0" if allow_zero else "> 0"
@@ -73,13 +168,70 @@ def positive_gain(name: str, value: ArrayLike, n: int, *,
 
     ``allow_zero`` accepts zero entries too (a friction level, an armature).
     """
-    arr = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy() if np.ndim(value) == 0 \
-        else as_vector(name, value, n)
+    if np.ndim(value) == 0:
+        arr = np.full(n, positive(name, value, allow_zero=allow_zero))
+    else:
+        arr = as_vector(name, value, n)
     if not np.all(np.isfinite(arr)) or np.any(arr < 0 if allow_zero else arr <= 0):
         bound = ">= 0" if allow_zero else "> 0"
         raise InvalidGainError(f"{name}={value!r} must be finite and {bound} (scalar or {n} "
                                "entries)")
     return arr
+
+
+def _read_number(path: str, field: str | None = None) -> int | None:
+    """A number from a /proc or /sys file (the value of ``field``, in kB, if given)."""
+    try:
+        text = Path(path).read_text()
+    except OSError:
+        return None
+    try:
+        if field is None:
+            return int(text.split()[0])
+        for line in text.splitlines():
+            if line.startswith(field):
+                return int(line.split()[1]) * 1024
+    except (ValueError, IndexError):
+        pass
+    return None
+
+
+def available_memory() -> int:
+    """[bytes] memory this process can still allocate, or 8 GiB if nothing says.
+
+    The least of: the machine's MemAvailable, the room left under this process' address-space
+    limit (``ulimit -v``) and under its cgroup's memory limit (a container's).
+    """
+    import resource
+
+    room = [v for v in (_read_number("/proc/meminfo", "MemAvailable:"),) if v is not None]
+    soft = resource.getrlimit(resource.RLIMIT_AS)[0]
+    size = _read_number("/proc/self/status", "VmSize:")
+    if soft != resource.RLIM_INFINITY and size is not None:
+        room.append(max(soft - size, 0))
+    limit = _read_number("/sys/fs/cgroup/memory.max")
+    used = _read_number("/sys/fs/cgroup/memory.current")
+    if limit is not None and used is not None:
+        room.append(max(limit - used, 0))
+    return min(room) if room else 8 << 30
+
+
+def check_allocation(what: str, count: float, bytes_each: float, fix: str,
+                     limit: int | None = None) -> None:
+    """Refuse, before allocating it, an array of ``count`` items that would not fit.
+
+    ``limit``: [bytes] at most this (default: half the memory available now).
+
+    Raises:
+        InvalidGainError: naming what, how much it needs, what is available, and ``fix``.
+
+    """
+    need = float(count) * float(bytes_each)
+    allowed = available_memory() // 2 if limit is None else limit
+    if not need <= allowed:
+        raise InvalidGainError(f"{what} needs {need / 2**30:.3g} GiB ({count:.4g} x "
+                               f"{bytes_each:g} bytes), more than the {allowed / 2**30:.3g} GiB "
+                               f"available: {fix}")
 
 
 def finite_output(what: str, value: NDArray[np.float64], q: NDArray[np.float64],

@@ -25,9 +25,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import InvalidGainError, ShapeError
+from .errors import ClicError, InvalidGainError, NonFiniteError, ShapeError
 from .forces import ForceProfile, sample_forces
-from .validation import positive
+from .validation import number, positive, real_array, unit_vector
 
 __all__ = ["KERNEL_ENVIRONMENTS", "WALL_LAWS", "WALL_ROW", "Combined", "Environment",
            "LinearAnchor", "PrescribedForce", "Spring", "Wall", "as_environment"]
@@ -39,7 +39,7 @@ WALL_ROW = 12
 
 
 def _vec3(name: str, value: ArrayLike) -> NDArray[np.float64]:
-    arr = np.asarray(value, dtype=float)
+    arr = real_array(name, value)
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
         raise ShapeError(f"{name}={value!r} must be 3 finite numbers (world frame)")
     return arr
@@ -47,15 +47,25 @@ def _vec3(name: str, value: ArrayLike) -> NDArray[np.float64]:
 
 def _gain3(name: str, value: ArrayLike) -> NDArray[np.float64]:
     """A scalar or 3x3 symmetric positive semi-definite matrix, as 3x3."""
-    arr = np.asarray(value, dtype=float)
+    arr = real_array(name, value)
     if arr.ndim == 0:
         arr = float(arr) * np.eye(3)
-    if arr.shape != (3, 3) or not np.all(np.isfinite(arr)):
+    if arr.shape != (3, 3):
         raise ShapeError(f"{name} must be a scalar or a 3x3 matrix, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise InvalidGainError(f"{name}={value!r} must be finite")
     if np.abs(arr - arr.T).max() > 1e-12 * max(1.0, np.abs(arr).max()) or \
             np.linalg.eigvalsh(arr)[0] < 0:
         raise InvalidGainError(f"{name} must be symmetric positive semi-definite")
     return arr
+
+
+def wall_overflow(stiffness: float, delta: float) -> NonFiniteError:
+    """The error of a wall whose force overflows double precision (both backends word it so)."""
+    return NonFiniteError(
+        f"the wall's force is not finite (stiffness {stiffness:.3g}, penetration "
+        f"{delta:.3g} m): it overflows double precision; check the wall's stiffness and "
+        "damping, and whether the robot starts inside the wall")
 
 
 class Environment:
@@ -164,20 +174,20 @@ class Wall(Environment):
     v_slip: float = 1e-3
 
     def __post_init__(self) -> None:
-        normal = _vec3("normal", self.normal)
-        size = float(np.linalg.norm(normal))
-        if size < 1e-12:
-            raise ShapeError("the wall's normal is zero: give its outward direction")
         object.__setattr__(self, "point", _vec3("point", self.point))
-        object.__setattr__(self, "normal", normal / size)
+        object.__setattr__(self, "normal", unit_vector("the wall's normal", self.normal))
         positive("stiffness", self.stiffness)
         positive("damping", self.damping, allow_zero=True)
         positive("mu", self.mu, allow_zero=True)
         positive("v_slip", self.v_slip)
-        if self.law not in WALL_LAWS:
+        if not isinstance(self.law, str) or self.law not in WALL_LAWS:
             raise InvalidGainError(f"law={self.law!r}: use one of {', '.join(WALL_LAWS)}")
-        if not (np.isfinite(self.exponent) and self.exponent >= 1.0):
-            raise InvalidGainError(f"exponent={self.exponent!r} must be >= 1")
+        exponent = number("exponent", self.exponent)
+        if not (np.isfinite(exponent) and exponent >= 1.0):
+            raise InvalidGainError(f"exponent={self.exponent!r} must be finite and >= 1")
+        for name in ("stiffness", "damping", "mu", "v_slip"):
+            object.__setattr__(self, name, number(name, getattr(self, name)))
+        object.__setattr__(self, "exponent", exponent)
 
     def penetration(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
         """Delta = (p0 - p) . n at every position of ``p`` (shape (..., 3))."""
@@ -195,16 +205,19 @@ class Wall(Environment):
         if delta <= 0.0:
             return np.zeros(3)
         rate = -float(v @ n)
-        if self.law == "kelvin_voigt":
-            fn = self.stiffness * delta + self.damping * rate
-        else:
-            de = delta ** self.exponent
-            fn = self.stiffness * de + self.damping * de * rate
-        fn = max(0.0, fn)
-        f = fn * n
-        if self.mu > 0.0:
-            vt = v - (v @ n) * n
-            f = f - self.mu * fn * vt / np.sqrt(vt @ vt + self.v_slip ** 2)
+        with np.errstate(over="ignore", invalid="ignore"):  # an overflow is refused below
+            if self.law == "kelvin_voigt":
+                fn = self.stiffness * delta + self.damping * rate
+            else:
+                de = float(np.power(delta, self.exponent))
+                fn = self.stiffness * de + self.damping * de * rate
+            fn = max(0.0, fn) if fn == fn else fn  # max() would drop a NaN
+            f = fn * n
+            if self.mu > 0.0:
+                vt = v - (v @ n) * n
+                f = f - self.mu * fn * vt / np.sqrt(vt @ vt + self.v_slip ** 2)
+        if not np.all(np.isfinite(f)):
+            raise wall_overflow(self.stiffness, delta)
         return f
 
     @property
@@ -259,19 +272,49 @@ class Spring(Environment):
         object.__setattr__(self, "anchor", anchor)
         object.__setattr__(self, "stiffness", _gain3("stiffness", self.stiffness))
         object.__setattr__(self, "damping", _gain3("damping", self.damping))
+        self.anchor_at(np.array([0.0, 1e-3]))  # refuse an anchor the loops cannot evaluate
 
-    def force(self, t: float, p: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
-        """K (a(t) - p) + D (da/dt(t) - v)."""
-        a, da = self.anchor(np.array(t))  # type: ignore[operator]
-        return self.stiffness @ (a - p) + self.damping @ (da - v)
+    def anchor_at(self, t: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(a(t), da/dt(t)) at every time of ``t``, each of shape t.shape + (3,), checked.
+
+        Both backends evaluate the anchor on arrays of times (the Python loop on one-element
+        arrays, the compiled loop on a chunk's ticks and stage times), so an anchor that
+        handles only a scalar t fails alike on both: :meth:`__post_init__` tries it once.
+
+        Raises:
+            ShapeError: if the anchor fails on an array of times or returns anything but a
+                pair of t.shape + (3,) (or (3,)) arrays.
+
+        """
+        t = np.asarray(t, dtype=float)
+        shape = (*t.shape, 3)
+        contract = ("a spring's anchor takes an array of times t and returns (a, da/dt), each "
+                    "of shape t.shape + (3,) or (3,) [m, m/s]")
+        try:
+            out = self.anchor(t)  # type: ignore[operator]
+        except ClicError:
+            raise
+        except Exception as exc:  # the user's callable: whatever it raises is reported
+            raise ShapeError(f"the spring's anchor failed on times of shape {t.shape} "
+                             f"({type(exc).__name__}: {exc}); {contract}") from None
+        if not isinstance(out, (tuple, list)) or len(out) != 2:
+            raise ShapeError(f"the spring's anchor returned {type(out).__name__}; {contract}")
+        parts = []
+        for name, value in zip(("position", "velocity"), out, strict=True):
+            arr = real_array(f"the spring's anchor {name}", value)
+            if arr.shape not in (shape, (3,)):
+                raise ShapeError(f"the spring's anchor {name} has shape {arr.shape} for times "
+                                 f"of shape {t.shape}; {contract}")
+            if not np.all(np.isfinite(arr)):
+                raise NonFiniteError(f"the spring's anchor {name} is not finite at some time "
+                                     f"in [{t.min():.4f}, {t.max():.4f}] s")
+            parts.append(np.broadcast_to(arr, shape))
+        return parts[0], parts[1]
 
     def time_part(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
         """K a(t) + D da/dt(t)."""
-        t = np.asarray(t, dtype=float)
-        a, da = self.anchor(t)  # type: ignore[operator]
-        shape = (*t.shape, 3)  # an anchor may return one (3,) point for every time
-        return (np.broadcast_to(np.asarray(a, dtype=float), shape) @ self.stiffness.T
-                + np.broadcast_to(np.asarray(da, dtype=float), shape) @ self.damping.T)
+        a, da = self.anchor_at(t)
+        return a @ self.stiffness.T + da @ self.damping.T
 
     @property
     def spring_K(self) -> NDArray[np.float64]:

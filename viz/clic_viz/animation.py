@@ -28,13 +28,14 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from clic.errors import InvalidGainError
 from clic.model import Robot
 from clic.sim import Result
 
 from ._deps import require
 from .scene import Arrow, RobotGeometry, draw_wall
 
-__all__ = ["FORCE_SCALE", "animate", "frame_times"]
+__all__ = ["FORCE_SCALE", "MAX_ARROW", "MAX_FRAMES", "animate", "check_frames", "frame_times"]
 
 #: [m/N] default arrow length per newton of interaction force
 FORCE_SCALE = 0.02
@@ -50,10 +51,41 @@ WALL_SIZE, WALL_THICKNESS = 0.6, 0.02
 WALL_STRIP = 0.04
 
 
+#: the most animation frames a page holds (11 min at 30 fps; the 18 s five-bar's 541 weigh 4 MB)
+MAX_FRAMES = 20_000
+#: [m] the longest force arrow drawn (it is built of pieces of a few centimetres each)
+MAX_ARROW = 10.0
+
+
+def check_frames(t_end: float, fps: float, speed: float) -> int:
+    """How many frames an animation of ``t_end`` s has, refused beyond MAX_FRAMES.
+
+    Raises:
+        InvalidGainError: naming the count, the limit and the options that set it.
+
+    """
+    count = t_end * fps / speed + 1
+    if not count <= MAX_FRAMES:
+        raise InvalidGainError(
+            f"the animation would have {count:.4g} frames ({t_end:g} s at {fps:g} frames per "
+            f"second, speed {speed:g}), more than the {MAX_FRAMES} a page can hold: lower --fps "
+            "or --duration, or raise --speed")
+    return int(np.floor(t_end * fps / speed + 1e-9)) + 1
+
+
 def frame_times(t_end: float, fps: float, speed: float) -> np.ndarray:
     """Simulation times [s] shown by the animation frames (``fps`` frames per wall second)."""
-    count = int(np.floor(t_end * fps / speed + 1e-9)) + 1
-    return np.arange(count) * speed / fps
+    return np.arange(check_frames(t_end, fps, speed)) * speed / fps
+
+
+def _arrow_length(fmax: float, force_scale: float, what: str) -> float:
+    """[m] the longest arrow of forces up to ``fmax`` [N], refused beyond MAX_ARROW."""
+    length = fmax * force_scale
+    if not length <= MAX_ARROW:
+        raise InvalidGainError(f"the {what} arrow would be {length:.3g} m long ({fmax:.3g} N at "
+                               f"{force_scale:g} m/N), more than the {MAX_ARROW:g} m the scene "
+                               "draws: lower --force-scale")
+    return max(length, 0.05)
 
 
 def _encourages(result: Result, k: int) -> bool:
@@ -87,8 +119,10 @@ def animate(result: Result, robot: Robot, vis=None, *, fps: float = 30.0, speed:
     g = require("meshcat.geometry")
     anim_mod = require("meshcat.animation")
     tf = require("meshcat.transformations")
-    if not (fps > 0 and speed > 0 and force_scale > 0):
-        raise ValueError(f"fps={fps}, speed={speed}, force_scale={force_scale} must be > 0")
+    if not (np.isfinite([fps, speed, force_scale]).all() and fps > 0 and speed > 0
+            and force_scale > 0):
+        raise InvalidGainError(f"fps={fps}, speed={speed}, force_scale={force_scale} must be "
+                               "finite and > 0")
     frame = frame or result.params.get("frame")
     vis = vis if vis is not None else meshcat.Visualizer()
     vis.delete()
@@ -118,11 +152,13 @@ def animate(result: Result, robot: Robot, vis=None, *, fps: float = 30.0, speed:
     arrows = measured = None
     if frame is not None:
         fmax = float(np.max(np.linalg.norm(f_e, axis=1))) if f_e.size else 0.0
-        arrows = (Arrow(root["force/encourage"], ENCOURAGE_RGB, max(fmax * force_scale, 0.05)),
-                  Arrow(root["force/suppress"], SUPPRESS_RGB, max(fmax * force_scale, 0.05)))
+        length = _arrow_length(fmax, force_scale, "force")
+        arrows = (Arrow(root["force/encourage"], ENCOURAGE_RGB, length),
+                  Arrow(root["force/suppress"], SUPPRESS_RGB, length))
         if f_meas is not None:
             mmax = float(np.max(np.linalg.norm(f_meas, axis=1))) if f_meas.size else 0.0
-            measured = Arrow(root["force/measured"], MEASURED_RGB, max(mmax * force_scale, 0.05),
+            measured = Arrow(root["force/measured"], MEASURED_RGB,
+                             _arrow_length(mmax, force_scale, "measured force"),
                              radius=MEASURED_RADIUS)
         tracer = robot.clone()
         path = np.array([tracer.frame_position(q, frame) for q in result.q[:: max(1, t.size // 2000)]])

@@ -69,6 +69,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--frame", default=None,
                    help="frame where the force acts, for --robot other than five_bar "
                         "(default: the tool frame)")
+    p.add_argument("--ignore-effort", action="store_true",
+                   help="with --robot: run although the URDF's effort limits are below the "
+                        "gravity torque (placeholders); the divergence guard then does not bound "
+                        "the torque")
     p.add_argument("--case", type=int, choices=(1, 2), default=1,
                    help="the paper's impedance profile: 1 (Kd = 21 I) or 2 (Kd = 30 I); default 1")
     p.add_argument("--controller", choices=list(CONTROLLERS), default="clic", metavar="NAME",
@@ -132,7 +136,8 @@ def _scenario(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     elif args.robot == "five_bar":
         scenario = paper_case(args.case)
     else:
-        scenario = generic_scenario(args.robot, frame=args.frame)
+        scenario = generic_scenario(args.robot, frame=args.frame,
+                                    effort_limits="ignore" if args.ignore_effort else "urdf")
     overrides = {kw: getattr(args, opt) for opt, kw in REALISM.items()
                  if getattr(args, opt) is not None}
     if overrides:
@@ -144,7 +149,7 @@ def _scenario(args: argparse.Namespace):  # type: ignore[no-untyped-def]
 
 def _run(args: argparse.Namespace) -> int:
     """Check, simulate (Ctrl-C: status 130), then show until Ctrl-C (status 0)."""
-    from .animation import animate
+    from .animation import animate, check_frames
     from .scene import check_meshes
     from .server import meshcat_server
 
@@ -156,6 +161,7 @@ def _run(args: argparse.Namespace) -> int:
     robot = scenario.load_robot()
     check_meshes(robot)
     duration = args.duration or scenario.duration
+    check_frames(duration, args.fps, args.speed)
     print(f"{scenario.name}: {CONTROLLERS[args.controller]} at {args.rate:g} Hz, "
           f"{duration:g} s on {scenario.robot}, force at {scenario.frame}")
     with progress_bar("simulating") as bar:
@@ -163,8 +169,10 @@ def _run(args: argparse.Namespace) -> int:
                      log_every=args.log_every, backend=args.backend)
     m = result.metrics()
     window = "over the last 2 s" if result.t[-1] > 2.0 else f"over the whole {result.t[-1]:g} s run"
-    print(f"max |e| {window} {m['e_max_last2s']:.4f} N m, T_e = {m['T_e']}, "
-          f"final relative parameter error {m['theta_rel_error']:.3f}")
+    err = m["theta_rel_error"]
+    print(f"max |e| {window} {m['e_max_last2s']:.4f} N m, T_e = {m['T_e']}, final relative "
+          f"parameter error {'-' if err is None else format(err, '.3g')} (against "
+          f"{result.params['theta_truth']})")
     # Ctrl-C, a plain kill and a closed terminal end the serving; the server is stopped by
     # meshcat_server() (and dies with this process if it is killed outright)
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):

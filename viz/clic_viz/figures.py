@@ -46,12 +46,13 @@ def paper_figure(result: Result, path: str | os.PathLike[str], title: str | None
     ax.legend(loc="upper right", ncol=3, fontsize=8)
     ax.grid(alpha=0.3)
     ax = axes[2]
-    truth = result.theta_true
+    # the plant's truth at every tick (a payload moves it; a file of schema 1 holds one vector)
+    truth = result.series.get("theta_plant", np.broadcast_to(result.theta_true, th.shape))
     for k in range(th.shape[1]):
         c = _COLORS[k % 7]
         ax.plot(t, th[:, k], color=c, lw=1.2, label=f"{names[k]}")
-        if truth.size == th.shape[1]:
-            ax.axhline(truth[k], color=c, ls="--", lw=0.8)
+        if truth.shape == th.shape:
+            ax.plot(t, truth[:, k], color=c, ls="--", lw=0.8)
     if result.T_e is not None:
         for a in axes:
             a.axvline(result.T_e, color="k", ls=":", lw=1.0)
@@ -93,8 +94,7 @@ def excitation_figure(before: Result, after: Result, path: str | os.PathLike[str
                               (after, "designed excitation, rate-set k_p", "tab:blue")):
         lam = np.maximum(res.lambda_min, 1e-12)
         axes[1].semilogy(res.t, lam, color=color, lw=1.2, label=label)
-        rel = np.linalg.norm(res.theta_hat - res.theta_true, axis=1) / np.linalg.norm(res.theta_true)
-        axes[2].semilogy(res.t, rel, color=color, lw=1.2, label=label)
+        axes[2].semilogy(res.t, res.theta_error, color=color, lw=1.2, label=label)
         if res.T_e is not None:
             for a in axes[1:]:
                 a.axvline(res.T_e, color=color, ls=":", lw=1.0)
@@ -103,7 +103,7 @@ def excitation_figure(before: Result, after: Result, path: str | os.PathLike[str
     axes[1].set_ylabel("lambda_min(Q) of the window")
     axes[1].legend(loc="lower right", fontsize=8)
     axes[1].grid(alpha=0.3, which="both")
-    axes[2].set_ylabel("relative parameter error")
+    axes[2].set_ylabel("relative parameter error (vs the plant)")
     axes[2].set_xlabel("t [s]")
     axes[2].legend(loc="lower left", fontsize=8)
     axes[2].grid(alpha=0.3, which="both")

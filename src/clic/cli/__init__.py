@@ -11,9 +11,10 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import warnings
 from collections.abc import Callable
 
-from ..errors import ClicError
+from ..errors import ClicError, ClicWarning
 from ..native import BACKENDS
 from ..progress import progress_bar
 
@@ -49,9 +50,23 @@ def add_backend(parser: argparse.ArgumentParser) -> None:
 
 
 def run_main(main: Callable[[], int]) -> int:
-    """Call a program's body: a refused input is one line and status 2, Ctrl-C status 130."""
+    """Call a program's body: a refused input is one line and status 2, Ctrl-C status 130.
+
+    clic's own warnings (:class:`~clic.errors.ClicWarning`: a robot loaded fixed-base that
+    looks floating-base, a damaged table line dropped) are printed as one line each.
+    """
+    shown = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):  # type: ignore[no-untyped-def]
+        if issubclass(category, ClicWarning):
+            print(f"warning: {message}", file=sys.stderr, flush=True)
+        else:
+            shown(message, category, filename, lineno, file, line)
+
     try:
-        return main()
+        with warnings.catch_warnings():
+            warnings.showwarning = show
+            return main()
     except ClicError as exc:
         print(f"\nerror: {exc}" if sys.stderr.isatty() else f"error: {exc}", file=sys.stderr)
         return 2

@@ -74,6 +74,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.robots is not None:
         from ..benchmark import LEARNING_TARGETS, learning_summary
 
+        print("(theta error: against the plant's parameters in the controller's base; the plant "
+              "is the URDF here)")
         print("| robot | n | p | T_e [s] | lambda_min(Q_e) | rel. theta error at 5 s / 10 s "
               "| max abs e, last 2 s [N m] (/ peak abs u) | targets | design [s] "
               "| dither: theta error at 10 s, off-task rms [rad] | CLIC tick [us] |")

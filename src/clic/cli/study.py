@@ -16,9 +16,9 @@ import sys
 import time
 from pathlib import Path
 
-from ..files import write_text
-from ..study import load_study, read_rows, run_study, summarise
-from . import run_main
+from ..files import check_output_dir, write_text
+from ..study import WORKER_WAIT, StudyLock, load_study, read_rows, run_study, summarise
+from . import positive, run_main
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -33,10 +33,16 @@ def main(argv: list[str] | None = None) -> int:
                    help="local Dask worker processes (default 2; 0: run here, serially)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="an existing Dask scheduler (tcp://HOST:8786) instead of a local cluster")
+    p.add_argument("--worker-wait", type=positive(float, "--worker-wait"), default=WORKER_WAIT,
+                   metavar="S", help="with --scheduler: how long to wait for a first worker "
+                                     f"[s] (default {WORKER_WAIT:g})")
     p.add_argument("--no-figure", action="store_true", help="no figure (no matplotlib needed)")
     args = p.parse_args(argv)
     if args.workers < 0:
         p.error(f"--workers must be >= 0, got {args.workers}")
+
+    def say(text: str) -> None:
+        print(text, file=sys.stderr, flush=True)
 
     def body() -> int:
         study = load_study(args.config)
@@ -58,20 +64,22 @@ def main(argv: list[str] | None = None) -> int:
             print(f"Dask: {len(client.scheduler_info()['workers'])} workers"
                   + (f", dashboard {link}" if link and local else ""), flush=True)
 
-        try:
-            table = run_study(study, out, workers=args.workers, scheduler=args.scheduler,
-                              progress=show, on_client=dashboard)
-        finally:
-            bar.close()
-        rows = read_rows(table)
-        summary = summarise(study, rows)
-        write_text(Path(out) / "summary.md", summary + "\n")
-        print(summary)
-        print(f"{len(rows)} rows in {table} ({time.perf_counter() - started:.1f} s)")
-        if not args.no_figure:
-            from clic_viz.figures import study_figure
+        with StudyLock(check_output_dir(out)):  # the table, the summary and the figure: one study's
+            try:
+                table = run_study(study, out, workers=args.workers, scheduler=args.scheduler,
+                                  progress=show, on_client=dashboard, say=say,
+                                  worker_wait=args.worker_wait)
+            finally:
+                bar.close()
+            rows = read_rows(table)
+            summary = summarise(study, rows)
+            write_text(Path(out) / "summary.md", summary + "\n")
+            print(summary)
+            print(f"{len(rows)} rows in {table} ({time.perf_counter() - started:.1f} s)")
+            if not args.no_figure:
+                from clic_viz.figures import study_figure
 
-            print(f"wrote {study_figure(study, rows, Path(out) / 'study.png')}")
+                print(f"wrote {study_figure(study, rows, Path(out) / 'study.png')}")
         return 0
 
     return run_main(body)

@@ -14,12 +14,11 @@ Exits with status 1 if a check fails.
 from __future__ import annotations
 
 import argparse
-import sys
 
 from ..checks import run_checks
-from ..errors import ClicError
 from ..model import load_robot
 from ..urdf import known_robots
+from . import run_main
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -41,12 +40,12 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.states < 1:
         parser.error("--states must be >= 1")
-    try:
-        robot = load_robot(args.robot, locked_joints=args.lock,
-                           check_inertia=not args.no_inertia_check)
-    except ClicError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    return run_main(lambda: _validate(args))
+
+
+def _validate(args: argparse.Namespace) -> int:
+    """Load the robot, print the comparison table; 1 if a check failed."""
+    robot = load_robot(args.robot, locked_joints=args.lock, check_inertia=not args.no_inertia_check)
     n_fric = sum(1 for s in robot.base.names if s.startswith("kv_"))
     print(robot)
     print(f"independent joints: {robot.joint_names}   passive: {robot.passive_names or '-'}")

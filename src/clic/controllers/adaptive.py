@@ -58,6 +58,15 @@ class AdaptiveImpedance(ImpedanceController):
         # psi' = -l1 psi + Md^-1 tau_e, per joint; l1 > 0 since Md, Bd, Kd > 0
         self._psi = [FirstOrder(float(lam), dt, (1,), gain=1.0 / float(lam)) for lam in self.l1]
 
+    @property
+    def learning_rate(self) -> float:  # type: ignore[override]
+        """Gamma of theta_hat' = -Gamma Y^T z."""
+        return float(self.Gamma)
+
+    def feedback_gain(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """K: u = Y theta_hat - K z - tau_e, z = de + lambda2 e - psi."""
+        return self.K
+
     def reset(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> None:
         """Start at t with psi = 0 and theta_hat = theta_hat0."""
         q, dq, tau_e = self.measured(q, dq, tau_e)

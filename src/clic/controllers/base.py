@@ -106,6 +106,16 @@ class ImpedanceSetup(Controller):
             return q, dq, tau_e
         return as_vector("q", q, n), as_vector("dq", dq, n), as_vector("tau_e", tau_e, n)
 
+    #: the adaptation's learning rate (gamma of theta_hat' = gamma Y^T e2), None: no adaptation
+    learning_rate: float | None = None
+
+    def feedback_gain(self, q: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """[N m s/rad] the velocity-error feedback gain per joint at q (None: not known).
+
+        What the sampled-data bound dt k / m of :mod:`clic.diagnosis` is computed from.
+        """
+        return None
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}(robot={self.robot.name!r}, {self.impedance}, dt={self.dt})"
 

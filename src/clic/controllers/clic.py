@@ -181,6 +181,15 @@ class CLIC(ImpedanceController):
         """[s] the excitation instant found so far (None before it)."""
         return self.excitation.T_e
 
+    def feedback_gain(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """k2: u = k2 e2 + ..., e2 = de1 + k1 e1."""
+        return np.asarray(self.gains.k2, dtype=float)
+
+    @property
+    def learning_rate(self) -> float:  # type: ignore[override]
+        """Gamma of Eq. (21)."""
+        return float(self.gains.gamma)
+
     @property
     def relearn_residual(self) -> float:
         """The re-learning rule's last relative residual r (0 before it is first computed)."""

@@ -11,6 +11,7 @@ shows what the sample-and-hold alone costs.
 
 from __future__ import annotations
 
+import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..impedance import ImpedanceModel
@@ -38,6 +39,11 @@ class ComputedTorqueImpedance(ImpedanceController):
         par = parametrisation or robot.parametrisation()
         super().__init__(robot, impedance, trajectory, dt, par,
                          par.theta_true if theta is None else theta)
+
+    def feedback_gain(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """M(q) Md^-1 Bd, per joint: the inverse dynamics of ddq = ... + Md^-1 Bd (dq_d - dq)."""
+        M = self.robot.mass_matrix(q)
+        return np.diag(M) * self.impedance.bd / self.impedance.md
 
     def reset(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> None:
         """Start at t (q_r is logged for comparison)."""

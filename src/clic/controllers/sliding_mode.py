@@ -50,6 +50,10 @@ class _SwitchingSurface(ImpedanceController):
         # z' = A z + w per joint: the low-pass with pole -A and gain -1/A
         self._z = [FirstOrder(-a, dt, (1,), gain=-1.0 / a) for a in self.A]
 
+    def feedback_gain(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """K_r on every joint: u = ... - K_r r, r = de + z."""
+        return np.full(self.robot.n, self.K_r)
+
     def _w(self, q: NDArray, dq: NDArray, tau_e: NDArray) -> NDArray[np.float64]:
         d = self.desired
         return self.K_pz * (q - d.q) + self.K_vz * (dq - d.dq) - self.K_fz * tau_e

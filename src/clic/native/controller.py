@@ -75,10 +75,19 @@ class NativeCLIC(ImpedanceSetup):
             self.native_robot.state, self.par.T, g.k1, g.k2, g.gamma, g.k_p, g.rate or 0.0,
             g.relearn or 0.0, g.eps,
             g.alpha, g.rho,
-            g.encourage, g.te_rule == "max", LAMBDA_STRIDE, window_periods(dt, g.tau_d), dt,
+            g.encourage, g.te_rule == "max", LAMBDA_STRIDE, window_periods(dt, g.tau_d, robot.n, self.p), dt,
             ref.Phi, ref.G0, ref.G1, impedance.md, impedance.bd, impedance.kd,
             np.array(first_order_weights(g.alpha, dt)), self.theta_hat0)
         self._last: NDArray[np.float64] | None = None  # the last tick's telemetry row
+
+    def feedback_gain(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """k2: u = k2 e2 + ..., e2 = de1 + k1 e1 (as the Python CLIC)."""
+        return np.asarray(self.gains.k2, dtype=float)
+
+    @property
+    def learning_rate(self) -> float:  # type: ignore[override]
+        """Gamma of Eq. (21)."""
+        return float(self.gains.gamma)
 
     # read from the kernel: a tick only copies the state in and the torque out
     @property

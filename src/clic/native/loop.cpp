@@ -14,6 +14,7 @@
 //   done:    [rows written, the tick being computed when an exception stopped the loop (the
 //            tick whose row was written last if it came in that tick's RK4 period)]
 #include <cmath>
+#include <cstdio>
 
 #include "kernel.hpp"
 
@@ -63,11 +64,19 @@ Eigen::Vector3d World::force(const Eigen::Vector3d& c, const Eigen::Vector3d& p,
       const double de = std::pow(delta, e);
       fn = k * de + d * de * rate;
     }
-    fn = std::max(0.0, fn);
+    if (!std::isnan(fn)) fn = std::max(0.0, fn);
     Eigen::Vector3d fw = fn * nrm;
     if (mu > 0.0) {
       const Eigen::Vector3d vt = v - v.dot(nrm) * nrm;
       fw -= mu * fn * vt / std::sqrt(vt.dot(vt) + vs * vs);
+    }
+    if (!fw.allFinite()) {  // clic.world.wall_overflow, word for word
+      char text[320];
+      std::snprintf(text, sizeof text,
+                    "the wall's force is not finite (stiffness %.3g, penetration %.3g m): it "
+                    "overflows double precision; check the wall's stiffness and damping, and "
+                    "whether the robot starts inside the wall", k, delta);
+      throw NonFiniteError(text);
     }
     f += fw;
   }

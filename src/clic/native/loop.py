@@ -12,15 +12,16 @@ within one chunk's time.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import ClicError, ShapeError, SimulationError
+from ..guard import ran_away
 from ..impedance import ImpedanceModel
-from ..plant import Plant
+from ..plant import Plant, PlantTruth
 from ..recording import CHUNK_TICKS, Recorder
 from ..sensors import Noise, Sensors
 from ..trajectory import sample
@@ -40,6 +41,7 @@ class LoopHost(Protocol):
     environment: Environment | None
     true_plant: Plant
     native_phases: list[NativeRobot]
+    truth: PlantTruth
     sensors: Sensors | None
     revolute: NDArray[np.bool_]
     frame_id: int
@@ -54,8 +56,8 @@ class LoopHost(Protocol):
     def check_guard(self, k0: int, q: NDArray, dq: NDArray, u: NDArray) -> None:
         """Raise if a logged row is outside the divergence guard."""
 
-    def failure(self, t: float, why: str) -> SimulationError:
-        """The error of a run that failed at time t."""
+    def failure(self, t: float, why: str, diverged: bool = False) -> SimulationError:
+        """The error of a run that failed at time t (with the likely cause if it diverged)."""
 
 
 def _forces(sim: LoopHost, t: NDArray, ticks: int) -> tuple[NDArray | None, NDArray | None]:
@@ -95,16 +97,17 @@ def make_world(sim: LoopHost) -> object:
         empty if plant.coulomb is None else plant.coulomb, plant.coulomb_velocity)
 
 
-def _chunks(ticks: int, switches: list[tuple[int, int]]) -> list[tuple[int, int, int]]:
-    """(k0, count, phase) of the chunks: CHUNK_TICKS long, cut at the plant's changes."""
-    cuts = sorted({k for k, _ in switches if 0 < k < ticks} | set(range(0, ticks, CHUNK_TICKS)))
-    bounds = [*cuts, ticks]
+def _chunks(ticks: int, switches: list[tuple[int, int]]) -> Iterator[tuple[int, int, int]]:
+    """(k0, count, phase) of the chunks: CHUNK_TICKS long, cut at the plant's changes (lazily)."""
+    cuts = sorted(k for k, _ in switches if 0 < k < ticks)
     phase_at = dict(switches)
-    out, phase = [], 0
-    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+    a, phase = 0, 0
+    while a < ticks:
+        b = min((a // CHUNK_TICKS + 1) * CHUNK_TICKS, ticks)
+        b = min([b, *(c for c in cuts if a < c < b)])
         phase = phase_at.get(a, phase)
-        out.append((a, b - a, phase))
-    return out
+        yield a, b - a, phase
+        a = b
 
 
 def run_native(sim: LoopHost, plant: NativeRobot, q0: NDArray, dq0: NDArray, ticks: int,
@@ -173,13 +176,14 @@ def run_native(sim: LoopHost, plant: NativeRobot, q0: NDArray, dq0: NDArray, tic
         rows = int(done[0])
         sim.check_guard(k0, out[:rows, :n], out[:rows, n:2 * n], u[:rows])  # the first violation wins
         if failed is not None:
-            raise sim.failure(int(done[1]) * dt, str(failed)) from failed
+            raise sim.failure(int(done[1]) * dt, str(failed), diverged=ran_away(failed)) from failed
         series = {"t": t, "q": out[:, :n], "dq": out[:, n:2 * n], "ddq": out[:, 2 * n:], "u": u,
                   "tau_e": tau_e, "f_e": wout[:, 3 * n + 3:3 * n + 6],
                   "q_d": desired[:, :n], "dq_d": desired[:, n:2 * n], "ddq_d": desired[:, 2 * n:],
                   "u_cmd": wout[:, 2 * n:3 * n], "q_meas": wout[:, :n], "dq_meas": wout[:, n:2 * n],
                   "f_e_meas": wout[:, 3 * n:3 * n + 3], "p_frame": wout[:, 3 * n + 6:3 * n + 9],
-                  "v_frame": wout[:, 3 * n + 9:]}
+                  "v_frame": wout[:, 3 * n + 9:],
+                  "theta_plant": np.broadcast_to(sim.truth.theta[phase], (count, p))}
         series["e"] = imp.error(series["q"], series["dq"], series["ddq"], series["q_d"],
                                 series["dq_d"], series["ddq_d"], tau_e)
         telemetry = split_telemetry(tel, n, p)
