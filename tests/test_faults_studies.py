@@ -1,5 +1,5 @@
 """The fault suite of the studies (review of main at 7a00309): locking, schedulers, lazy
-expansion, study files, resume rules, Ctrl-C.
+expansion, study files, resume rules (Ctrl-C of the process group: tests/test_study.py).
 
 Hang-type cases (a scheduler that never answers) run the program in a subprocess with a
 timeout; each test failed before the fix and passes after.
@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import http.server
 import os
-import signal
 import socket
 import subprocess
 import sys
@@ -260,26 +259,3 @@ def test_a_run_refused_for_its_size_is_a_failed_row_not_an_aborted_study(tmp_pat
     rows = read_rows(run_study(study, tmp_path, workers=0))
     assert [r["status"] for r in rows] == ["failed", "ok"]
     assert "InvalidGainError" in rows[0]["error"] and "samples" in rows[0]["error"]
-
-
-# -- Ctrl-C of the whole process group, as a terminal sends it: one line ---------------------
-
-def test_ctrl_c_of_the_process_group_prints_one_line(tmp_path):
-    cfg = tmp_path / "long.toml"
-    cfg.write_text('[study]\nname = "long"\n[fixed]\nscenario = "paper1"\nduration = 5.0\n'
-                   '[grid]\ngamma = {range = [1, 40]}\n')
-    proc = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "study.py"), "--config",
-                             str(cfg), "--out", str(tmp_path / "o"), "--workers", "2"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            stdin=subprocess.DEVNULL, start_new_session=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    assert proc.stdout is not None
-    line = proc.stdout.readline()
-    assert line.startswith("Dask: 2 workers"), line
-    time.sleep(4)
-    os.killpg(proc.pid, signal.SIGINT)
-    out, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err[-2000:]
-    assert [x for x in err.splitlines() if x.strip()] == ["interrupted"], err[-3000:]
-    rows = read_rows(tmp_path / "o" / "runs.csv")
-    assert 0 < len(rows) < 39

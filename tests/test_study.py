@@ -132,14 +132,16 @@ def test_the_study_script_writes_table_summary_and_figure(tmp_path):
     assert proc.returncode == 2 and "cannot read the study" in proc.stderr
 
 
-def test_ctrl_c_cancels_a_local_cluster_cleanly(tmp_path):
+@pytest.mark.parametrize("group", [False, True])
+def test_ctrl_c_cancels_a_local_cluster_cleanly(tmp_path, group):
+    """Ctrl-C to the study, and to its whole process group as a terminal sends it: one line."""
     cfg = tmp_path / "s.toml"
     cfg.write_text('[study]\nname = "long"\n[fixed]\nscenario = "paper1"\nduration = 5.0\n'
                    '[grid]\ngamma = {range = [1, 40]}\n')
     proc = subprocess.Popen([sys.executable, str(ROOT / "scripts" / "study.py"), "--config",
                              str(cfg), "--out", str(tmp_path / "o"), "--workers", "2"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            stdin=subprocess.DEVNULL,
+                            stdin=subprocess.DEVNULL, start_new_session=group,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     assert proc.stdout is not None
     line = proc.stdout.readline()  # "Dask: 2 workers, ..." once the cluster is up
@@ -149,10 +151,13 @@ def test_ctrl_c_cancels_a_local_cluster_cleanly(tmp_path):
 
     helpers = psutil.Process(proc.pid).children(recursive=True)  # the cluster's processes
     assert helpers
-    proc.send_signal(signal.SIGINT)
+    if group:
+        os.killpg(proc.pid, signal.SIGINT)
+    else:
+        proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err[-2000:]
-    assert "interrupted" in err
+    assert [x for x in err.splitlines() if x.strip()] == ["interrupted"], err[-3000:]
     rows = read_rows(tmp_path / "o" / "runs.csv")
     assert 0 < len(rows) < 39  # what finished is kept, the rest is not run
     _, alive = psutil.wait_procs(helpers, timeout=30)

@@ -14,6 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from .controllers import CLIC
+from .errors import SimulationError
 from .model import Robot, load_robot
 from .native.controller import NativeCLIC
 from .paper import PaperFiveBar, paper_parametrisation
@@ -178,11 +179,18 @@ def learning_summary(name: str, excitation: str = "designed", rate: float | None
 
     T_e, lambda_min(Q_e), the relative parameter error at 5 s and at the end, max |e| over the
     last 2 s, the peak |u| and their ratio, the design's lambda_min and run time, and with
-    ``tick`` the median CLIC tick [us] (every tick of the run replayed).
+    ``tick`` the median CLIC tick [us] (every tick of the run replayed). A run that diverges is
+    a row with ``failed`` (the error without its diagnosis) and ``likely_cause``.
     """
     sc = generic_scenario(name, duration=duration, excitation=excitation, rate=rate)
-    res = run(sc, "clic", 1000, backend=backend)
     robot = sc.load_robot()
+    try:
+        res = run(sc, "clic", 1000, backend=backend)
+    except SimulationError as exc:
+        return {"robot": name, "excitation": excitation, "rate": rate, "n": robot.n,
+                "base_parameters": robot.base.rank, "gamma": sc.gains["clic"]["gamma"],
+                "failed": exc.describe(hint=False), "likely_cause": exc.hint,
+                "targets_met": False}
     # what the excitation costs the task: the motion's distance from the task's q_d
     off_task = res.q - sample(sc.task or sc.trajectory, res.t).q
     if tick:
@@ -195,7 +203,7 @@ def learning_summary(name: str, excitation: str = "designed", rate: float | None
     te = res.T_e
     row: dict[str, Any] = {
         "robot": name, "excitation": excitation, "rate": rate, "n": robot.n,
-        "base_parameters": robot.base.rank, "T_e": te,
+        "base_parameters": robot.base.rank, "T_e": te, "gamma": sc.gains["clic"]["gamma"],
         "theta_truth": res.params["theta_truth"],
         "lambda_e": float(lam[np.searchsorted(res.t, te)]) if te is not None else None,
         "theta_rel_error_0": float(rel[0]), "theta_rel_error_5s": float(rel[np.searchsorted(res.t, 5.0)]),

@@ -16,6 +16,11 @@ the run was given and says which of these explains it, first match wins, with th
    (J^T sigma_f from the force sensor, k sigma_dq from the velocity, the differentiated
    encoders' noise amplified by 1/dt) beyond a joint's effort limit, or moving the joint by
    more than NOISE_STEP rad in one period (dt^2 tau / m);
+5b. a target impedance whose own response leaves the joint's limits: the reference q_r of
+   Eq. (6), Md (ddq_r - ddq_d) + Bd (dq_r - dq_d) + Kd (q_r - q_d) = tau_e, driven by the
+   force the world prescribes along q_d (a light joint with Md = its inertia moves radians
+   under a newton at the tool), asks a joint for more than its URDF velocity limit or a
+   position outside its URDF position limits (the controller then drives it there);
 6. a control rate too low for the gains: the sampled-data bound of the stiffest joint,
    dt k / m, with k the controller's velocity feedback gain and m = 1 / (M(q0)^-1)_jj the
    joint's effective inertia with the others free. For m dv/dt = -k v sampled with the torque
@@ -40,7 +45,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from .guard import gravity_over_effort
+from .guard import GuardBounds, gravity_over_effort
 from .impedance import ImpedanceModel
 from .model import Robot
 from .sensors import Sensors
@@ -51,6 +56,7 @@ from .world import Environment
 class Diagnosed(Protocol):
     """What the diagnosis reads of the simulator that diverged (clic.sim.Simulator)."""
 
+    bounds: GuardBounds | None
     plant: Robot
     controller: Any
     environment: Environment | None
@@ -178,6 +184,9 @@ def likely_cause(sim: Diagnosed, q0: NDArray[np.float64], bound: str | None = No
                     + (f", more than its effort limit {eff[j]:g} N m" if known[j] else
                        f", which moves it {step[j]:.3g} rad in one period")
                     + "; lower the noise (clic.sensors.Sensors) or filter the measurements")
+    asked = _reference_excursion(sim, q0, t)
+    if asked is not None:
+        return asked
     if gain is not None:
         ratio = sim.dt * np.asarray(gain, dtype=float) / m_eff
         j = int(np.argmax(ratio))
@@ -218,6 +227,60 @@ def likely_cause(sim: Diagnosed, q0: NDArray[np.float64], bound: str | None = No
     return (f"no cause found in the inputs (the start is inside the limits{walls}, {sensing}, "
             f"{checked}); the guard (clic.guard.DivergenceGuard) can be relaxed, or disabled "
             "with guard=None")
+
+
+#: the most control periods of the reference :func:`_reference_excursion` replays
+REFERENCE_TICKS = 20_000
+
+
+def _reference_excursion(sim: Diagnosed, q0: NDArray[np.float64], t: float) -> str | None:
+    """Item 5b: where the target impedance's own reference leaves the guard's bounds, or None."""
+    ctrl, bounds, env = sim.controller, getattr(sim, "bounds", None), sim.environment
+    trajectory, impedance = getattr(ctrl, "trajectory", None), getattr(ctrl, "impedance", None)
+    if bounds is None or trajectory is None or impedance is None or env is None:
+        return None
+    from .impedance import ReferenceGenerator
+
+    ticks = int(min(t / sim.dt, REFERENCE_TICKS)) + 1
+    times = np.arange(ticks) * sim.dt
+    d = sample(trajectory, times)
+    forces = env.time_part(times)
+    ref = ReferenceGenerator(impedance, sim.dt)
+    plant = sim.plant
+    velocity = np.nan_to_num(bounds.velocity, nan=np.inf)
+    limited = (bounds.upper > bounds.lower) & (np.abs(bounds.upper) < 1e5)
+    worst: tuple[float, int, int, float, NDArray] | None = None  # (excess, joint, tick, value, tau)
+    for k in range(ticks):
+        tau = plant.frame_jacobian(d.q[k], sim.frame_id)[:3].T @ forces[k]
+        xi = impedance.xi(d.q[k], d.dq[k], d.ddq[k], tau)
+        if k == 0:
+            ref.reset(q0, np.zeros(plant.n), xi)
+        else:
+            ref.advance(xi)
+        speed = np.abs(ref.dq_r) / velocity  # > 1: beyond the velocity limit
+        j = int(np.argmax(speed))
+        if speed[j] > 1 and (worst is None or speed[j] > worst[0]):
+            worst = (float(speed[j]), j, k, float(ref.dq_r[j]), tau)
+        away = limited & ((ref.q_r < bounds.lower) | (ref.q_r > bounds.upper))
+        if away.any() and worst is None:
+            j = int(np.argmax(away))
+            return (f"the target impedance itself asks joint {plant.joint_names[j]} for a position "
+                    f"of {ref.q_r[j]:.4g}, outside its limits [{bounds.lower[j]:.4g}, "
+                    f"{bounds.upper[j]:.4g}], at t={times[k]:.4f} s: {_impedance_way(impedance, j, tau)}")
+    if worst is not None:
+        _, j, k, value, tau = worst
+        return (f"the target impedance itself asks joint {plant.joint_names[j]} for "
+                f"{value:.3g} /s at t={times[k]:.4f} s, {worst[0]:.3g} times its velocity limit "
+                f"{bounds.velocity[j]:.3g}: {_impedance_way(impedance, j, tau)}")
+    return None
+
+
+def _impedance_way(impedance: ImpedanceModel, j: int, tau: NDArray[np.float64]) -> str:
+    """Why a target impedance asks too much of joint j, and the way out."""
+    return (f"its reference answers the force with Md = {impedance.md[j]:.3g}, Kd = "
+            f"{impedance.kd[j]:.3g} (a static deflection of {tau[j] / impedance.kd[j]:.3g} rad "
+            f"under {tau[j]:.3g} N m); give that joint a heavier or stiffer target impedance, or "
+            "apply a smaller force")
 
 
 def _noise_torque(sim: Diagnosed, q0: NDArray[np.float64],

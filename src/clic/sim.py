@@ -34,11 +34,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .controllers.base import Controller
-from .errors import ClicError, InvalidGainError, ShapeError, SimulationError
+from .errors import ClicError, InvalidGainError, ShapeError, SimulationError, SingularInertiaError
 from .forces import ForceProfile
 from .guard import DivergenceGuard, GuardBounds, ran_away
 from .impedance import ImpedanceModel
-from .model import Robot
+from .model import Robot, singular_inertia_message
 from .native import use_native
 from .plant import Plant, PlantTruth
 from .recording import CHUNK_TICKS, Recorder, check_force, check_run_size
@@ -185,7 +185,10 @@ class Simulator:
         env = self.environment
         n = self.plant.n
         for start, robot in self.true_plant.phases:
-            Minv = np.linalg.inv(robot.mass_matrix(q))
+            try:
+                Minv = np.linalg.inv(robot.mass_matrix(q))
+            except np.linalg.LinAlgError:  # a robot loaded with check_inertia=False
+                raise SingularInertiaError(singular_inertia_message(q)) from None
             D = np.column_stack([robot.friction(q, e) for e in np.eye(n)])
             if self.true_plant.coulomb is not None:
                 D = D + np.diag(self.true_plant.coulomb / self.true_plant.coulomb_velocity)
@@ -276,10 +279,18 @@ class Simulator:
                                hint=self._diagnose(t) if diverged else None)
 
     def _diagnose(self, t: float, bound: str | None = None,
-                  q: NDArray[np.float64] | None = None) -> str:
+                  q: NDArray[np.float64] | None = None) -> str | None:
+        """The likely cause of a divergence (:mod:`clic.diagnosis`).
+
+        None if the diagnosis itself fails (a singular M at the start, ...): the run's own error
+        is what the user must get.
+        """
         from .diagnosis import likely_cause
 
-        return likely_cause(self, self._q0, bound, t, q)
+        try:
+            return likely_cause(self, self._q0, bound, t, q)
+        except (ClicError, np.linalg.LinAlgError, ValueError, ArithmeticError):
+            return None
 
     def check_guard(self, k0: int, q: NDArray, dq: NDArray, u: NDArray) -> None:
         """Raise if a row of ticks k0, k0 + 1, ... is outside the divergence guard's bounds."""

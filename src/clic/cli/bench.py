@@ -20,10 +20,48 @@ from ..benchmark import format_table, run_benchmarks
 from ..errors import ClicError
 from ..files import check_output_file, write_text
 
-#: the robots of the README's robot table: every robot the project knows, and the two
-#: closed-loop mechanisms designed for issue 14 (nobody tuned clic for them)
-ROBOTS = ("panda", "ur5", "z1", "double_pendulum", "five_bar", "five_bar_nonparallel",
-          "five_bar_heavy", "four_bar")
+#: the robots of the README's robot table: every robot the project knows (the registered
+#: example-robot-data arms and clic's own mechanisms, two of them designed so that nobody
+#: tuned clic for them)
+ROBOTS = ("panda", "ur3", "ur5", "ur10", "z1", "xarm7", "kinova", "so100", "so101", "finger_edu",
+          "double_pendulum", "five_bar", "five_bar_nonparallel", "five_bar_heavy", "four_bar")
+
+
+def _robot_row(name: str, before: dict, after: dict, dither: dict) -> str:
+    """One line of the robot table (a run that diverged shows where)."""
+    from ..benchmark import LEARNING_TARGETS
+
+    def cell(r: dict, key: str, fmt: str) -> str:
+        if "failed" in r:
+            return "diverged"
+        return "never" if r.get(key) is None else format(r[key], fmt)
+
+    def arrow(key: str, fmt: str) -> str:
+        return " -> ".join(cell(r, key, fmt) for r in (before, after))
+
+    if "failed" in after:
+        verdict = "missed: diverged"
+    elif after["targets_met"]:
+        verdict = "met"
+    else:
+        missed = ([] if after["T_e"] is not None else ["T_e never found"]) + [
+            k for k, v in LEARNING_TARGETS.items() if not after[k] <= v]
+        verdict = "missed: " + ", ".join(missed)
+
+    def error(r: dict) -> str:
+        return "diverged" if "failed" in r else f"{r['e_max_last2s']:.3g} ({r['e_over_peak_u']:.2%})"
+
+    return (f"| {name} | {after['n']} | {after['base_parameters']} | {after['gamma']:.3g} | "
+            f"{arrow('T_e', 'g')} | {arrow('lambda_e', '.2g')} | "
+            f"{cell(before, 'theta_rel_error_5s', '.3f')} / "
+            f"{cell(before, 'theta_rel_error_10s', '.3f')} -> "
+            f"{cell(after, 'theta_rel_error_5s', '.4f')} / "
+            f"{cell(after, 'theta_rel_error_10s', '.4f')} | {error(before)} -> {error(after)} | "
+            f"{verdict} | {cell(after, 'design_s', '.1f')} | "
+            f"{cell(dither, 'theta_rel_error_10s', '.4f')}, "
+            f"{cell(dither, 'off_task_rms_last2s', '.3f')} (task alone "
+            f"{cell(before, 'off_task_rms_last2s', '.3f')}) | "
+            f"{cell(after, 'tick_median_us', '.0f')} |")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -72,36 +110,25 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: {exc}", file=sys.stderr)
             return 2
     if args.robots is not None:
-        from ..benchmark import LEARNING_TARGETS, learning_summary
+        from ..benchmark import learning_summary
 
         print("(theta error: against the plant's parameters in the controller's base; the plant "
-              "is the URDF here)")
-        print("| robot | n | p | T_e [s] | lambda_min(Q_e) | rel. theta error at 5 s / 10 s "
-              "| max abs e, last 2 s [N m] (/ peak abs u) | targets | design [s] "
+              "is the URDF here; a run that diverged shows where, its cause below the table)")
+        print("| robot | n | p | gamma | T_e [s] | lambda_min(Q_e) | rel. theta error at 5 s / "
+              "10 s | max abs e, last 2 s [N m] (/ peak abs u) | targets | design [s] "
               "| dither: theta error at 10 s, off-task rms [rad] | CLIC tick [us] |")
-        print("|---|---|---|---|---|---|---|---|---|---|---|")
-        rows = []
+        print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+        rows, failures = [], []
         for name in args.robots or ROBOTS:
             before = learning_summary(name, "none", None)
             after = learning_summary(name, "designed", 1.0, tick=True)
             dither = learning_summary(name, "dither", 1.0)
             rows.append({"before": before, "after": after, "dither": dither})
-
-            def arrow(key: str, fmt: str, pair: tuple[dict, dict] = (before, after)) -> str:
-                return " -> ".join("never" if r[key] is None else fmt.format(r[key]) for r in pair)
-
-            missed = ([] if after["T_e"] is not None else ["T_e never found"]) + [
-                k for k, v in LEARNING_TARGETS.items() if not after[k] <= v]
-            verdict = "met" if after["targets_met"] else "missed: " + ", ".join(missed)
-            print(f"| {name} | {after['n']} | {after['base_parameters']} | {arrow('T_e', '{:g}')} | "
-                  f"{arrow('lambda_e', '{:.2g}')} | {before['theta_rel_error_5s']:.3f} / "
-                  f"{before['theta_rel_error_10s']:.3f} -> {after['theta_rel_error_5s']:.4f} / "
-                  f"{after['theta_rel_error_10s']:.4f} | {before['e_max_last2s']:.3g} "
-                  f"({before['e_over_peak_u']:.2%}) -> {after['e_max_last2s']:.3g} "
-                  f"({after['e_over_peak_u']:.2%}) | {verdict} | {after['design_s']:.1f} | "
-                  f"{dither['theta_rel_error_10s']:.4f}, {dither['off_task_rms_last2s']:.3f} "
-                  f"(task alone {before['off_task_rms_last2s']:.3f}) | "
-                  f"{after['tick_median_us']:.0f} |", flush=True)
+            failures += [(name, run_) for run_ in (before, after, dither) if "failed" in run_]
+            print(_robot_row(name, before, after, dither), flush=True)
+        for name, run_ in failures:
+            print(f"- {name}, {run_['excitation']}: {run_['failed']}. Likely cause: "
+                  f"{run_['likely_cause']}")
         if args.json:
             write_text(args.json, json.dumps(rows, indent=2))
         return 0
