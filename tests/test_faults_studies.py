@@ -259,3 +259,51 @@ def test_a_run_refused_for_its_size_is_a_failed_row_not_an_aborted_study(tmp_pat
     rows = read_rows(run_study(study, tmp_path, workers=0))
     assert [r["status"] for r in rows] == ["failed", "ok"]
     assert "InvalidGainError" in rows[0]["error"] and "samples" in rows[0]["error"]
+
+
+# -- the review of the change itself ------------------------------------------------------
+
+def test_study_sizes_beyond_sys_maxsize_are_counted_and_refused():
+    huge = {"range": [-9223372036854775808, 9223372036854775807]}
+    with pytest.raises(InvalidGainError, match="has 1.845e\\+19 runs"):
+        _study(grid={"k1": huge})
+    with pytest.raises(InvalidGainError, match="has 1e\\+30 runs"):
+        _study(grid={"k1": range(0, 10**30)})
+    assert count_runs(_study(grid={"k1": range(10, 0, -3)})) == 4
+
+
+def test_more_malformed_study_values_are_refused():
+    for kw in (dict(metrics=5), dict(metrics=None), dict(metrics=True),
+               dict(random={"k1": {"uniform": [0, 10**400]}}, samples=2),
+               dict(random={"k1": {"uniform": ["a", 1]}}, samples=2)):
+        with pytest.raises(InvalidGainError):
+            _study(**kw)
+
+
+def test_tables_that_are_not_study_tables_are_one_error(tmp_path):
+    other = tmp_path / "other.csv"
+    other.write_text("a,b\n1,2\n")
+    with pytest.raises(StudyError, match="not a study table"):
+        read_rows(str(other))
+    assert scan_table(str(tmp_path / "missing.csv")).rows == []
+
+
+def test_a_lock_file_that_is_a_folder_is_one_error(tmp_path):
+    (tmp_path / ".clic-study.lock").mkdir()
+    with pytest.raises(StudyError, match="cannot open the lock file"):
+        run_study(_study(), tmp_path, workers=0)
+
+
+def test_a_local_cluster_can_be_started_from_another_thread(tmp_path):
+    errors: list[BaseException] = []
+
+    def study() -> None:
+        try:
+            run_study(_study(grid={"gamma": [1.0, 2.0]}), tmp_path, workers=1)
+        except BaseException as exc:  # noqa: BLE001 (handed to the test)
+            errors.append(exc)
+
+    thread = threading.Thread(target=study)
+    thread.start()
+    thread.join(300)
+    assert not errors and len(read_rows(tmp_path / "runs.csv")) == 2, errors

@@ -165,7 +165,10 @@ def _inside(depth: float, **wall) -> object:  # type: ignore[no-untyped-def]
 
 def test_a_wall_force_that_overflows_is_the_same_error_on_both_backends():
     sc = _inside(1.5, law="hunt_crossley", exponent=2000.0, stiffness=1.0)
-    errors = [_error(b, sc, duration=0.5) for b in BOTH]
+    for b in BOTH:  # the substeps chosen from the plant: refused before simulating
+        assert "the wall's stiffness 1 N/m^2000 gives the plant a rate of inf" in str(
+            _error(b, sc, duration=0.5))
+    errors = [_error(b, sc, duration=0.5, substeps=1) for b in BOTH]  # the loop meets it
     for e in errors:
         assert isinstance(e, SimulationError), e
         assert "the wall's force is not finite" in e.reason, e
@@ -177,7 +180,7 @@ def test_a_wall_too_stiff_to_integrate_is_named():
         run(_inside(-0.01, stiffness=1e300), "clic", duration=0.5)
     e = _error("native", _inside(-0.01, stiffness=1e9), duration=1.0, substeps=1)
     assert "the wall's stiffness 1e+09 N/m gives the plant a rate of" in e.hint, e
-    assert "use substeps >=" in e.hint
+    assert "use substeps=" in e.hint and "leave substeps=None" in e.hint
 
 
 def test_the_control_rate_and_the_duration_are_refused_before_allocating():
@@ -477,3 +480,91 @@ def test_a_floating_base_robot_loaded_fixed_base_is_said():
     with warnings.catch_warnings():
         warnings.simplefilter("error", FloatingBaseWarning)
         load_robot("panda")
+
+
+# -- the review of the change itself ------------------------------------------------------
+
+def test_ragged_and_missing_values_are_clic_errors_too():
+    for make in (lambda: CLICGains(k2=[[1], [1, 2]]).checked(2),
+                 lambda: Actuators(torque_limit=[[1], [1, 2]]).limits(np.ones(2)),
+                 lambda: run(get("paper1"), "clic", duration=0.01, k2=[[1], [1, 2]])):
+        with pytest.raises(ClicError):
+            make()
+    for every in (None, np.nan, np.inf, "2"):
+        with pytest.raises(InvalidGainError, match="log_every"):
+            run(get("paper1"), "clic", duration=0.01, log_every=every)
+    from fractions import Fraction
+
+    from clic.validation import whole
+
+    with pytest.raises(InvalidGainError):
+        whole("n", Fraction(10**400, 3))
+
+
+def test_a_users_controller_without_parameters_runs_a_plant_that_changes():
+    from clic.sim import Simulator
+
+    from clic.trajectory import PaperTrajectory
+
+    class Hold:  # a controller of the protocol only: no parametrisation, no model
+        name = "hold"
+        telemetry: dict = {}
+        desired = PaperTrajectory()(0.0)
+
+        def reset(self, t, q, dq, tau_e):  # type: ignore[no-untyped-def]
+            pass
+
+        def step(self, t, q, dq, tau_e):  # type: ignore[no-untyped-def]
+            self.telemetry = {"q_r": q, "e2": np.zeros(2), "theta_hat": np.zeros(0)}
+            return -5.0 * dq
+
+    sc = get("paper1")
+    plant = Plant(sc.load_robot(), PlantChanges(payload=Payload(0.2, "P", t_on=0.05)))
+    sim = Simulator(plant, Hold(), sc.impedance, backend="python")  # type: ignore[arg-type]
+    r = sim.run(np.zeros(2), np.zeros(2), 0.1)
+    assert r.theta_plant.shape == (r.t.size, 0) and r.metrics()["theta_rel_error"] is None
+
+
+def test_the_floating_base_check_walks_long_chains_without_recursion():
+    from clic.urdf import parse_urdf
+
+    inertial = ('<inertial><mass value="1"/><inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" '
+                'iyz="0"/></inertial>')
+    links = "".join(f'<link name="l{i}">{inertial}</link>' for i in range(3000))
+    joints = "".join(f'<joint name="j{i}" type="revolute"><parent link="l{i}"/><child '
+                     f'link="l{i + 1}"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" '
+                     'effort="1" velocity="1"/></joint>' for i in range(2999))
+    assert parse_urdf(f'<robot name="long">{links}{joints}</robot>', is_xml=True).floating is None
+
+
+def test_regular_files_of_unknown_size_are_read_whole():
+    from clic.errors import UrdfError
+    from clic.files import read_regular
+
+    text = read_regular("/proc/self/status", "status", 1 << 20, UrdfError)
+    assert b"VmSize" in text  # /proc reports a size of 0
+
+
+def test_the_frame_check_refuses_zero_and_negative_rates():
+    from clic_viz.animation import check_frames
+
+    for fps, speed in ((30.0, 0.0), (0.0, 1.0), (-1.0, 1.0), (30.0, float("nan"))):
+        with pytest.raises(InvalidGainError):
+            check_frames(1.0, fps, speed)
+
+
+def test_a_hunt_crossley_walls_stiffness_is_taken_at_its_exponent():
+    from clic.scenarios import make_controller
+    from clic.sim import Simulator
+
+    sc = get("paper1")
+    rates = {}
+    for e in (1.0, 1.5):
+        wall = Wall((1.35, 0.01, 0), (0, -1, 0), stiffness=1e5, law="hunt_crossley", exponent=e)
+        ctrl = make_controller("clic", sc, sc.load_robot(), 1e-3, backend="python")
+        sim = Simulator(sc.load_robot(), ctrl, sc.impedance, wall, "P", backend="python")
+        rates[e] = {w: r for w, r, _ in sim.plant_rates(np.zeros(2))}
+    k1 = rates[1.0]["the wall's stiffness 1e+05 N/m"]
+    k15 = rates[1.5]["the wall's stiffness 1e+05 N/m^1.5"]
+    # d f_n / d delta = k e delta^(e - 1) at the least depth (1 mm): 1.5 x 0.001^0.5 of k
+    np.testing.assert_allclose(k15 / k1, np.sqrt(1.5 * 1e-3**0.5), rtol=EXACT)

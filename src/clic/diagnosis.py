@@ -45,7 +45,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from .guard import GuardBounds, gravity_over_effort
+from .guard import GuardBounds, gravity_over_effort, known, limited, placeholder_message
 from .impedance import ImpedanceModel
 from .model import Robot
 from .sensors import Sensors
@@ -71,7 +71,7 @@ class Diagnosed(Protocol):
 
 
 
-__all__ = ["NOISE_STEP", "RATE_LIMIT", "RK4_DECAY", "RK4_LIMIT", "SAMPLES_PER_PERIOD",
+__all__ = ["NOISE_STEP", "RATE_LIMIT", "RK4_DECAY", "RK4_LIMIT", "RK4_STEP", "SAMPLES_PER_PERIOD",
            "adaptation_load", "largest_learning_rate", "likely_cause"]
 
 #: dt k / m above which the rate is named the cause (the loop overshoots every period)
@@ -80,6 +80,9 @@ RATE_LIMIT = 1.0
 RK4_LIMIT = 2.0 * math.sqrt(2.0)
 #: lambda h of RK4's stability limit on a real decay y' = -lambda y
 RK4_DECAY = 2.785
+#: rate x h an RK4 step of the plant is given (within both limits; the margin keeps it
+#: accurate too): what clic.sim.Simulator.stable_substeps chooses and the diagnosis advises
+RK4_STEP = 2.0
 #: [rad] a joint moved this much in one period by noise alone is driven by the noise
 NOISE_STEP = 1e-3
 #: samples per period of a loop's natural frequency that a sampled-data design keeps at least
@@ -135,14 +138,10 @@ def likely_cause(sim: Diagnosed, q0: NDArray[np.float64], bound: str | None = No
     if bound == "torque":
         over = gravity_over_effort(plant, q0)
         if over:
-            joint, g, eff = max(over, key=lambda x: x[1] / x[2])
-            return (f"the URDF's effort limits look like placeholders: gravity alone needs "
-                    f"{g:.3g} N m on joint {joint} at the start, more than its effort limit "
-                    f"{eff:g} N m; give the real limits in the URDF, or run without the guard's "
-                    "torque bound (guard=DivergenceGuard(torque_factor=None))")
+            return (f"{placeholder_message(over)}; give the real limits in the URDF, or run "
+                    "without the guard's torque bound (guard=DivergenceGuard(torque_factor=None))")
     lo, hi = plant.lower, plant.upper
-    limited = (hi > lo) & (np.abs(lo) < 1e5) & (np.abs(hi) < 1e5)
-    outside = limited & ((q0 < lo) | (q0 > hi))
+    outside = limited(lo, hi) & ((q0 < lo) | (q0 > hi))
     if outside.any():
         j = int(np.flatnonzero(outside)[0])
         return (f"the run starts outside the limits of joint {names[j]}: q0 = {q0[j]:.4g} is not "
@@ -165,10 +164,11 @@ def likely_cause(sim: Diagnosed, q0: NDArray[np.float64], bound: str | None = No
     for what, rate, kind in (r for posture in postures for r in sim.plant_rates(posture)):
         limit = RK4_DECAY if kind == "decay" else RK4_LIMIT
         if rate * h > limit:
-            need = math.ceil(rate * sim.dt / limit)
+            need = math.ceil(rate * sim.dt / RK4_STEP)
             return (f"{what} gives the plant a rate of {rate:.3g} /s, beyond RK4's stability "
                     f"with steps of {h:.3g} s (rate x h = {rate * h:.3g} > {limit:.3g}): use "
-                    f"substeps >= {need}, or leave substeps=None to have them chosen")
+                    f"substeps={need}" + (", or leave substeps=None to have them chosen"
+                                          if getattr(sim, "substeps_given", False) else ""))
     M = plant.mass_matrix(q0)
     m_eff = _effective_inertia(M)
     gain = ctrl.feedback_gain(q0) if hasattr(ctrl, "feedback_gain") else None
@@ -176,12 +176,12 @@ def likely_cause(sim: Diagnosed, q0: NDArray[np.float64], bound: str | None = No
     if noise is not None:
         eff = plant.effort_limit
         step = sim.dt**2 * noise / m_eff
-        known = (eff > 0) & (eff < 1e5)
-        j = int(np.argmax(np.where(known, noise / np.where(known, eff, 1.0), step / NOISE_STEP)))
-        if (known[j] and noise[j] > eff[j]) or step[j] > NOISE_STEP:
+        has = known(eff)
+        j = int(np.argmax(np.where(has, noise / np.where(has, eff, 1.0), step / NOISE_STEP)))
+        if (has[j] and noise[j] > eff[j]) or step[j] > NOISE_STEP:
             return (f"the sensors' noise alone drives the joints: it reaches joint {names[j]} "
                     f"through the controller as about {noise[j]:.3g} N m per tick"
-                    + (f", more than its effort limit {eff[j]:g} N m" if known[j] else
+                    + (f", more than its effort limit {eff[j]:g} N m" if has[j] else
                        f", which moves it {step[j]:.3g} rad in one period")
                     + "; lower the noise (clic.sensors.Sensors) or filter the measurements")
     asked = _reference_excursion(sim, q0, t)
@@ -248,7 +248,7 @@ def _reference_excursion(sim: Diagnosed, q0: NDArray[np.float64], t: float) -> s
     ref = ReferenceGenerator(impedance, sim.dt)
     plant = sim.plant
     velocity = np.nan_to_num(bounds.velocity, nan=np.inf)
-    limited = (bounds.upper > bounds.lower) & (np.abs(bounds.upper) < 1e5)
+    ranged = limited(bounds.lower, bounds.upper)
     worst: tuple[float, int, int, float, NDArray] | None = None  # (excess, joint, tick, value, tau)
     for k in range(ticks):
         tau = plant.frame_jacobian(d.q[k], sim.frame_id)[:3].T @ forces[k]
@@ -261,7 +261,7 @@ def _reference_excursion(sim: Diagnosed, q0: NDArray[np.float64], t: float) -> s
         j = int(np.argmax(speed))
         if speed[j] > 1 and (worst is None or speed[j] > worst[0]):
             worst = (float(speed[j]), j, k, float(ref.dq_r[j]), tau)
-        away = limited & ((ref.q_r < bounds.lower) | (ref.q_r > bounds.upper))
+        away = ranged & ((ref.q_r < bounds.lower) | (ref.q_r > bounds.upper))
         if away.any() and worst is None:
             j = int(np.argmax(away))
             return (f"the target impedance itself asks joint {plant.joint_names[j]} for a position "

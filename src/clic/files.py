@@ -68,12 +68,19 @@ def open_regular(path: str | os.PathLike[str], what: str, max_bytes: int,
 def read_regular(path: str | os.PathLike[str], what: str, max_bytes: int,
                  error: type[ClicError]) -> bytes:
     """The bytes of a regular file of at most ``max_bytes`` (see :func:`open_regular`)."""
+    chunks, size = [], 0
     with open_regular(path, what, max_bytes, error) as fh:
-        # what the file holds when opened (read() would preallocate max_bytes)
-        data = fh.read(min(max_bytes, os.fstat(fh.fileno()).st_size) + 1)
-    if len(data) > max_bytes:  # it grew while being read
+        # in chunks until the end, whatever st_size says (a /proc file says 0; read(n) would
+        # preallocate n)
+        while size <= max_bytes:
+            chunk = fh.read(min(1 << 20, max_bytes + 1 - size))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+    if size > max_bytes:  # it grew while being read
         raise error(f"{what} {path} holds more than the {max_bytes / 2**20:.1f} MB accepted")
-    return data
+    return b"".join(chunks)
 
 
 def _temp_name(path: Path) -> Path:

@@ -31,10 +31,21 @@ from .errors import ClicError, NonFiniteError, SimulationError
 from .model import Robot
 from .validation import positive
 
-__all__ = ["DivergenceGuard", "GuardBounds", "gravity_over_effort", "ran_away"]
+__all__ = ["UNLIMITED", "DivergenceGuard", "GuardBounds", "gravity_over_effort", "known", "limited",
+           "placeholder_message", "ran_away"]
 
-# URDF limits at or beyond this are "no limit" (clic writes 1e6 for continuous joints)
-_UNLIMITED = 1e5
+#: URDF limits at or beyond this are "no limit" (clic writes 1e6 for continuous joints)
+UNLIMITED = 1e5
+
+
+def limited(lower: NDArray[np.float64], upper: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Which joints have a finite position range in the URDF."""
+    return (upper > lower) & (np.abs(lower) < UNLIMITED) & (np.abs(upper) < UNLIMITED)
+
+
+def known(limit: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Which joints have a velocity or effort limit in the URDF (> 0 and not 'unlimited')."""
+    return (limit > 0) & (limit < UNLIMITED)
 
 
 @dataclass(frozen=True)
@@ -64,15 +75,15 @@ class DivergenceGuard:
         """The per-joint bounds for ``robot``."""
         lo, hi = robot.lower, robot.upper
         span = hi - lo
-        limited = (span > 0) & (np.abs(lo) < _UNLIMITED) & (np.abs(hi) < _UNLIMITED)
+        finite = limited(lo, hi)
         margin = self.position_margin * span
         vel = robot.velocity_limit
-        vel_ok = (vel > 0) & (vel < _UNLIMITED)
+        vel_ok = known(vel)
         eff = robot.effort_limit
-        eff_ok = (eff > 0) & (eff < _UNLIMITED)
+        eff_ok = known(eff)
         return GuardBounds(
             names=tuple(robot.joint_names),
-            q_lo=np.where(limited, lo - margin, -np.inf), q_hi=np.where(limited, hi + margin, np.inf),
+            q_lo=np.where(finite, lo - margin, -np.inf), q_hi=np.where(finite, hi + margin, np.inf),
             dq_max=np.minimum(np.where(vel_ok, self.velocity_factor * vel, np.inf), self.max_speed),
             u_max=(np.where(eff_ok, self.torque_factor * eff, np.inf)
                    if self.torque_factor is not None else np.full(robot.n, np.inf)),
@@ -138,9 +149,16 @@ def gravity_over_effort(robot: Robot, q: NDArray[np.float64]) -> list[tuple[str,
     """
     g = np.abs(robot.gravity(q))
     eff = robot.effort_limit
-    known = (eff > 0) & (eff < _UNLIMITED)
     return [(robot.joint_names[j], float(g[j]), float(eff[j]))
-            for j in np.flatnonzero(known & (g > eff))]
+            for j in np.flatnonzero(known(eff) & (g > eff))]
+
+
+def placeholder_message(over: list[tuple[str, float, float]]) -> str:
+    """Why effort limits that gravity exceeds (:func:`gravity_over_effort`) look like placeholders."""
+    joint, g, eff = max(over, key=lambda x: x[1] / x[2])
+    return (f"the URDF's effort limits look like placeholders: gravity alone needs {g:.3g} N m "
+            f"on joint {joint} at the start, more than its effort limit {eff:g} N m "
+            f"({len(over)} joint(s) so)")
 
 
 def ran_away(exc: ClicError) -> bool:

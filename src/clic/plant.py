@@ -25,10 +25,10 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import InvalidGainError, ShapeError, UrdfError
+from .errors import InvalidGainError, UrdfError
 from .model import Robot, RobotModel
 from .regressor import Parametrisation
-from .validation import positive, positive_gain, real_array
+from .validation import positive, positive_gain, real_array, vector3
 
 __all__ = ["Payload", "Plant", "PlantChanges", "PlantTruth"]
 
@@ -60,9 +60,7 @@ class Payload:
         object.__setattr__(self, "mass", positive("mass", self.mass))
         if not isinstance(self.frame, str):
             raise InvalidGainError(f"frame={self.frame!r} must be a frame name (a str)")
-        com = real_array("com", self.com)
-        if com.shape != (3,) or not np.all(np.isfinite(com)):
-            raise ShapeError(f"com={self.com!r} must be 3 finite numbers [m]")
+        com = vector3("com", self.com, "m")
         inertia = real_array("inertia", self.inertia)
         inertia = np.diag(inertia) if inertia.shape == (3,) else inertia
         if inertia.shape != (3, 3) or not np.all(np.isfinite(inertia)) or \
@@ -275,7 +273,7 @@ class Plant:
                 thetas.append(np.full(p, np.nan))
                 residuals.append(float("nan"))
                 continue
-            theta, res = parametrisation.express(model.base.B @ robot.pi)
+            theta, res = parametrisation.express(self.theta_in(model, start))
             thetas.append(theta)
             residuals.append(res)
         if any(np.isnan(r) for r in residuals):

@@ -14,10 +14,13 @@ from .errors import InvalidGainError, NonFiniteError, ShapeError, SimulationErro
 from .metrics import MetricsAccumulator
 from .validation import check_allocation
 
-__all__ = ["CHUNK_TICKS", "MAX_TICKS", "Recorder", "check_force", "check_run_size"]
+__all__ = ["CHUNK_TICKS", "MAX_TICKS", "NON_FINITE_DESIRED", "Recorder", "check_force",
+           "check_run_size"]
 
 #: ticks per chunk of the loop (log decimation, metrics, guard, progress, Ctrl-C)
 CHUNK_TICKS = 1000
+#: the failure of a desired motion that is not finite (both loops word it so)
+NON_FINITE_DESIRED = "the desired motion is not finite at this tick"
 #: the most ticks a run may have (the kernel counts them in 32-bit integers: 24 days at 1 kHz)
 MAX_TICKS = 2**31 - 1
 
@@ -86,4 +89,5 @@ def check_force(f: NDArray[np.float64], shape: tuple[int, ...]) -> None:
     if f.shape != shape:
         raise ShapeError(f"the force profile returned shape {f.shape}, expected {shape[-1:]} [N]")
     if not np.all(np.isfinite(f)):
-        raise NonFiniteError(f"the force profile returned non-finite values {f[~np.isfinite(f)][:3]}")
+        raise NonFiniteError(f"the force profile returned non-finite values "
+                             f"{f[~np.isfinite(f)][:3]}")

@@ -36,7 +36,7 @@ from .diagnosis import adaptation_load, largest_learning_rate
 from .errors import AssemblyError, InvalidGainError, UrdfError
 from .excitation_design import MAX_TRANSMISSION, ExcitationDesign, design_excitation, max_transmission
 from .forces import ForceProfile, PaperForce, ScaledPaperForce
-from .guard import DivergenceGuard, gravity_over_effort
+from .guard import DivergenceGuard, gravity_over_effort, placeholder_message
 from .impedance import ImpedanceModel
 from .model import Robot, load_robot
 from .native import use_native
@@ -225,7 +225,10 @@ def run(scenario: Scenario, controller: str, rate_hz: float = 1000.0,
     controller tick and closed loop when the kernel builds here), ``"native"`` or ``"python"``
     (the reference implementation), see :mod:`clic.native`. ``log_every``: keep every k-th
     tick in the log (the metrics use every tick), see :class:`~clic.sim.Simulator`.
-    ``overrides``: controller gains (``gamma=...``).
+    ``substeps``: RK4 steps per period (None: as many as the plant needs). ``overrides``:
+    controller gains (``gamma=...``). A generic scenario's learning rate is set for the control
+    rate it was built for (:func:`generic_scenario`'s ``rate_hz``): build it for the rate you
+    run at.
     """
     rate_hz = positive("rate_hz", rate_hz)
     duration = scenario.duration if duration is None else positive("duration", duration)
@@ -392,13 +395,9 @@ def generic_scenario(robot_name: str, frame: str | None = None, duration: float 
     q0 = traj(0.0).q
     over = gravity_over_effort(robot, q0) if effort_limits == "urdf" else []
     if over:
-        joint, g, eff = max(over, key=lambda x: x[1] / x[2])
-        raise UrdfError(f"{robot.name}: the URDF's effort limits look like placeholders: gravity "
-                        f"alone needs {g:.3g} N m on joint {joint} at the start, more than its "
-                        f"effort limit {eff:g} N m ({len(over)} joint(s) so); give the real "
-                        "limits in the URDF, or pass effort_limits='ignore' "
-                        "(clic-animate --ignore-effort) to run without the divergence guard's "
-                        "torque bound")
+        raise UrdfError(f"{robot.name}: {placeholder_message(over)}; give the real limits in "
+                        "the URDF, or pass effort_limits='ignore' (clic-animate "
+                        "--ignore-effort) to run without the divergence guard's torque bound")
     md = np.diag(robot.mass_matrix(home)).copy()
     imp = ImpedanceModel(md, 10.0 * md, 21.0 * md)
     mass = sum(float(robot.model.inertias[i].mass) for i in range(1, robot.model.njoints))

@@ -35,9 +35,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import InvalidGainError, ShapeError
+from .errors import InvalidGainError
 from .recording import CHUNK_TICKS
-from .validation import positive, positive_gain, real_array, whole
+from .validation import positive, positive_gain, vector3, whole
 
 __all__ = ["LIBFRANKA_RATE_LIMIT", "ActuatorChain", "Actuators", "MeasurementChain", "Noise",
            "Sensors", "noise_block"]
@@ -92,10 +92,7 @@ class Sensors:
         for name in ("velocity_cutoff", "force_cutoff"):
             if getattr(self, name) is not None:
                 object.__setattr__(self, name, positive(name, getattr(self, name)))
-        bias = real_array("force_bias", self.force_bias)
-        if bias.shape != (3,) or not np.all(np.isfinite(bias)):
-            raise ShapeError(f"force_bias={self.force_bias!r} must be 3 finite numbers [N]")
-        object.__setattr__(self, "force_bias", bias)
+        object.__setattr__(self, "force_bias", vector3("force_bias", self.force_bias, "N"))
         object.__setattr__(self, "delay", _ticks("delay", self.delay))
         object.__setattr__(self, "seed", whole("seed", self.seed, 0))
 

@@ -34,6 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .controllers.base import Controller
+from .diagnosis import RK4_STEP, likely_cause
 from .errors import ClicError, InvalidGainError, ShapeError, SimulationError, SingularInertiaError
 from .forces import ForceProfile
 from .guard import DivergenceGuard, GuardBounds, ran_away
@@ -41,21 +42,21 @@ from .impedance import ImpedanceModel
 from .model import Robot, singular_inertia_message
 from .native import use_native
 from .plant import Plant, PlantTruth
-from .recording import CHUNK_TICKS, Recorder, check_force, check_run_size
+from .recording import CHUNK_TICKS, NON_FINITE_DESIRED, Recorder, check_force, check_run_size
 from .result import REQUIRED, Result
 from .sensors import ActuatorChain, Actuators, MeasurementChain, Sensors
-from .validation import as_vector, positive, whole
+from .validation import all_finite, as_vector, positive, whole
 from .world import KERNEL_ENVIRONMENTS, Environment, as_environment
 
 __all__ = ["REQUIRED", "Result", "Simulator"]
 
 #: the divergence guard every simulation uses unless told otherwise
 DEFAULT_GUARD = DivergenceGuard()
-#: h x rate an RK4 step is allowed (RK4 is stable up to 2.785 on a real decay and 2.828 on an
-#: oscillation; the margin keeps it accurate too)
-RK4_STEP = 2.0
 #: the most RK4 steps per control period (beyond it the plant is not meant to be simulated)
 MAX_SUBSTEPS = 1000
+#: [m] the least penetration at which a Hunt-Crossley wall's stiffness is taken (it is zero at
+#: the surface for an exponent above 1)
+WALL_DEPTH = 1e-3
 
 
 class Simulator:
@@ -97,10 +98,10 @@ class Simulator:
         self.dt = positive("dt", dt)
         self._substeps = None if substeps is None else whole("substeps", substeps, 1,
                                                              MAX_SUBSTEPS)
+        #: whether the RK4 steps per period were given (else chosen by stable_substeps)
+        self.substeps_given = self._substeps is not None
         self.substeps = self._substeps or 1
-        if isinstance(log_every, bool) or int(log_every) != log_every or log_every < 1:
-            raise InvalidGainError(f"log_every={log_every!r} must be an integer >= 1")
-        self.log_every = int(log_every)
+        self.log_every = whole("log_every", log_every, 1)
         if force is not None and frame is None:
             raise ShapeError("a force profile needs the frame it acts on: pass frame=...")
         # unknown frame: FrameNotFoundError listing the frames
@@ -131,8 +132,10 @@ class Simulator:
         self._sensor_robot = plant.create_state()  # J(q_m) of the measured tau_e
         par, model = getattr(controller, "par", None), getattr(controller, "robot", None)
         #: the truth theta_hat is measured against: the plant's, phase by phase
+        phases = len(self.true_plant.phases)
         self.truth = (self.true_plant.truth(model, par) if par is not None and model is not None
-                      else PlantTruth((0.0,), np.zeros((1, 0)), (0.0,), ()))
+                      else PlantTruth(tuple(float(t) for t, _ in self.true_plant.phases),
+                                      np.zeros((phases, 0)), (0.0,) * phases, ()))
         self._use(0)
 
     def switch_ticks(self) -> list[tuple[int, int]]:
@@ -179,7 +182,9 @@ class Simulator:
         ``kind`` is ``"decay"`` (a real eigenvalue: viscous and Coulomb friction, a wall's or a
         spring's damping) or ``"oscillation"`` (a frequency: a wall's or a spring's stiffness),
         each with the robot's inertia at q: eig(M^-1 D) for the joints' damping (the URDF's and
-        the slope f_c / v_c of the Coulomb friction), k n^T J M^-1 J^T n for a wall.
+        the slope f_c / v_c of the Coulomb friction), sqrt(k' n^T J M^-1 J^T n) for a wall,
+        k' its stiffness d f_n / d delta: k, or k e delta^(e - 1) for a Hunt-Crossley wall of
+        exponent e at the frame's penetration at q (at least WALL_DEPTH).
         """
         out: list[tuple[str, float, str]] = []
         env = self.environment
@@ -201,8 +206,14 @@ class Simulator:
             G = J @ Minv @ J.T  # inverse mass at the frame
             for wall in env.walls:
                 m_inv = float(wall.normal @ G @ wall.normal)
-                out.append((f"the wall's stiffness {wall.stiffness:.3g} N/m{when}",
-                            math.sqrt(max(wall.stiffness * m_inv, 0.0)), "oscillation"))
+                e = wall.exponent if wall.law == "hunt_crossley" else 1.0
+                depth = max(float(wall.penetration(robot.frame_position(q, self.frame_id))),
+                            WALL_DEPTH)
+                with np.errstate(over="ignore"):
+                    local = wall.stiffness * e * float(np.power(depth, e - 1.0))
+                unit = "N/m" if e == 1.0 else f"N/m^{e:g}"
+                out.append((f"the wall's stiffness {wall.stiffness:.3g} {unit}{when}",
+                            math.sqrt(max(local * m_inv, 0.0)), "oscillation"))
                 if wall.law == "kelvin_voigt":
                     out.append((f"the wall's damping{when}", wall.damping * m_inv, "decay"))
             if env.spring_K.any():
@@ -285,8 +296,6 @@ class Simulator:
         None if the diagnosis itself fails (a singular M at the start, ...): the run's own error
         is what the user must get.
         """
-        from .diagnosis import likely_cause
-
         try:
             return likely_cause(self, self._q0, bound, t, q)
         except (ClicError, np.linalg.LinAlgError, ValueError, ArithmeticError):
@@ -351,6 +360,7 @@ class Simulator:
             t = k * self.dt
             if k in switches:
                 self._use(switches[k])
+            bad_input = False
             try:
                 tau_e, f_e, p, v = self.interaction(t, q, dq, frame_needed=True)
                 if sensing is not None:
@@ -363,6 +373,10 @@ class Simulator:
                 if k == 0:
                     ctrl.reset(t, q_c, dq_c, tau_c)
                 u_cmd = np.asarray(ctrl.step(t, q_c, dq_c, tau_c), dtype=float)
+                d = getattr(ctrl, "desired", None)
+                if d is not None and not all_finite(*(np.asarray(x, dtype=float) for x in d)):
+                    bad_input = True  # the user's input, not a divergence: no diagnosis
+                    raise SimulationError(NON_FINITE_DESIRED)
                 if u_cmd.shape != (n,) or not np.all(np.isfinite(u_cmd)):
                     raise SimulationError(f"non-finite or misshaped torque {u_cmd}")
                 u = drives.apply(u_cmd)
@@ -371,7 +385,7 @@ class Simulator:
                 ddq = self._fd(q, dq, (u if u_prev is None else u_prev) + tau_e
                                + self.true_plant.coulomb_torque(dq))
             except ClicError as exc:
-                raise self.failure(t, str(exc), diverged=ran_away(exc)) from exc
+                raise self.failure(t, str(exc), diverged=ran_away(exc) and not bad_input) from exc
             u_prev = u
             d = ctrl.desired
             row = {"t": t, "q": q.copy(), "dq": dq.copy(), "ddq": ddq, "u": u, "tau_e": tau_e,

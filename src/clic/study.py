@@ -51,6 +51,7 @@ from .errors import (
 )
 from .files import check_output_dir, read_regular, write_text
 from .metrics import METRICS
+from .validation import number
 
 __all__ = ["GAINS", "MAX_RUNS", "REALISM", "Study", "StudyLock", "StudyWarning", "TableScan",
            "count_runs", "expand", "load_study", "read_rows", "run_one", "run_study",
@@ -126,9 +127,13 @@ def _law(study: str, name: str, law: object) -> dict[str, list[Any]]:
         if not isinstance(args, list) or not args:
             raise InvalidGainError(f"{where}: choice needs a non-empty list of values")
         return law
-    ok = (isinstance(args, list) and len(args) == 2
-          and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                  for v in args) and args[0] < args[1])
+    def finite(v: object) -> bool:
+        try:
+            return math.isfinite(number("a bound", v))
+        except InvalidGainError:  # not a number, or an int beyond double precision
+            return False
+
+    ok = isinstance(args, list) and len(args) == 2 and all(map(finite, args)) and args[0] < args[1]
     if not ok:
         raise InvalidGainError(f"{where}: {kind} needs [lo, hi], two finite numbers with lo < hi, "
                                f"got {args!r}")
@@ -192,7 +197,8 @@ class Study:
                                        f"got {value!r}")
         if self.random and self.samples < 1:
             raise InvalidGainError(f"study {self.name!r}: random axes need samples >= 1")
-        if isinstance(self.metrics, str) or not all(isinstance(m, str) for m in self.metrics):
+        if not isinstance(self.metrics, (list, tuple)) or not all(isinstance(m, str)
+                                                                   for m in self.metrics):
             raise InvalidGainError(f"study {self.name!r}: metrics must be a list of names, got "
                                    f"{self.metrics!r} (write metrics = [\"u_peak\"])")
         unknown = [m for m in self.metrics if m not in METRICS]
@@ -225,14 +231,12 @@ def load_study(path: str | os.PathLike[str]) -> Study:
         InvalidGainError: for a malformed file or an unknown setting (the message names it).
 
     """
-    class _Unreadable(InvalidGainError):
-        pass
-
     try:
-        raw = read_regular(path, "study file", MAX_STUDY_BYTES, _Unreadable)
-        data = tomllib.loads(raw.decode("utf-8"))
-    except _Unreadable as exc:
+        raw = read_regular(path, "study file", MAX_STUDY_BYTES, InvalidGainError)
+    except InvalidGainError as exc:
         raise InvalidGainError(f"cannot read the study: {exc}") from None
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError as exc:
         raise InvalidGainError(f"cannot read the study {path}: it is not UTF-8 text ({exc})"
                                ) from None
@@ -271,10 +275,18 @@ def _draw(law: dict[str, list[Any]], rng: np.random.Generator) -> Any:
     return float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
 
 
+def _length(values: list[Any] | range) -> int:
+    """Values on a grid axis (a range's length computed, however large)."""
+    if isinstance(values, range):  # len() fails beyond sys.maxsize
+        span = values.stop - values.start
+        return max(0, (span + values.step - (1 if values.step > 0 else -1)) // values.step)
+    return len(values)
+
+
 def count_runs(study: Study) -> int:
     """How many runs ``study`` has, without expanding it."""
-    return math.prod(len(v) for v in study.grid.values()) * (study.samples if study.random
-                                                            else 1)
+    return math.prod(_length(v) for v in study.grid.values()) * (study.samples if study.random
+                                                                else 1)
 
 
 def _draws(study: Study) -> Iterator[dict[str, Any]]:
@@ -295,9 +307,15 @@ def expand(study: Study) -> Iterator[dict[str, Any]]:
     not grow with the study.
     """
     names = list(study.grid)
-    for combo in itertools.product(*(study.grid[n] for n in names)):
+    axes = [study.grid[n] for n in names]
+    sizes = [_length(a) for a in axes]
+    for index in range(math.prod(sizes)):  # itertools.product's order, the last axis fastest
+        combo = []
+        for axis, size in zip(reversed(axes), reversed(sizes), strict=True):
+            index, digit = divmod(index, size)
+            combo.append(axis[digit])  # a range is indexed, never listed
         for draw in _draws(study):
-            settings = {**study.fixed, **dict(zip(names, combo, strict=True)), **draw}
+            settings = {**study.fixed, **dict(zip(names, reversed(combo), strict=True)), **draw}
             yield {"id": run_id(settings), **settings}
 
 
@@ -347,8 +365,8 @@ def run_one(settings: dict[str, Any], metrics: tuple[str, ...]) -> dict[str, Any
 
 def columns(study: Study) -> list[str]:
     """The table's columns: id, the settings, the metrics, T_e, status, error, wall time."""
-    settings = [k for k in [*study.fixed, *study.axes] if k != "id"]
-    return ["id", *dict.fromkeys(settings), *study.metrics, "T_e", "status", "error", "wall_s"]
+    return ["id", *dict.fromkeys([*study.fixed, *study.axes]), *study.metrics, "T_e", "status",
+            "error", "wall_s"]
 
 
 @dataclass
@@ -356,15 +374,17 @@ class TableScan:
     """What :func:`scan_table` found in a study table.
 
     Attributes:
-        rows: the usable rows, in file order (one per id).
-        lines: the raw text of each usable row, with its newline.
+        rows: the usable rows, in file order (one per id; empty unless asked for).
+        ids: the ids of the usable rows.
+        spans: (start, end) byte offsets of each usable row's line in the file.
         dropped: (line number, reason, raw bytes) of every line that was not usable.
         header: the header's columns (None: no complete header).
 
     """
 
     rows: list[dict[str, str]] = field(default_factory=list)
-    lines: list[str] = field(default_factory=list)
+    ids: set[str] = field(default_factory=set)
+    spans: list[tuple[int, int]] = field(default_factory=list)
     dropped: list[tuple[int, str, bytes]] = field(default_factory=list)
     header: list[str] | None = None
 
@@ -388,8 +408,8 @@ def _row_problem(row: dict[str, str], metrics: Iterable[str]) -> str | None:
     return None
 
 
-def scan_table(path: Path, cols: list[str] | None = None,
-               metrics: Iterable[str] = ()) -> TableScan:
+def scan_table(path: str | os.PathLike[str], cols: list[str] | None = None,
+               metrics: Iterable[str] = (), keep_rows: bool = True) -> TableScan:
     """Read a study table line by line, keeping what is usable and saying what is not.
 
     Each row is one line (clic writes no newline inside a field). A line is dropped when it is
@@ -397,62 +417,64 @@ def scan_table(path: Path, cols: list[str] | None = None,
     one CSV record of the header's width (a garbage line, an unterminated quote, too many or
     too few fields), has an id that is not 16 hex digits or a status that is neither ok nor
     failed, is "ok" with a metric that is not a finite number, or repeats an id already seen.
+    ``keep_rows``: also return the rows as dicts (a resume needs only their ids).
 
     Raises:
-        StudyError: if the table is a folder or another non-file, or its header is not
-            ``cols`` (another study's table).
+        StudyError: if the table is a folder or another non-file, its header is not ``cols``
+            (another study's table), or it has no ``id`` and ``status`` columns.
 
     """
+    path = Path(path)
     scan = TableScan()
     if not path.exists():
         return scan
     data = read_regular(path, "study table", 1 << 40, StudyError)
-    raw_lines = data.split(b"\n")
-    last = raw_lines.pop()  # after the final newline: b"" for a complete file
-    if last:
-        raw_lines.append(last)  # marked incomplete below
     seen: dict[str, int] = {}
-    width = None
-    for number, raw in enumerate(raw_lines, start=1):
-        complete = number < len(raw_lines) or not last
+    width = 0
+    at, line_no = 0, 0
+    while at < len(data):
+        end = data.find(b"\n", at)
+        complete = end >= 0
+        end = end if complete else len(data)
+        raw, start, at = data[at:end], at, end + 1
+        line_no += 1
         if scan.header is None:
             if not complete:  # an interrupted first write: no header yet
                 break
-            text = raw.decode("utf-8", errors="replace")
-            scan.header = next(csv.reader([text]), [])
+            scan.header = next(csv.reader([raw.decode("utf-8", errors="replace")]), [])
             width = len(scan.header)
             if cols is not None and scan.header != cols:
                 raise StudyError(f"{path} holds another study's table (its columns differ); "
                                  "use another --out folder")
+            if not {"id", "status"} <= set(scan.header):
+                raise StudyError(f"{path} is not a study table (its header has no id and "
+                                 "status columns)")
             continue
-        if not complete:
-            scan.dropped.append((number, "an interrupted write: no newline at its end", raw))
-            continue
+        why = None
         try:
             text = raw.decode("utf-8")
-        except UnicodeDecodeError:
-            scan.dropped.append((number, "it is not valid UTF-8", raw))
-            continue
-        try:
             records = list(csv.reader([text], strict=True))
+        except UnicodeDecodeError:
+            why = "it is not valid UTF-8"
         except csv.Error as exc:
-            scan.dropped.append((number, f"it is not a CSV record ({exc})", raw))
-            continue
-        if len(records) != 1 or len(records[0]) != width:
-            got = len(records[0]) if records else 0
-            scan.dropped.append((number, f"it has {got} fields, the header {width}", raw))
-            continue
-        assert scan.header is not None
-        row = dict(zip(scan.header, records[0], strict=True))
-        why = _row_problem(row, metrics)
-        if why is None and row["id"] in seen:
-            why = f"it repeats the id {row['id']} of line {seen[row['id']]}"
+            why = f"it is not a CSV record ({exc})"
+        if not complete:
+            why = "an interrupted write: no newline at its end"
+        elif why is None and (len(records) != 1 or len(records[0]) != width):
+            why = f"it has {len(records[0]) if records else 0} fields, the header {width}"
+        if why is None:
+            row = dict(zip(scan.header, records[0], strict=True))
+            why = _row_problem(row, metrics)
+            if why is None and row["id"] in seen:
+                why = f"it repeats the id {row['id']} of line {seen[row['id']]}"
         if why is not None:
-            scan.dropped.append((number, why, raw))
+            scan.dropped.append((line_no, why, raw))
             continue
-        seen[row["id"]] = number
-        scan.rows.append(row)
-        scan.lines.append(text + "\n")
+        seen[row["id"]] = line_no
+        scan.ids.add(row["id"])
+        scan.spans.append((start, end + 1))
+        if keep_rows:
+            scan.rows.append(row)
     return scan
 
 
@@ -471,7 +493,7 @@ class StudyLock:
     ``fcntl.flock`` on ``LOCK_NAME`` in the folder, which records who holds it (pid, host,
     since when); the lock dies with its holder, however it ends (a lock file left by a killed
     study is free again). A second study on the same folder is refused at once, naming the
-    first. Re-entrant within one process.
+    first. Re-entrant within one process (it keeps processes apart, not the threads of one).
     """
 
     def __init__(self, folder: Path) -> None:
@@ -485,7 +507,11 @@ class StudyLock:
         if held is not None:
             _HELD[self.folder] = (held[0], held[1] + 1)
             return self
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:  # a folder in its place, a read-only folder
+            raise StudyError(f"cannot open the lock file {self.path} ({exc.strerror}); remove "
+                             "what is there, or give another --out folder") from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -524,19 +550,21 @@ class _Table:
     def __init__(self, path: Path, cols: list[str], metrics: tuple[str, ...],
                  say: Callable[[str], None]) -> None:
         self.path, self.cols = path, cols
-        scan = scan_table(path, cols, metrics)
-        self.done = {r["id"] for r in scan.rows}
+        scan = scan_table(path, cols, metrics, keep_rows=False)
+        self.done = scan.ids
         if scan.dropped:
             rejected = path.with_name(path.stem + ".rejected.txt")
             with open(rejected, "ab") as fh:
-                for number, why, raw in scan.dropped:
+                for line_no, why, raw in scan.dropped:
                     fh.write(f"# {time.strftime('%Y-%m-%d %H:%M:%S')} {path.name} line "
-                             f"{number}: {why}\n".encode() + raw + b"\n")
-            for number, why, _ in scan.dropped:
-                say(f"{path} line {number} dropped ({why}); its run, if any, is done again "
+                             f"{line_no}: {why}\n".encode() + raw + b"\n")
+            for line_no, why, _ in scan.dropped:
+                say(f"{path} line {line_no} dropped ({why}); its run, if any, is done again "
                     f"(the line is kept in {rejected.name})")
         if scan.header is None or scan.dropped:
-            write_text(path, self._line(dict(zip(cols, cols, strict=True))) + "".join(scan.lines))
+            data = path.read_bytes() if scan.spans else b""  # read once, under the lock
+            kept = b"".join(data[a:b] for a, b in scan.spans).decode()
+            write_text(path, self._line(dict(zip(cols, cols, strict=True))) + kept)
         self.fh = open(path, "a", buffering=1)  # noqa: SIM115 (closed by close())
 
     def _line(self, row: dict[str, Any]) -> str:
@@ -658,8 +686,12 @@ def dask_client(workers: int, scheduler: str | None, dashboard: bool = False,
             client.close()
         return
     import signal
+    import threading
 
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # inherited by the worker processes
+    # the worker processes inherit SIGINT ignored (signals are set from the main thread only;
+    # from another thread the workers keep their default, as before)
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the port and memory chatter of a local cluster
@@ -668,7 +700,8 @@ def dask_client(workers: int, scheduler: str | None, dashboard: bool = False,
                                    dashboard_address="127.0.0.1:0" if dashboard else None,
                                    silence_logs=50)
     finally:
-        signal.signal(signal.SIGINT, previous)
+        if main:
+            signal.signal(signal.SIGINT, previous)
     client = Client(cluster)
     try:
         yield client

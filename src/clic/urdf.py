@@ -337,7 +337,8 @@ def floating_base_reason(root: etree._Element, path: Path | None, closed: bool =
     (fixed base). Two signs that it should not be: an SRDF beside the URDF (``../srdf/*.srdf``
     or the URDF's folder, the one named as the URDF if there is one) declaring a floating or
     planar ``<virtual_joint>``, or (for a tree; the chains of a ``closed`` mechanism meet
-    again) a root body
+    again; a fixed dual-arm robot or a hand rooted at its palm also looks so, and is warned
+    about too) a root body
     from which several limbs (chains of LIMB_JOINTS or more movable joints) branch, as the legs
     of a quadruped or a humanoid do.
     """
@@ -367,9 +368,17 @@ def floating_base_reason(root: etree._Element, path: Path | None, closed: bool =
     if len(roots) != 1:
         return None
 
-    def depth(link: str, seen: frozenset[str]) -> int:  # movable joints on the longest chain
-        return max((depth(c, seen | {c}) + (t != "fixed") for c, t in children.get(link, [])
-                    if c not in seen), default=0)
+    def depth(link: str) -> int:
+        """Movable joints on the longest chain below ``link`` (iteratively: chains are long)."""
+        best, stack, seen = 0, [(link, 0)], {link}
+        while stack:
+            here, count = stack.pop()
+            best = max(best, count)
+            for child, jtype in children.get(here, []):
+                if child not in seen:
+                    seen.add(child)
+                    stack.append((child, count + (jtype != "fixed")))
+        return best
 
     body, stack, limbs = {roots[0]}, [roots[0]], 0
     while stack:  # the root body: the links welded to the root link
@@ -378,7 +387,7 @@ def floating_base_reason(root: etree._Element, path: Path | None, closed: bool =
             if jtype == "fixed" and child not in body:
                 body.add(child)
                 stack.append(child)
-            elif jtype != "fixed" and 1 + depth(child, frozenset(body | {child})) >= LIMB_JOINTS:
+            elif jtype != "fixed" and 1 + depth(child) >= LIMB_JOINTS:
                 limbs += 1
     if limbs >= 2:
         return (f"{limbs} limbs branch from its root link {roots[0]!r}, as from a legged or "

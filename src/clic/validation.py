@@ -18,7 +18,7 @@ from .errors import InvalidGainError, NonFiniteError, ShapeError
 
 __all__ = ["all_finite", "as_matrix", "as_vector", "available_memory", "check_allocation",
            "finite_output", "number", "positive", "positive_gain", "real_array", "unit_vector",
-           "whole"]
+           "vector3", "whole"]
 
 
 _F64 = np.dtype(np.float64)
@@ -77,7 +77,10 @@ def whole(name: str, value: object, lo: int = 0, hi: int | None = None) -> int:
     if isinstance(value, numbers.Integral):
         out = int(value)
     else:
-        v = float(value)
+        try:
+            v = float(value)
+        except OverflowError:  # a Fraction beyond double precision
+            raise InvalidGainError(f"{name}={value!r} must be a whole number ({span})") from None
         if not (np.isfinite(v) and v == int(v)):
             raise InvalidGainError(f"{name}={value!r} must be a whole number ({span})")
         out = int(v)
@@ -98,7 +101,8 @@ def real_array(name: str, value: object) -> NDArray[np.float64]:
     except (ValueError, TypeError) as exc:  # ragged nesting
         raise ShapeError(f"{name} must be numbers, got {_describe(value)} ({exc})") from None
     if arr.dtype.kind not in _NUMERIC_KINDS:
-        raise ShapeError(f"{name} must be numbers, got {_describe(value)}")
+        raise ShapeError(f"{name} must be numbers within double precision, got "
+                         f"{_describe(value)}")
     return arr.astype(float, copy=False)
 
 
@@ -132,6 +136,19 @@ def as_matrix(name: str, value: ArrayLike, shape: tuple[int, int]) -> NDArray[np
     return arr
 
 
+def vector3(name: str, value: ArrayLike, unit: str = "") -> NDArray[np.float64]:
+    """``value`` as 3 finite numbers (a point, a direction, a force).
+
+    Raises:
+        ShapeError: naming ``name``, what was given and the ``unit`` expected.
+
+    """
+    arr = real_array(name, value)
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ShapeError(f"{name}={value!r} must be 3 finite numbers{unit and f' [{unit}]'}")
+    return arr
+
+
 def unit_vector(name: str, value: ArrayLike) -> NDArray[np.float64]:
     """``value`` (3 finite numbers, not all zero) scaled to unit length, without overflow.
 
@@ -142,9 +159,7 @@ def unit_vector(name: str, value: ArrayLike) -> NDArray[np.float64]:
         ShapeError: if it is not 3 finite numbers, or is zero (no direction).
 
     """
-    arr = real_array(name, value)
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ShapeError(f"{name}={value!r} must be 3 finite numbers")
+    arr = vector3(name, value)
     scale = float(np.abs(arr).max())
     if scale == 0.0:
         raise ShapeError(f"{name} is zero ({value!r}): give a direction")
@@ -168,7 +183,7 @@ def positive_gain(name: str, value: ArrayLike, n: int, *,
 
     ``allow_zero`` accepts zero entries too (a friction level, an armature).
     """
-    if np.ndim(value) == 0:
+    if np.ndim(real_array(name, value)) == 0:
         arr = np.full(n, positive(name, value, allow_zero=allow_zero))
     else:
         arr = as_vector(name, value, n)

@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .errors import ClicError, InvalidGainError, NonFiniteError, ShapeError
 from .forces import ForceProfile, sample_forces
-from .validation import number, positive, real_array, unit_vector
+from .validation import number, positive, real_array, unit_vector, vector3
 
 __all__ = ["KERNEL_ENVIRONMENTS", "WALL_LAWS", "WALL_ROW", "Combined", "Environment",
            "LinearAnchor", "PrescribedForce", "Spring", "Wall", "as_environment"]
@@ -36,13 +36,6 @@ __all__ = ["KERNEL_ENVIRONMENTS", "WALL_LAWS", "WALL_ROW", "Combined", "Environm
 WALL_LAWS = ("kelvin_voigt", "hunt_crossley")
 #: numbers per wall handed to the kernel: point (3), normal (3), k, d, exponent, mu, v_slip, law
 WALL_ROW = 12
-
-
-def _vec3(name: str, value: ArrayLike) -> NDArray[np.float64]:
-    arr = real_array(name, value)
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ShapeError(f"{name}={value!r} must be 3 finite numbers (world frame)")
-    return arr
 
 
 def _gain3(name: str, value: ArrayLike) -> NDArray[np.float64]:
@@ -174,7 +167,7 @@ class Wall(Environment):
     v_slip: float = 1e-3
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "point", _vec3("point", self.point))
+        object.__setattr__(self, "point", vector3("point", self.point, "m, world frame"))
         object.__setattr__(self, "normal", unit_vector("the wall's normal", self.normal))
         positive("stiffness", self.stiffness)
         positive("damping", self.damping, allow_zero=True)
@@ -239,8 +232,8 @@ class LinearAnchor:
     velocity: ArrayLike = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "start", _vec3("start", self.start))
-        object.__setattr__(self, "velocity", _vec3("velocity", self.velocity))
+        object.__setattr__(self, "start", vector3("start", self.start, "m, world frame"))
+        object.__setattr__(self, "velocity", vector3("velocity", self.velocity, "m/s, world frame"))
 
     def __call__(self, t: NDArray[np.float64] | float) -> tuple[NDArray, NDArray]:
         """Position [m] and velocity [m/s] at every time of ``t``: shapes t.shape + (3,)."""

@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 from clic.errors import InvalidGainError
 from clic.model import Robot
 from clic.sim import Result
+from clic.validation import positive
 
 from ._deps import require
 from .scene import Arrow, RobotGeometry, draw_wall
@@ -64,6 +65,8 @@ def check_frames(t_end: float, fps: float, speed: float) -> int:
         InvalidGainError: naming the count, the limit and the options that set it.
 
     """
+    for name, value in (("duration", t_end), ("fps", fps), ("speed", speed)):
+        positive(name, value, allow_zero=name == "duration")
     count = t_end * fps / speed + 1
     if not count <= MAX_FRAMES:
         raise InvalidGainError(

@@ -136,7 +136,7 @@ def _scenario(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     elif args.robot == "five_bar":
         scenario = paper_case(args.case)
     else:
-        scenario = generic_scenario(args.robot, frame=args.frame,
+        scenario = generic_scenario(args.robot, frame=args.frame, rate_hz=args.rate,
                                     effort_limits="ignore" if args.ignore_effort else "urdf")
     overrides = {kw: getattr(args, opt) for opt, kw in REALISM.items()
                  if getattr(args, opt) is not None}

@@ -114,8 +114,8 @@ def main(argv: list[str] | None = None) -> int:
 
         print("(theta error: against the plant's parameters in the controller's base; the plant "
               "is the URDF here; a run that diverged shows where, its cause below the table)")
-        print("| robot | n | p | gamma | T_e [s] | lambda_min(Q_e) | rel. theta error at 5 s / "
-              "10 s | max abs e, last 2 s [N m] (/ peak abs u) | targets | design [s] "
+        print("| robot | n | p | gamma (designed run) | T_e [s] | lambda_min(Q_e) | rel. theta "
+              "error at 5 s / 10 s | max abs e, last 2 s [N m] (/ peak abs u) | targets | design [s] "
               "| dither: theta error at 10 s, off-task rms [rad] | CLIC tick [us] |")
         print("|---|---|---|---|---|---|---|---|---|---|---|---|")
         rows, failures = [], []

@@ -38,7 +38,7 @@ from ..trajectory import Trajectory
 from ..validation import positive, positive_gain
 from .base import ImpedanceController
 
-__all__ = ["CLIC", "CLICGains", "beta", "clic_gains"]
+__all__ = ["CLIC", "CLICGains", "CLICLoopGains", "beta", "clic_gains"]
 
 
 def beta(e2: NDArray[np.float64], tau_e: NDArray[np.float64], eps: float) -> NDArray[np.float64]:
@@ -150,7 +150,22 @@ def clic_gains(n: int, gains: CLICGains | None, overrides: dict[str, object]) ->
     return replace(base, **overrides).checked(n)  # type: ignore[arg-type]
 
 
-class CLIC(ImpedanceController):
+class CLICLoopGains:
+    """What the diagnosis reads of a CLIC's gains (the Python CLIC's and the compiled one's)."""
+
+    gains: CLICGains
+
+    def feedback_gain(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """k2: u = k2 e2 + ..., e2 = de1 + k1 e1."""
+        return np.asarray(self.gains.k2, dtype=float)
+
+    @property
+    def learning_rate(self) -> float:
+        """Gamma of Eq. (21)."""
+        return float(self.gains.gamma)
+
+
+class CLIC(CLICLoopGains, ImpedanceController):
     """Composite-learning impedance control, Eqs. (12), (13), (21).
 
     Args:
@@ -180,15 +195,6 @@ class CLIC(ImpedanceController):
     def T_e(self) -> float | None:
         """[s] the excitation instant found so far (None before it)."""
         return self.excitation.T_e
-
-    def feedback_gain(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """k2: u = k2 e2 + ..., e2 = de1 + k1 e1."""
-        return np.asarray(self.gains.k2, dtype=float)
-
-    @property
-    def learning_rate(self) -> float:  # type: ignore[override]
-        """Gamma of Eq. (21)."""
-        return float(self.gains.gamma)
 
     @property
     def relearn_residual(self) -> float:

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..controllers.base import ImpedanceSetup
-from ..controllers.clic import CLICGains, clic_gains
+from ..controllers.clic import CLICGains, CLICLoopGains, clic_gains
 from ..excitation import window_periods
 from ..filters import first_order_weights
 from ..impedance import ImpedanceModel, reference_matrices
@@ -50,7 +50,7 @@ def telemetry_width(n: int, p: int) -> int:
     return sum(sizes[size] for _, size in kernel().TELEMETRY)
 
 
-class NativeCLIC(ImpedanceSetup):
+class NativeCLIC(CLICLoopGains, ImpedanceSetup):
     """CLIC, Eqs. (12), (13), (21), with its tick in the compiled kernel.
 
     Args:
@@ -79,15 +79,6 @@ class NativeCLIC(ImpedanceSetup):
             ref.Phi, ref.G0, ref.G1, impedance.md, impedance.bd, impedance.kd,
             np.array(first_order_weights(g.alpha, dt)), self.theta_hat0)
         self._last: NDArray[np.float64] | None = None  # the last tick's telemetry row
-
-    def feedback_gain(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
-        """k2: u = k2 e2 + ..., e2 = de1 + k1 e1 (as the Python CLIC)."""
-        return np.asarray(self.gains.k2, dtype=float)
-
-    @property
-    def learning_rate(self) -> float:  # type: ignore[override]
-        """Gamma of Eq. (21)."""
-        return float(self.gains.gamma)
 
     # read from the kernel: a tick only copies the state in and the torque out
     @property

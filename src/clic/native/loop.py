@@ -22,7 +22,7 @@ from ..errors import ClicError, ShapeError, SimulationError
 from ..guard import ran_away
 from ..impedance import ImpedanceModel
 from ..plant import Plant, PlantTruth
-from ..recording import CHUNK_TICKS, Recorder
+from ..recording import CHUNK_TICKS, NON_FINITE_DESIRED, Recorder
 from ..sensors import Noise, Sensors
 from ..trajectory import sample
 from ..world import Environment
@@ -148,15 +148,16 @@ def run_native(sim: LoopHost, plant: NativeRobot, q0: NDArray, dq0: NDArray, tic
                                  "instant, expected (3,) [N]")
         except ClicError as exc:
             raise sim.failure(k0 * dt, str(exc)) from exc
-        rows_ok = [np.isfinite(desired).all(axis=1)]
-        if f_tick is not None and f_stage is not None:
-            rows_ok += [np.isfinite(f_tick).all(axis=1),
-                        np.isfinite(f_stage.reshape(count, -1)).all(axis=1)]
-        good = np.logical_and.reduce(rows_ok)
+        desired_ok = np.isfinite(desired).all(axis=1)
+        force_ok = (np.ones(count, dtype=bool) if f_tick is None or f_stage is None else
+                    np.isfinite(f_tick).all(axis=1) & np.isfinite(f_stage.reshape(count, -1)).all(axis=1))
+        good = desired_ok & force_ok
         bad = None if good.all() else int(np.argmin(good))
+        # the Python loop's words: clic.recording.check_force for the force
+        why = (None if bad is None else NON_FINITE_DESIRED if not desired_ok[bad] else
+               "the force profile returned non-finite values at this tick or its RK4 stages")
         if bad == 0:
-            raise sim.failure(k0 * dt, "the desired motion or the force profile is not finite "
-                                       "at this tick")
+            raise sim.failure(k0 * dt, why)
         count = count if bad is None else bad
         t, desired = t[:count], desired[:count]
         if f_tick is not None and f_stage is not None:
@@ -191,8 +192,7 @@ def run_native(sim: LoopHost, plant: NativeRobot, q0: NDArray, dq0: NDArray, tic
         series.update(telemetry)
         recorder.add(k0, series)
         if bad is not None:
-            raise sim.failure((k0 + bad) * dt, "the desired motion or the force profile is not "
-                                               "finite at this tick")
+            raise sim.failure((k0 + bad) * dt, why)
         if progress is not None:
             progress((k0 + count) / ticks)
     ctrl.finish_run(float((ticks - 1) * dt), tel[-1])
