@@ -42,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.time >= 0:
         p.error(f"--time must be >= 0, got {args.time!r}")
     from clic.errors import ClicError
-    from clic.files import check_output_file, write_with
+    from clic.util.files import check_output_file, write_with
     from clic_viz.browser import screenshots
 
     try:

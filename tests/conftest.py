@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import clic
-from clic.paper import PaperFiveBar
+from clic.model.paper import PaperFiveBar
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -12,11 +12,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from clic.checks import HISTORY_TOL, random_states
-from clic.closure import NOISE_ULPS
 from clic.errors import AssemblyError
-from clic.model import load_robot
-from clic.native.robot import NativeRobot
+from clic.model.closure import NOISE_ULPS
+from clic.model.description import load_robot
+from clic.model.native_robot import NativeRobot
+from clic.model.validation import HISTORY_TOL, random_states
 from conftest import paper_trajectory
 
 MECHANISMS = ["five_bar", "five_bar_nonparallel", "five_bar_heavy", "four_bar"]

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import clic
-from clic.controllers import beta
-from clic.paper import PAPER_THETA
+from clic.control.clic import beta
+from clic.model.paper import PAPER_THETA
 from clic.scenarios import make_controller, paper_case, run
 
 

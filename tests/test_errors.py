@@ -9,7 +9,7 @@ import pytest
 
 import clic
 from clic import errors
-from clic.urdf import bundled_urdf_dir
+from clic.model.urdf import bundled_urdf_dir
 
 FIVE_BAR = (bundled_urdf_dir() / "five_bar.urdf").read_text()
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from clic.excitation import Excitation, SlidingWindow
+from clic.control.excitation import Excitation, SlidingWindow
 from tolerances import EXACT
 
 

@@ -1,4 +1,4 @@
-"""Designed excitation (clic.excitation_design), the phased and dithered motions, and the
+"""Designed excitation (clic.control.excitation_design), the phased and dithered motions, and the
 rate rule of CLIC's composite term, on both backends."""
 
 from __future__ import annotations
@@ -6,19 +6,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from clic.controllers.clic import CLICGains
-from clic.errors import InvalidGainError
-from clic.excitation_design import (
+from clic.control.clic import CLICGains
+from clic.control.excitation_design import (
     ExcitationLimits,
     design_excitation,
     filtered_regressor,
     information_matrix,
 )
-from clic.filters import FirstOrder
-from clic.model import load_robot
+from clic.control.filters import FirstOrder
+from clic.control.trajectory import Phased, Sum, SumOfSines, sample
+from clic.errors import InvalidGainError
+from clic.model.description import load_robot
 from clic.native import available
 from clic.scenarios import designed_excitation, generic_scenario, home_posture, run
-from clic.trajectory import Phased, Sum, SumOfSines, sample
 
 # a designed motion is scaled to its limits on a grid 16x finer than the design's samples
 LIMIT_TOL = 1e-9
@@ -117,7 +117,7 @@ def test_rate_sets_the_slowest_mode_of_the_parameter_error() -> None:
     """With the tracking term off (e2 = 0), k_p = rate / (gamma lambda_min(Q_e)) makes the
     parameter error's slowest mode (Q_e's weakest eigenvector) decay at exactly ``rate``, and
     the faster ones at rate lambda_i / lambda_min, whatever the conditioning of Q_e."""
-    from clic.controllers.clic import CLIC
+    from clic.control.clic import CLIC
     from clic.scenarios import make_controller
 
     sc = generic_scenario("double_pendulum")

@@ -21,7 +21,6 @@ import pytest
 
 import clic
 from builders import chain, write
-from clic.checks import run_checks
 from clic.errors import (
     FrameNotFoundError,
     InvalidGainError,
@@ -32,10 +31,11 @@ from clic.errors import (
     SingularInertiaError,
     UrdfError,
 )
-from clic.native.robot import NativeRobot
+from clic.model.native_robot import NativeRobot
+from clic.model.urdf import MAX_URDF_BYTES, bundled_urdf_dir, example_robot_data_dir
+from clic.model.validation import run_checks
 from clic.scenarios import generic_scenario, make_controller, paper_case, run
-from clic.sim import Result, Simulator
-from clic.urdf import MAX_URDF_BYTES, bundled_urdf_dir, example_robot_data_dir
+from clic.sim.simulator import Result, Simulator
 from tolerances import EXACT
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -123,7 +123,7 @@ def test_reordered_transmissions_closed_loop(tmp_path, backend):
 def test_unknown_frame_on_both_backends_is_an_error_not_a_crash(frame):
     proc = _py(f"""
         import clic
-        from clic.native.robot import NativeRobot
+        from clic.model.native_robot import NativeRobot
         robot = clic.load_robot("five_bar")
         for model in (robot, NativeRobot(robot)):
             fn = getattr(model, "frame_jacobian", None) or model.frame_jacobian3
@@ -140,7 +140,7 @@ def test_kernel_checks_frame_ids_itself():
     """Past the Python check, the kernel refuses a bad id with the same error (no crash)."""
     proc = _py("""
         import numpy as np, clic
-        from clic.native.robot import NativeRobot
+        from clic.model.native_robot import NativeRobot
         nat = NativeRobot(clic.load_robot("five_bar"))
         for fid in (-1, -2, 10**8, 1000):
             try:
@@ -376,7 +376,7 @@ def test_log_every_keeps_every_kth_tick_and_full_rate_metrics(backend):
     np.testing.assert_array_equal(thin.q, full.q[np.r_[0:2501:7, 2500]])
     assert thin.metrics() == full.metrics()
     s = full.series
-    from clic.metrics import compute_metrics
+    from clic.sim.metrics import compute_metrics
 
     batch = compute_metrics(s["t"], s["e"], s["u"], s["theta_hat"], full.theta_true, full.T_e)
     for key, value in full.metrics().items():
@@ -435,8 +435,8 @@ def test_a_link_urdfdom_drops_is_caught_by_the_second_reader(tmp_path):
 
 
 def test_every_known_robot_reads_alike_in_both_readers():
-    from clic.consistency import READER_TOL, compare_readers, read_reference
-    from clic.urdf import parse_urdf, resolve_robot
+    from clic.model.consistency import READER_TOL, compare_readers, read_reference
+    from clic.model.urdf import parse_urdf, resolve_robot
 
     for name in clic.known_robots():
         doc = parse_urdf(resolve_robot(name).path)
@@ -592,7 +592,7 @@ class _BadForce:
         self.t_bad, self.shape = t_bad, shape
 
     def __call__(self, t: float) -> np.ndarray:
-        from clic.forces import PaperForce
+        from clic.world.profiles import PaperForce
 
         f = PaperForce()(t)
         if t >= self.t_bad:
@@ -618,7 +618,7 @@ def test_a_bad_force_profile_fails_at_the_same_tick_on_both_backends(shape):
 
 
 def test_sum_of_sines_is_checked():
-    from clic.trajectory import SumOfSines
+    from clic.control.trajectory import SumOfSines
 
     ones = np.ones((2, 2))
     with pytest.raises(NonFiniteError):

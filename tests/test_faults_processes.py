@@ -26,7 +26,7 @@ import pytest
 
 from builders import chain, write
 from clic.native import kernel
-from clic.sim import Result
+from clic.sim.simulator import Result
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN_SHORT = """

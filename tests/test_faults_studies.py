@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from clic.errors import InvalidGainError, StudyError
-from clic.study import (
+from clic.studies.study import (
     MAX_RUNS,
     Study,
     StudyLock,

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from clic.controllers.clic import CLICGains
+from clic.control.clic import CLICGains
 from clic.errors import (
     ClicError,
     FloatingBaseWarning,
@@ -32,13 +32,13 @@ from clic.errors import (
     UrdfError,
     UrdfNotFoundError,
 )
-from clic.model import load_robot
-from clic.plant import Payload, Plant, PlantChanges
-from clic.result import Result
+from clic.model.description import load_robot
+from clic.model.urdf import example_robot_data_dir, known_robots
 from clic.scenarios import generic_scenario, get, realism, run, with_realism
-from clic.sensors import Actuators, Sensors
-from clic.urdf import example_robot_data_dir, known_robots
-from clic.world import Spring, Wall
+from clic.sim.result import Result
+from clic.world.environments import Spring, Wall
+from clic.world.plant import Payload, Plant, PlantChanges
+from clic.world.sensors import Actuators, Sensors
 from tolerances import EXACT
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -278,8 +278,8 @@ def test_placeholder_effort_limits_are_said_before_simulating(tmp_path):
 
 
 def test_the_study_and_the_robustness_table_read_the_fields():
-    from clic.robustness import render
-    from clic.study import run_one
+    from clic.studies.robustness import render
+    from clic.studies.study import run_one
 
     row = run_one({"scenario": "paper1", "controller": "clic", "rate_hz": 1, "duration": 4.0},
                   ("e_max_last2s",))
@@ -416,7 +416,7 @@ def test_reads_are_of_regular_files_only(tmp_path):
     fifo = tmp_path / "fifo"
     os.mkfifo(fifo)
     proc = _py(f"""
-        from clic.result import Result
+        from clic.sim.result import Result
         from clic.errors import ResultFileError
         for p in ("/dev/zero", {str(fifo)!r}, {str(tmp_path)!r}):
             try:
@@ -495,16 +495,15 @@ def test_ragged_and_missing_values_are_clic_errors_too():
             run(get("paper1"), "clic", duration=0.01, log_every=every)
     from fractions import Fraction
 
-    from clic.validation import whole
+    from clic.util.arguments import whole
 
     with pytest.raises(InvalidGainError):
         whole("n", Fraction(10**400, 3))
 
 
 def test_a_users_controller_without_parameters_runs_a_plant_that_changes():
-    from clic.sim import Simulator
-
-    from clic.trajectory import PaperTrajectory
+    from clic.control.trajectory import PaperTrajectory
+    from clic.sim.simulator import Simulator
 
     class Hold:  # a controller of the protocol only: no parametrisation, no model
         name = "hold"
@@ -526,7 +525,7 @@ def test_a_users_controller_without_parameters_runs_a_plant_that_changes():
 
 
 def test_the_floating_base_check_walks_long_chains_without_recursion():
-    from clic.urdf import parse_urdf
+    from clic.model.urdf import parse_urdf
 
     inertial = ('<inertial><mass value="1"/><inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" '
                 'iyz="0"/></inertial>')
@@ -539,7 +538,7 @@ def test_the_floating_base_check_walks_long_chains_without_recursion():
 
 def test_regular_files_of_unknown_size_are_read_whole():
     from clic.errors import UrdfError
-    from clic.files import read_regular
+    from clic.util.files import read_regular
 
     text = read_regular("/proc/self/status", "status", 1 << 20, UrdfError)
     assert b"VmSize" in text  # /proc reports a size of 0
@@ -555,7 +554,7 @@ def test_the_frame_check_refuses_zero_and_negative_rates():
 
 def test_a_hunt_crossley_walls_stiffness_is_taken_at_its_exponent():
     from clic.scenarios import make_controller
-    from clic.sim import Simulator
+    from clic.sim.simulator import Simulator
 
     sc = get("paper1")
     rates = {}

@@ -7,8 +7,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import clic
-from clic.filters import FirstOrder
-from clic.impedance import ImpedanceModel, ReferenceGenerator
+from clic.control.filters import FirstOrder
+from clic.control.impedance import ImpedanceModel, ReferenceGenerator
 from tolerances import EXACT
 
 ODE_RTOL = 1e-12  # solve_ivp reference accuracy

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from clic.checks import constraint_dynamics
+from clic.model.validation import constraint_dynamics
 from conftest import paper_trajectory
 from tolerances import CLOSURE, CONSTRAINT_DYNAMICS, EXACT, FINITE_DIFF
 

@@ -11,18 +11,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from clic.errors import (
-    AssemblyError,
-    InvalidGainError,
-    NonFiniteError,
-    SimulationError,
-)
-from clic.model import load_robot
+from clic.control.native_clic import NativeCLIC
+from clic.errors import AssemblyError, InvalidGainError, NonFiniteError, SimulationError
+from clic.model.description import load_robot
+from clic.model.native_robot import NativeRobot
 from clic.native import use_native
-from clic.native.controller import NativeCLIC
-from clic.native.robot import NativeRobot
 from clic.scenarios import generic_scenario, make_controller, paper_case, run
-from clic.sim import Simulator
+from clic.sim.simulator import Simulator
 
 # relative agreement of two exact evaluations of the same identity (rounding only)
 EXACT_TOL = 1e-10

@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 
 import clic
-from clic.paper import PAPER_THETA, paper_parametrisation
+from clic.model.paper import PAPER_THETA, paper_parametrisation
 from conftest import paper_trajectory
 from tolerances import EXACT, REGRESSOR_REL
 

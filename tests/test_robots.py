@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import clic
-from clic.checks import run_checks
+from clic.model.validation import run_checks
 from clic.scenarios import generic_scenario, run
 
 ROBOTS = ["panda", "ur5", "double_pendulum", "z1", "five_bar_nonparallel", "five_bar_heavy"]

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from clic.reproduction import FIGURES
-from clic.sim import Result
+from clic.sim.simulator import Result
+from clic.studies.reproduction import FIGURES
 
 ROOT = Path(__file__).resolve().parents[1]
 

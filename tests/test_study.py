@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from clic.errors import InvalidGainError
-from clic.study import Study, expand, load_study, read_rows, run_study
+from clic.studies.study import Study, expand, load_study, read_rows, run_study
 
 distributed = pytest.importorskip("distributed")
 

@@ -11,15 +11,15 @@ import pinocchio as pin
 import pytest
 
 from clic import load_robot
-from clic.controllers.base import Controller
+from clic.control.base import Controller
+from clic.control.trajectory import Desired
 from clic.errors import InvalidGainError, ShapeError
 from clic.native import available
-from clic.plant import Payload, Plant, PlantChanges
 from clic.scenarios import generic_scenario, get, make_controller, run, with_realism
-from clic.sensors import Actuators, Sensors
-from clic.sim import Simulator
-from clic.trajectory import Desired
-from clic.world import Environment, LinearAnchor, PrescribedForce, Spring, Wall
+from clic.sim.simulator import Simulator
+from clic.world.environments import Environment, LinearAnchor, PrescribedForce, Spring, Wall
+from clic.world.plant import Payload, Plant, PlantChanges
+from clic.world.sensors import Actuators, Sensors
 from tolerances import EXACT
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -293,8 +293,8 @@ def test_panda_payload_relearns_and_the_frozen_rule_does_not():
 def test_the_implied_force_is_the_press_force_the_scenario_asked_for():
     """five_bar_wall sets its depth from the linearised target and wall stiffnesses in series
     (PRESS_FORCE); the equilibrium solved on the nonlinear model agrees to the linearisation."""
-    from clic.contact_metrics import implied_force
     from clic.scenarios import APPROACH, PRESS_FORCE
+    from clic.sim.contact import implied_force
 
     sc = get("five_bar_wall")
     pressed = sc.trajectory(APPROACH)  # the approach is over, the slide not yet begun

@@ -14,9 +14,9 @@ from .errors import (
     UrdfError,
     UrdfNotFoundError,
 )
-from .model import Robot, load_robot
-from .regressor import BaseParameters, Parametrisation
-from .urdf import known_robots
+from .model.description import Robot, load_robot
+from .model.regressor import BaseParameters, Parametrisation
+from .model.urdf import known_robots
 
 __all__ = [
     "AssemblyError",

@@ -22,31 +22,27 @@ import pinocchio as pin
 import scipy.optimize
 from numpy.typing import NDArray
 
-from .contact_metrics import implied_force
-from .controllers import (
-    CLIC,
-    AdaptiveImpedance,
-    ComputedTorqueImpedance,
-    Controller,
-    ImpedanceController,
-    RobustImpedance,
-    SlidingModeImpedance,
-)
-from .diagnosis import adaptation_load, largest_learning_rate
+from .control.adaptive import AdaptiveImpedance
+from .control.base import Controller, ImpedanceController
+from .control.clic import CLIC
+from .control.computed_torque import ComputedTorqueImpedance
+from .control.excitation_design import MAX_TRANSMISSION, ExcitationDesign, design_excitation, max_transmission
+from .control.impedance import ImpedanceModel
+from .control.sliding_mode import RobustImpedance, SlidingModeImpedance
+from .control.trajectory import PaperTrajectory, Phased, Sum, SumOfSines, Trajectory
 from .errors import AssemblyError, InvalidGainError, UrdfError
-from .excitation_design import MAX_TRANSMISSION, ExcitationDesign, design_excitation, max_transmission
-from .forces import ForceProfile, PaperForce, ScaledPaperForce
-from .guard import DivergenceGuard, gravity_over_effort, placeholder_message
-from .impedance import ImpedanceModel
-from .model import Robot, load_robot
+from .model.description import Robot, load_robot
+from .model.regressor import Parametrisation
 from .native import use_native
-from .plant import Payload, Plant, PlantChanges
-from .regressor import Parametrisation
-from .sensors import Actuators, Sensors
-from .sim import DEFAULT_GUARD, Result, Simulator
-from .trajectory import PaperTrajectory, Phased, Sum, SumOfSines, Trajectory
-from .validation import as_vector, positive
-from .world import Wall
+from .sim.contact import implied_force
+from .sim.diagnosis import adaptation_load, largest_learning_rate
+from .sim.guard import DivergenceGuard, gravity_over_effort, placeholder_message
+from .sim.simulator import DEFAULT_GUARD, Result, Simulator
+from .util.arguments import as_vector, positive
+from .world.environments import Wall
+from .world.plant import Payload, Plant, PlantChanges
+from .world.profiles import ForceProfile, PaperForce, ScaledPaperForce
+from .world.sensors import Actuators, Sensors
 
 __all__ = ["CONTROLLERS", "EXCITATIONS", "SCENARIOS", "Scenario", "controller_gains", "default_frame",
            "designed_excitation", "generic_scenario", "get", "home_posture", "inverse_kinematics",
@@ -87,7 +83,7 @@ def controller_gains(name: str) -> tuple[str, ...]:
     if not isinstance(name, str) or name not in CONTROLLERS:
         raise InvalidGainError(f"unknown controller {name!r}; choose from {', '.join(CONTROLLERS)}")
     if name.startswith("clic"):
-        from .controllers.clic import CLICGains
+        from .control.clic import CLICGains
 
         names = [f.name for f in dataclasses.fields(CLICGains)]
     else:
@@ -106,7 +102,7 @@ class Scenario:
         robot: robot name or URDF path.
         impedance: target impedance.
         trajectory: desired motion.
-        force: the environment (:mod:`clic.world`) or a force profile f_e(t), at ``frame``.
+        force: the environment (:mod:`clic.world.environments`) or a force profile f_e(t), at ``frame``.
         frame: frame of the interaction point.
         q0, dq0: initial state.
         duration: [s] simulated time.
@@ -116,10 +112,10 @@ class Scenario:
         robot_kwargs: extra arguments of :func:`clic.load_robot` (locked joints).
         task: the task part of ``trajectory`` when an excitation is mixed in (None: the
             trajectory is the task), to measure what the excitation costs the task.
-        sensors, actuators: :class:`~clic.sensors.Sensors`, :class:`~clic.sensors.Actuators`
+        sensors, actuators: :class:`~clic.world.sensors.Sensors`, :class:`~clic.world.sensors.Actuators`
             (None: ideal); changes: what the plant has that the model has not
-            (:class:`~clic.plant.PlantChanges`, None: the plant is the URDF).
-        guard: the divergence guard of its runs (:class:`~clic.guard.DivergenceGuard`, None:
+            (:class:`~clic.world.plant.PlantChanges`, None: the plant is the URDF).
+        guard: the divergence guard of its runs (:class:`~clic.sim.guard.DivergenceGuard`, None:
             none).
 
     """
@@ -150,7 +146,7 @@ class Scenario:
     def make_parametrisation(self, robot: Robot) -> Parametrisation:
         """The controller's parametrisation on ``robot``."""
         if self.parametrisation == "paper":
-            from .paper import paper_parametrisation
+            from .model.paper import paper_parametrisation
 
             return paper_parametrisation(robot)
         return robot.parametrisation()
@@ -194,7 +190,7 @@ def make_controller(name: str, scenario: Scenario, robot: Robot, dt: float,
     native = use_native(backend)
     clic_class: Callable[..., Controller] = CLIC
     if name.startswith("clic") and native:
-        from .native.controller import NativeCLIC
+        from .control.native_clic import NativeCLIC
 
         clic_class = NativeCLIC  # the same arguments and gains, the tick compiled
     factories: dict[str, Callable[[], Controller]] = {
@@ -209,7 +205,7 @@ def make_controller(name: str, scenario: Scenario, robot: Robot, dt: float,
     }
     ctrl = factories[name]()
     if native and not name.startswith("clic") and isinstance(ctrl, ImpedanceController):
-        from .native.robot import NativeRobot
+        from .model.native_robot import NativeRobot
 
         ctrl.use_compiled_model(NativeRobot(robot))  # the baselines: compiled regressor
     return ctrl
@@ -224,7 +220,7 @@ def run(scenario: Scenario, controller: str, rate_hz: float = 1000.0,
     ``duration``: [s] simulated time (None: the scenario's). ``backend``: ``"auto"`` (compiled
     controller tick and closed loop when the kernel builds here), ``"native"`` or ``"python"``
     (the reference implementation), see :mod:`clic.native`. ``log_every``: keep every k-th
-    tick in the log (the metrics use every tick), see :class:`~clic.sim.Simulator`.
+    tick in the log (the metrics use every tick), see :class:`~clic.sim.simulator.Simulator`.
     ``substeps``: RK4 steps per period (None: as many as the plant needs). ``overrides``:
     controller gains (``gamma=...``). A generic scenario's learning rate is set for the control
     rate it was built for (:func:`generic_scenario`'s ``rate_hz``): build it for the rate you
@@ -284,7 +280,7 @@ _DESIGNS: dict[tuple, ExcitationDesign] = {}
 def designed_excitation(robot: Robot, backend: str = "auto") -> ExcitationDesign:
     """The excitation designed for ``robot`` around its home posture (made once per process).
 
-    :func:`clic.excitation_design.design_excitation` with period GENERIC_TAU_D and its default
+    :func:`clic.control.excitation_design.design_excitation` with period GENERIC_TAU_D and its default
     limits, seed and evaluation budget; the same robot gives the same design.
     """
     key = (str(robot.source.path), robot.locked_joints)
@@ -329,9 +325,9 @@ def generic_scenario(robot_name: str, frame: str | None = None, duration: float 
       paper's 2 and 4); None (default): the paper's 2, lowered where the control rate
       ``rate_hz`` cannot carry it on this robot: the gradient adaptation and the robot close a
       loop of natural frequency sqrt(gamma lambda_max(M^-1 Y Y^T)) along the desired motion
-      (with the force's reference acceleration, :func:`clic.diagnosis.adaptation_load`),
+      (with the force's reference acceleration, :func:`clic.sim.diagnosis.adaptation_load`),
       kept sampled at least SAMPLES_PER_PERIOD = 10 times per period
-      (:func:`clic.diagnosis.largest_learning_rate`; the README lists what each robot gets);
+      (:func:`clic.sim.diagnosis.largest_learning_rate`; the README lists what each robot gets);
       the composite term's rate is set by ``rate`` at T_e whatever gamma;
     * theta_hat(0) = the true base parameters scaled by 1.3 and 0.7 alternately;
     * ``home``: the posture all this is set around (default :func:`home_posture`; a posture of
@@ -482,7 +478,7 @@ def _press_and_slide(robot: Robot, frame: str, home: NDArray[np.float64], normal
     The surface (outward ``normal``) lies START_GAP from the frame at ``home``; q_d blends in
     APPROACH s from ``home`` to the posture whose frame is ``depth`` behind the surface, with
     depth such that the target impedance's equilibrium with the surface presses PRESS_FORCE
-    (:func:`clic.contact_metrics.implied_force`, the posture by IK from ``home``; bracketed from
+    (:func:`clic.sim.contact.implied_force`, the posture by IK from ``home``; bracketed from
     the target stiffness at the frame, (J Kd^-1 J^T)^-1 along the normal, in series with the
     surface's, then Brent's method; where the equilibrium jumps between branches, as Panda's
     soft wrist makes it do near 5 N, the depth is that of the jump and the force the lower
@@ -501,7 +497,7 @@ def _press_and_slide(robot: Robot, frame: str, home: NDArray[np.float64], normal
     wall = Wall(surface, normal, stiffness=stiffness, damping=_damping(stiffness),
                 law="hunt_crossley", exponent=1.0, mu=0.2, v_slip=1e-3)
     # the depth of q_d's frame behind the surface at which the target impedance's equilibrium
-    # presses PRESS_FORCE (clic.contact_metrics.implied_force; IK from home each time, so the
+    # presses PRESS_FORCE (clic.sim.contact.implied_force; IK from home each time, so the
     # posture is a function of the depth): bracketed from the linear estimate, then Brent
     def excess(depth: float) -> float:
         q = inverse_kinematics(robot, frame, surface - depth * normal, home)

@@ -22,7 +22,7 @@ tornado.web.Application.listen = _loopback_listen  # type: ignore[method-assign]
 if __name__ == "__main__":
     from meshcat.servers.zmqserver import main
 
-    from clic.process import die_with_parent
+    from clic.util.process import die_with_parent
 
     # a SIGKILL or SIGHUP of the script must not leave the server listening
     die_with_parent(int(os.environ.get("CLIC_PARENT_PID", os.getppid())))

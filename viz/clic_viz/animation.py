@@ -10,7 +10,7 @@
   (||beta|| < ||tau_e|| / 2, i.e. beta ~ 0) and red while it suppresses it (beta ~ tau_e);
   controllers without beta show it red (tau_e is fully compensated);
 * the path of the force frame over the whole run (orange line) and a marker on it;
-* with ``environment``: each of its walls (:class:`clic.world.Wall`) as a translucent grey
+* with ``environment``: each of its walls (:class:`clic.world.environments.Wall`) as a translucent grey
   board whose free-space face lies on the wall's plane (for a planar robot, a strip a few
   centimetres across the robot's plane, so that the view from above is not distorted); the
   force arrow then pushes on the force frame (its head at the frame, its tail in the wall)
@@ -29,9 +29,9 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from clic.errors import InvalidGainError
-from clic.model import Robot
-from clic.sim import Result
-from clic.validation import positive
+from clic.model.description import Robot
+from clic.sim.simulator import Result
+from clic.util.arguments import positive
 
 from ._deps import require
 from .scene import Arrow, RobotGeometry, draw_wall

@@ -29,8 +29,8 @@ import time
 from pathlib import Path
 
 from clic.cli import add_backend, positive, progress_bar, run_main
-from clic.files import check_output_file, write_text
 from clic.scenarios import CONTROLLERS, generic_scenario, paper_case, run
+from clic.util.files import check_output_file, write_text
 
 #: realism flag -> keyword of clic.scenarios.with_realism
 REALISM = {"noise": "noise", "delay": "delay", "command_delay": "command_delay",

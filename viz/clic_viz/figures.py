@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from clic.files import write_with
-from clic.sim import Result
+from clic.sim.simulator import Result
+from clic.util.files import write_with
 
 from ._deps import require
 
@@ -115,12 +115,12 @@ def excitation_figure(before: Result, after: Result, path: str | os.PathLike[str
 
 
 def robustness_figure(rows: list[dict], path: str | os.PathLike[str]) -> Path:
-    """Write the robustness study's figure (clic.robustness) and return its path.
+    """Write the robustness study's figure (clic.studies.robustness) and return its path.
 
     Panels: max |e| over the last 2 s of paper1 per factor and controller (log scale, a cross
     where the run diverged), and five_bar_wall's steady-state normal-force error.
     """
-    from clic.robustness import summary_arrays
+    from clic.studies.robustness import summary_arrays
 
     mpl = require("matplotlib")
     mpl.use("Agg")
@@ -154,7 +154,7 @@ def robustness_figure(rows: list[dict], path: str | os.PathLike[str]) -> Path:
 
 
 def study_figure(study, rows: list[dict], path: str | os.PathLike[str]) -> Path:  # type: ignore[no-untyped-def]
-    """Write a study's figure (clic.study) and return its path.
+    """Write a study's figure (clic.studies.study) and return its path.
 
     One row of panels per axis (seed axes left out): the distribution of each metric per value
     (box plots, log scale; successful runs only) and the success rate; an axis with more than

@@ -2,7 +2,7 @@
 
 The programs: ``clic-validate``, ``clic-reproduce``, ``clic-bench`` (the viz layer adds
 ``clic-animate``). What they share: argument types, the ``--backend`` option, the progress bar
-(:mod:`clic.progress`), and how a program ends (one line and exit status 2 for a refused input,
+(:mod:`clic.util.progress`), and how a program ends (one line and exit status 2 for a refused input,
 130 for Ctrl-C).
 """
 
@@ -16,7 +16,7 @@ from collections.abc import Callable
 
 from ..errors import ClicError, ClicWarning
 from ..native import BACKENDS
-from ..progress import progress_bar
+from ..util.progress import progress_bar
 
 __all__ = ["add_backend", "positive", "progress_bar", "run_main"]
 

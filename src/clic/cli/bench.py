@@ -16,9 +16,9 @@ import json
 import sys
 from pathlib import Path
 
-from ..benchmark import format_table, run_benchmarks
 from ..errors import ClicError
-from ..files import check_output_file, write_text
+from ..studies.benchmark import format_table, run_benchmarks
+from ..util.files import check_output_file, write_text
 
 #: the robots of the README's robot table: every robot the project knows (the registered
 #: example-robot-data arms and clic's own mechanisms, two of them designed so that nobody
@@ -29,7 +29,7 @@ ROBOTS = ("panda", "ur3", "ur5", "ur10", "z1", "xarm7", "kinova", "so100", "so10
 
 def _robot_row(name: str, before: dict, after: dict, dither: dict) -> str:
     """One line of the robot table (a run that diverged shows where)."""
-    from ..benchmark import LEARNING_TARGETS
+    from ..studies.benchmark import LEARNING_TARGETS
 
     def cell(r: dict, key: str, fmt: str) -> str:
         if "failed" in r:
@@ -80,10 +80,10 @@ def main(argv: list[str] | None = None) -> int:
                         "rate-set k_p after) for these robots (default: " + " ".join(ROBOTS) + ")")
     p.add_argument("--study", action="store_true",
                    help="instead: the throughput of a 200-run study of 2 s Case 1 runs on a "
-                        "local Dask cluster of 1 and 2 workers (clic.study.throughput)")
+                        "local Dask cluster of 1 and 2 workers (clic.studies.study.throughput)")
     args = p.parse_args(argv)
     if args.study:
-        from ..study import throughput
+        from ..studies.study import throughput
 
         res = throughput()
         for w in (1, 2):
@@ -92,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"{res['runs']} runs of {r['run_mean_s']:.3f} s), Dask overhead per run "
                   f"{r['overhead_per_run']:.1%}")
         print(f"2 workers / 1 worker: {res['speedup']:.2f}x (target >= 1.7)")
-        from ..study import client_memory
+        from ..studies.study import client_memory
 
         mem = client_memory()
         res["client_rss_mib"] = mem
@@ -110,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: {exc}", file=sys.stderr)
             return 2
     if args.robots is not None:
-        from ..benchmark import learning_summary
+        from ..studies.benchmark import learning_summary
 
         print("(theta error: against the plant's parameters in the controller's base; the plant "
               "is the URDF here; a run that diverged shows where, its cause below the table)")

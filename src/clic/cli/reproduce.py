@@ -16,11 +16,11 @@ import sys
 from pathlib import Path
 
 from ..errors import ClicError, OptionalDependencyError
-from ..files import check_output_dir
-from ..report import run_key
-from ..reproduction import FIGURES, BatchInterrupted, default_specs, run_batch
-from ..result import Result
 from ..scenarios import CONTROLLERS
+from ..sim.result import Result
+from ..studies.report import run_key
+from ..studies.reproduction import FIGURES, BatchInterrupted, default_specs, run_batch
+from ..util.files import check_output_dir
 from . import add_backend
 
 

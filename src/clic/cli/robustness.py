@@ -2,7 +2,7 @@
 
 The paper's gains on paper1 (Case 1) and on five_bar_wall, one factor at a time: sensor noise
 at three levels, a measurement delay of 1 and 2 ticks, a command delay, a torque limit, a
-torque-rate limit, Coulomb friction, a payload (clic.robustness). Writes into --out:
+torque-rate limit, Coulomb friction, a payload (clic.studies.robustness). Writes into --out:
 robustness.md (the tables, and panda_payload's re-learning table), robustness.json (every row)
 and robustness.png (the figure). 98 runs, about 4 min on 2 cores; --jobs worker processes
 (default 2).
@@ -14,8 +14,8 @@ import argparse
 import json
 from pathlib import Path
 
-from ..files import check_output_dir, write_text
-from ..robustness import relearning_rows, render, render_relearning, run_study
+from ..studies.robustness import relearning_rows, render, render_relearning, run_study
+from ..util.files import check_output_dir, write_text
 from . import positive, progress_bar, run_main
 
 
@@ -39,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
         write_text(Path(out) / "robustness.json",
                    json.dumps({"rows": rows, "relearning": relearn}, indent=1) + "\n")
         write_text(Path(out) / "robustness.md", "# Robustness: CLIC against the baselines\n\n"
-                   "Written by `python scripts/robustness.py` (clic.robustness: what each factor "
+                   "Written by `python scripts/robustness.py` (clic.studies.robustness: what each factor "
                    "is, the paper's gains everywhere).\n\n" + table
                    + "\n### Re-learning after a payload (panda_payload)\n\n"
                    + render_relearning(relearn))

@@ -1,4 +1,4 @@
-"""Run a study: a parameter sweep or Monte Carlo of clic runs on Dask (clic.study).
+"""Run a study: a parameter sweep or Monte Carlo of clic runs on Dask (clic.studies.study).
 
 The study is a TOML file: [study] name, metrics, samples, seed; [fixed] settings shared by
 every run; [grid] axis = [values]; [random] axis = {uniform = [lo, hi]} (or loguniform,
@@ -16,8 +16,8 @@ import sys
 import time
 from pathlib import Path
 
-from ..files import check_output_dir, write_text
-from ..study import WORKER_WAIT, StudyLock, load_study, read_rows, run_study, summarise
+from ..studies.study import WORKER_WAIT, StudyLock, load_study, read_rows, run_study, summarise
+from ..util.files import check_output_dir, write_text
 from . import positive, run_main
 
 

@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import argparse
 
-from ..checks import run_checks
-from ..model import load_robot
-from ..urdf import known_robots
+from ..model.description import load_robot
+from ..model.urdf import known_robots
+from ..model.validation import run_checks
 from . import run_main
 
 
@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--params", action="store_true", help="also list the base parameters")
     parser.add_argument("--no-inertia-check", action="store_true",
                         help="load a robot whose inertias are physically impossible anyway "
-                             "(see clic.consistency)")
+                             "(see clic.model.consistency)")
     args = parser.parse_args(argv)
     if args.states < 1:
         parser.error("--states must be >= 1")

@@ -1,0 +1,146 @@
+"""The CLIC controller with its tick compiled: same arguments, same law, one C++ call per tick.
+
+:class:`NativeCLIC` is not a subclass of :class:`~clic.control.clic.CLIC`: both implement
+the :class:`~clic.control.base.Controller` protocol from the same problem
+(:class:`~clic.control.base.ImpedanceSetup`) and the same checked
+:class:`~clic.control.clic.CLICGains`. The constants the tick needs (reference-generator
+exponentials, filter weights, window length, parametrisation) are computed by the same Python
+functions the reference implementation uses; the kernel then does the regressors, the filtered
+regressor, the window, T_e and the parameter update (``tests/test_native.py``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..model.description import Robot
+from ..model.native_robot import NativeRobot
+from ..model.regressor import Parametrisation
+from ..native import kernel
+from ..util.arguments import as_vector
+from .base import ImpedanceSetup
+from .clic import CLICGains, CLICLoopGains, clic_gains
+from .excitation import window_periods
+from .filters import first_order_weights
+from .impedance import ImpedanceModel, reference_matrices
+from .trajectory import Trajectory
+
+__all__ = ["NativeCLIC", "split_telemetry"]
+
+#: ticks between lambda_min evaluations once T_e is found (clic.control.excitation.Excitation's stride)
+LAMBDA_STRIDE = 10
+
+
+def split_telemetry(rows: NDArray, n: int, p: int) -> dict[str, NDArray]:
+    """The kernel's telemetry row(s) as named series, by the kernel's own layout (TELEMETRY)."""
+    sizes = {"n": n, "p": p, "1": 1}
+    out, at = {}, 0
+    for name, size in kernel().TELEMETRY:
+        width = sizes[size]
+        part = rows[..., at:at + width]
+        out[name] = part[..., 0] if size == "1" else part
+        at += width
+    return out
+
+
+def telemetry_width(n: int, p: int) -> int:
+    """Entries of one telemetry row."""
+    sizes = {"n": n, "p": p, "1": 1}
+    return sum(sizes[size] for _, size in kernel().TELEMETRY)
+
+
+class NativeCLIC(CLICLoopGains, ImpedanceSetup):
+    """CLIC, Eqs. (12), (13), (21), with its tick in the compiled kernel.
+
+    Args:
+        robot, impedance, trajectory, dt, parametrisation, theta_hat0, gains, overrides: as
+            :class:`~clic.control.clic.CLIC`.
+
+    Raises:
+        NativeUnavailableError: if the kernel is not installed here.
+
+    """
+
+    def __init__(self, robot: Robot, impedance: ImpedanceModel, trajectory: Trajectory, dt: float,
+                 parametrisation: Parametrisation | None = None,
+                 theta_hat0: ArrayLike | None = None, gains: CLICGains | None = None,
+                 **overrides: object) -> None:
+        super().__init__(robot, impedance, trajectory, dt, parametrisation, theta_hat0)
+        self.gains = g = clic_gains(robot.n, gains, overrides)
+        self.name = g.name
+        self.native_robot = NativeRobot(robot)
+        ref = reference_matrices(impedance, dt)
+        self.kernel = kernel().Clic(
+            self.native_robot.state, self.par.T, g.k1, g.k2, g.gamma, g.k_p, g.rate or 0.0,
+            g.relearn or 0.0, g.eps,
+            g.alpha, g.rho,
+            g.encourage, g.te_rule == "max", LAMBDA_STRIDE, window_periods(dt, g.tau_d, robot.n, self.p), dt,
+            ref.Phi, ref.G0, ref.G1, impedance.md, impedance.bd, impedance.kd,
+            np.array(first_order_weights(g.alpha, dt)), self.theta_hat0)
+        self._last: NDArray[np.float64] | None = None  # the last tick's telemetry row
+
+    # read from the kernel: a tick only copies the state in and the torque out
+    @property
+    def T_e(self) -> float | None:
+        """[s] the excitation instant found so far (None before it)."""
+        if self._last is None:
+            return None
+        T_e = float(split_telemetry(self._last, self.robot.n, self.p)["T_e"])
+        return None if np.isnan(T_e) else T_e
+
+    @property
+    def telemetry(self) -> dict[str, NDArray]:  # type: ignore[override]
+        """The last tick's internals (q_r, dq_r, theta_hat before the update, e2, beta, e_p, ...)."""
+        if self._last is None:
+            return {}
+        series = split_telemetry(self._last, self.robot.n, self.p)
+        series.pop("T_e")
+        return series
+
+    @property
+    def relearn_residual(self) -> float:
+        """The re-learning rule's last relative residual r (0 before it is first computed)."""
+        return float(self.kernel.residual)
+
+    @property
+    def rearm_times(self) -> list[float]:
+        """[s] the instants the re-learning rule re-armed the excitation window."""
+        return list(self.kernel.rearms)
+
+    @telemetry.setter
+    def telemetry(self, value: dict) -> None:
+        if value:
+            raise AttributeError("NativeCLIC's telemetry comes from the kernel; it cannot be set")
+
+    @property
+    def theta_hat(self) -> NDArray[np.float64]:
+        """The current estimate (after the last update); settable, as on the Python CLIC."""
+        return np.asarray(self.kernel.theta)
+
+    @theta_hat.setter
+    def theta_hat(self, value: ArrayLike) -> None:
+        self.kernel.theta = as_vector("theta_hat", value, self.p)
+
+    def reset(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> None:
+        """Start at t with q_r = q, dq_r = dq and all filters at rest."""
+        q, dq, tau_e = self.measured(q, dq, tau_e)
+        self.desired = d = self.trajectory(t)
+        self.kernel.reset(q, dq, tau_e, d.q, d.dq, d.ddq)
+        self._last = None
+
+    def step(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> NDArray[np.float64]:
+        """Torque for the period starting at t, then the parameter update (compiled)."""
+        q, dq, tau_e = self.measured(q, dq, tau_e)
+        self.desired = d = self.trajectory(t)
+        u, self._last = self.kernel.step(t, q, dq, tau_e, d.q, d.dq, d.ddq)
+        return u
+
+    def finish_run(self, t_last: float, telemetry_row: NDArray[np.float64]) -> None:
+        """After the compiled loop ran the kernel: the state the last tick left (for T_e, ...)."""
+        self._last = np.array(telemetry_row, dtype=float)
+        self.desired = self.trajectory(t_last)
+
+    def __repr__(self) -> str:
+        return (f"NativeCLIC(robot={self.robot.name!r}, {self.impedance}, dt={self.dt}, "
+                f"gains={self.gains})")

@@ -1,0 +1,144 @@
+"""The compiled twin of a :class:`clic.model.description.Robot`: the same model, evaluated in C++.
+
+The kernel's model is made once per :class:`~clic.model.description.RobotModel` (its Pinocchio model
+serialised, its closure point frames, base columns, tolerances and reference assembly, all read
+from the description's public fields) and shared; each :class:`NativeRobot` is a state of it,
+as a :class:`~clic.model.description.Robot` is of the description. Only the per-tick quantities are
+compiled: the regressors (Slotine-Li, momentum, remaining) on the base columns, the full
+configuration, the frame Jacobian and the forward dynamics. Everything else (base parameters,
+parametrisations, checks) stays in Python; ``tests/test_native.py`` checks both against each
+other.
+"""
+
+from __future__ import annotations
+
+import weakref
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..native import kernel
+from ..util.arguments import as_vector, finite_output
+from .closure import (
+    ASSEMBLY_FAIL_TOL,
+    CONTINUATION_STEP,
+    FOLD_PROBE_STEP,
+    KAPPA_CANONICAL,
+    MAX_CONTINUATION_SOLVES,
+    MAX_JUMP,
+    MAX_NEWTON,
+    MIN_CONTINUATION_STEP,
+    NOISE_ULPS,
+    RESIDUAL_FLOOR_ULPS,
+    SINGULAR_RTOL,
+)
+from .description import POLARISATION_BALANCE, Robot, RobotModel
+
+__all__ = ["NativeRobot", "kernel_model", "tolerances"]
+
+
+def tolerances() -> dict[str, float]:
+    """The numerical settings of clic.model.closure and clic.model.description, as the kernel takes them."""
+    return {"singular_rtol": SINGULAR_RTOL, "noise_ulps": NOISE_ULPS,
+            "residual_floor_ulps": RESIDUAL_FLOOR_ULPS, "assembly_fail_tol": ASSEMBLY_FAIL_TOL,
+            "continuation_step": CONTINUATION_STEP,
+            "min_continuation_step": MIN_CONTINUATION_STEP, "kappa_canonical": KAPPA_CANONICAL,
+            "fold_probe_step": FOLD_PROBE_STEP,
+            "max_jump": MAX_JUMP,
+            "polarisation_balance": POLARISATION_BALANCE, "max_newton": MAX_NEWTON,
+            "max_continuation_solves": MAX_CONTINUATION_SOLVES}
+
+
+#: the kernel's model of each description, made once and dropped with the description
+_KERNEL_MODELS: weakref.WeakKeyDictionary[RobotModel, object] = weakref.WeakKeyDictionary()
+
+
+def kernel_model(description: RobotModel) -> object:
+    """The kernel's ``Model`` of a description, made once per description and shared.
+
+    Raises:
+        NativeUnavailableError: if the kernel is not installed here.
+
+    """
+    made = _KERNEL_MODELS.get(description)
+    if made is None:
+        made = _KERNEL_MODELS[description] = _make_kernel_model(description)
+    return made
+
+
+def _make_kernel_model(description: RobotModel) -> object:
+    asm = description.reference_assembly
+    closures = description.closures
+    pairs = closures.pairs if closures is not None else []
+    revolute = closures.revolute.tolist() if closures is not None else []
+    return kernel().Model(
+        description.model.saveToString().encode(), description.n,
+        description.independent.tolist(), description.passive.tolist(), revolute,
+        [(int(a), int(b)) for a, b in pairs], description.damping,
+        description.friction_joints.tolist(), description.inertial_columns.tolist(),
+        description.friction_columns.tolist(), tolerances(), asm.q, asm.x, asm.S)
+
+
+class NativeRobot:
+    """C++ evaluation of ``robot``'s per-tick model quantities (a state of its own).
+
+    Args:
+        robot: the Python model (a state or its description); it is read, never modified.
+
+    Raises:
+        NativeUnavailableError: if the kernel is not installed here.
+
+    """
+
+    def __init__(self, robot: Robot | RobotModel) -> None:
+        self.description = robot.description if isinstance(robot, Robot) else robot
+        self.robot = robot
+        self.n, self.nv = self.description.n, self.description.nv
+        self.state = kernel().Robot(kernel_model(self.description))
+
+    def _vec(self, name: str, value: ArrayLike) -> NDArray[np.float64]:
+        return as_vector(name, value, self.n)
+
+    def regressors(self, q: ArrayLike, dq: ArrayLike, phi1: ArrayLike, phi2: ArrayLike
+                   ) -> tuple[NDArray, NDArray, NDArray]:
+        """Slotine-Li Y, momentum Y_p and remaining Y_o on the base parameters."""
+        q, dq = self._vec("q", q), self._vec("dq", dq)
+        Y, Yp, Yo = self.state.regressors(q, dq, self._vec("phi1", phi1), self._vec("phi2", phi2),
+                                          True)
+        return (finite_output("regressor", Y, q, dq), finite_output("momentum_regressor", Yp, q, dq),
+                finite_output("remaining_regressor", Yo, q, dq))
+
+    def regressor(self, q: ArrayLike, dq: ArrayLike, phi1: ArrayLike, phi2: ArrayLike) -> NDArray:
+        """Slotine-Li regressor on the base parameters, as :meth:`Robot.regressor`."""
+        q, dq = self._vec("q", q), self._vec("dq", dq)
+        Y = self.state.regressors(q, dq, self._vec("phi1", phi1), self._vec("phi2", phi2), False)[0]
+        return finite_output("regressor", Y, q, dq)
+
+    def full_configuration(self, q: ArrayLike) -> tuple[NDArray, NDArray]:
+        """Tree configuration x and tangent map S at q."""
+        return self.state.full_configuration(self._vec("q", q))
+
+    def frame_jacobian3(self, q: ArrayLike, frame: str | int) -> NDArray[np.float64]:
+        """(3, n) linear rows of the world-aligned Jacobian of a frame (name or Pinocchio id).
+
+        Raises:
+            FrameNotFoundError: for an unknown name or an id out of range, as
+                :meth:`Robot.frame_jacobian` (the kernel checks the id too).
+
+        """
+        fid = self.description.frame_id(frame)
+        return self.state.frame_jacobian3(self._vec("q", q), fid)
+
+    def frame_state(self, q: ArrayLike, frame: str | int) -> tuple[NDArray, NDArray]:
+        """(3, n) linear Jacobian and [m] world position of a frame, from one kinematics pass."""
+        fid = self.description.frame_id(frame)
+        J, p = self.state.frame_state(self._vec("q", q), fid)
+        return J, p
+
+    def forward_dynamics(self, q: ArrayLike, dq: ArrayLike, tau: ArrayLike) -> NDArray[np.float64]:
+        """Acceleration ddq of M ddq + C dq + g + F = tau, as :meth:`Robot.forward_dynamics`."""
+        return self.state.forward_dynamics(self._vec("q", q), self._vec("dq", dq),
+                                           self._vec("tau", tau))
+
+    def __repr__(self) -> str:
+        return f"NativeRobot({self.description.name!r}, n={self.n})"

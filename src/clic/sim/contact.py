@@ -1,0 +1,139 @@
+"""Figures of merit of contact and of re-learning, computed from a logged run.
+
+Contact (against the first wall of the environment; f_n = f_e . n, the logged force's normal
+component, delta the penetration of the logged frame position):
+
+* ``peak_penetration`` [m]: max delta;
+* ``contact_fraction``: the share of ticks after the first contact with delta > 0;
+* ``contact_losses``: how many times contact is lost after the first contact;
+* ``force_overshoot``: (max f_n - f*) / f* with f* the force the target impedance implies at
+  the end of the run (below);
+* ``force_error_ss`` [N]: mean |f_n - f*(t)| over EQUILIBRIUM_SAMPLES ticks evenly spread
+  over the last ``window`` seconds, where f*(t) is the equilibrium of the target impedance with
+  the wall while the robot follows q_d's velocity: the q solving
+  Kd (q - q_d(t)) = J(q)^T f_w(q, J(q) dq_d(t)), f_w the wall's law (friction and damping
+  included) at the frame's position and velocity, i.e. what a perfect impedance controller would
+  press with once dq = dq_d and ddq = ddq_d (the target (3) then reduces to its stiffness term).
+  It leaves out the transient of the normal motion, so it is the quasi-static reference of a
+  slow task. ``force_target`` [N]: f* at the end.
+
+Re-learning (after a change of the plant at ``t_change``):
+
+* ``theta_error_before`` / ``theta_error_after``: ||theta_hat - theta_new|| / ||theta_new||
+  just before the change and at the end;
+* ``e_before`` [N m]: max |e| over the second before the change; ``e_after``: over the last
+  ``window`` seconds;
+* ``recovery_time`` [s]: from the change until |e| stays below ``e_before`` (None: never).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import scipy.optimize
+from numpy.typing import NDArray
+
+from ..control.impedance import ImpedanceModel
+from ..control.trajectory import Trajectory
+from ..errors import ShapeError
+from ..model.description import Robot
+from ..world.environments import Environment, Wall
+from .metrics import settle_time
+from .result import Result
+
+__all__ = ["contact_metrics", "implied_force", "relearning_metrics"]
+
+#: [s] the steady-state window of the contact and re-learning metrics
+WINDOW = 2.0
+#: relative residual of the equilibrium accepted (of the joint torques Kd q)
+EQUILIBRIUM_TOL = 1e-9
+#: ticks of the last window at which the static equilibrium is solved
+EQUILIBRIUM_SAMPLES = 20
+
+
+def implied_force(robot: Robot, frame: str, wall: Wall, impedance: ImpedanceModel,
+                  q_d: NDArray[np.float64], dq_d: NDArray[np.float64] | None = None) -> float:
+    """[N] f*: the wall's normal force at the equilibrium of the target impedance (docstring)."""
+    dq_d = np.zeros_like(q_d) if dq_d is None else dq_d
+
+    def force(q: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        J = robot.frame_jacobian(q, frame)[:3]
+        return J, wall.contact_force(robot.frame_position(q, frame), J @ dq_d)
+
+    def residual(q: NDArray[np.float64]) -> NDArray[np.float64]:
+        J, f = force(q)
+        return impedance.kd * (q - q_d) - J.T @ f
+
+    # start: the minimum of the potential 1/2 (q - q_d)^T Kd (q - q_d) + k delta^(e+1)/(e+1)
+    # (the equilibrium at rest; BFGS does not stall where the contact law kinks), then the
+    # root with the whole law (friction and damping at the sliding velocity)
+    e = wall.exponent
+
+    def energy(q: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
+        J = robot.frame_jacobian(q, frame)[:3]
+        delta = max(0.0, float(wall.penetration(robot.frame_position(q, frame))))
+        spring = impedance.kd * (q - q_d)
+        value = 0.5 * float((q - q_d) @ spring) + wall.stiffness * delta ** (e + 1) / (e + 1)
+        return value, spring - J.T @ (wall.stiffness * delta**e * wall.normal)
+
+    rest = scipy.optimize.minimize(energy, q_d, jac=True, method="BFGS", options={"gtol": 1e-12})
+    tol = EQUILIBRIUM_TOL * max(1.0, float(np.abs(impedance.kd * q_d).max()))
+    for start in (rest.x, q_d):
+        sol = scipy.optimize.root(residual, start, method="hybr", options={"xtol": 1e-12})
+        if np.abs(sol.fun).max() <= tol:
+            break
+    else:
+        raise ShapeError(f"the equilibrium with the wall was not found ({sol.message})")
+    return float(force(sol.x)[1] @ wall.normal)
+
+
+def contact_metrics(result: Result, environment: Environment, robot: Robot,
+                    impedance: ImpedanceModel, trajectory: Trajectory, frame: str,
+                    window: float = WINDOW) -> dict[str, Any]:
+    """The contact metrics of the module docstring (the first wall of ``environment``)."""
+    if not environment.walls:
+        raise ShapeError("the environment has no wall: contact metrics need one")
+    wall = environment.walls[0]
+    t = result.t
+    delta = wall.penetration(result.p_frame)
+    f_n = result.f_e @ wall.normal
+    touching = delta > 0
+    first = int(np.argmax(touching)) if touching.any() else t.size
+    after = touching[first:]
+    losses = int(np.count_nonzero(after[:-1] & ~after[1:])) if after.size > 1 else 0
+    last = np.flatnonzero(t >= t[-1] - window)
+    picks = last[np.linspace(0, last.size - 1, min(EQUILIBRIUM_SAMPLES, last.size)).astype(int)]
+    desired = [trajectory(float(t[k])) for k in picks]
+    target = np.array([implied_force(robot, frame, wall, impedance, d.q, d.dq) for d in desired])
+    f_star = float(target[-1])
+    return {
+        "peak_penetration": float(delta.max()),
+        "contact_fraction": float(after.mean()) if after.size else 0.0,
+        "contact_losses": losses,
+        "force_target": f_star,
+        "force_overshoot": float((f_n.max() - f_star) / f_star) if f_star > 0 else None,
+        "force_error_ss": float(np.mean(np.abs(f_n[picks] - target))),
+        "force_end": float(f_n[-1]),
+    }
+
+
+def relearning_metrics(result: Result, t_change: float, theta_new: NDArray[np.float64],
+                       window: float = WINDOW) -> dict[str, Any]:
+    """The re-learning metrics of the module docstring."""
+    t, theta = result.t, result.theta_hat
+    norm = float(np.linalg.norm(theta_new))
+    k = max(int(np.searchsorted(t, t_change)) - 1, 0)
+    e = np.abs(result.e).max(axis=1)
+    before = (t >= t_change - 1.0) & (t < t_change)
+    e_before = float(e[before].max()) if before.any() else float("nan")
+    later = t >= t_change
+    settled = settle_time(t[later], e[later], e_before) if later.any() else None
+    return {
+        "theta_error_before": float(np.linalg.norm(theta[k] - theta_new) / norm),
+        "theta_error_after": float(np.linalg.norm(theta[-1] - theta_new) / norm),
+        "e_before": e_before,
+        "e_after": float(e[t >= t[-1] - window].max()),
+        "recovery_time": None if settled is None else float(settled - t_change),
+        "rearm_times": list(result.params.get("rearm_times", [])),
+    }

@@ -1,0 +1,198 @@
+"""The sampled-data loop of :meth:`clic.sim.simulator.Simulator.run`, compiled, for a :class:`NativeCLIC`.
+
+The run goes in chunks of :data:`clic.sim.simulator.CHUNK_TICKS` ticks, cut where the plant changes (a
+payload's attachment). For each chunk Python evaluates what the user supplies (the desired
+motion at every tick, the environment's time part at every tick and RK4 stage time, the
+sensors' noise, with the same expressions as the Python loop); the kernel then runs sensors,
+controller, drives and RK4 plant with the environment's state-dependent part over the chunk in
+one call and fills preallocated arrays, which go to the simulator's recorder (log decimation,
+metrics) and divergence guard. Between chunks Python handles signals, so Ctrl-C stops a run
+within one chunk's time.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..control.impedance import ImpedanceModel
+from ..control.native_clic import NativeCLIC, split_telemetry, telemetry_width
+from ..control.trajectory import sample
+from ..errors import ClicError, ShapeError, SimulationError
+from ..model.native_robot import NativeRobot, kernel_model
+from ..native import kernel
+from ..world.environments import Environment
+from ..world.plant import Plant, PlantTruth
+from ..world.sensors import Noise, Sensors
+from .guard import ran_away
+from .recording import CHUNK_TICKS, NON_FINITE_DESIRED, Recorder
+
+__all__ = ["LoopHost", "run_native"]
+
+
+class LoopHost(Protocol):
+    """What the compiled loop reads of the simulator that drives it (clic.sim.simulator.Simulator)."""
+
+    controller: object
+    impedance: ImpedanceModel
+    environment: Environment | None
+    true_plant: Plant
+    native_phases: list[NativeRobot]
+    truth: PlantTruth
+    sensors: Sensors | None
+    revolute: NDArray[np.bool_]
+    frame_id: int
+    dt: float
+    substeps: int
+    torque_limit: NDArray[np.float64] | None
+    rate_limit: NDArray[np.float64] | None
+
+    def switch_ticks(self) -> list[tuple[int, int]]:
+        """[(first tick, phase index)] of the plant's phases."""
+
+    def check_guard(self, k0: int, q: NDArray, dq: NDArray, u: NDArray) -> None:
+        """Raise if a logged row is outside the divergence guard."""
+
+    def failure(self, t: float, why: str, diverged: bool = False) -> SimulationError:
+        """The error of a run that failed at time t (with the likely cause if it diverged)."""
+
+
+def _forces(sim: LoopHost, t: NDArray, ticks: int) -> tuple[NDArray | None, NDArray | None]:
+    """The environment's time part c(t) at the ticks ``t`` and their RK4 stage times.
+
+    The stage times are t + j h + {0, h/2, h}. The run's last tick has no RK4 period: its
+    stage rows stay zero (not evaluated).
+    """
+    env = sim.environment
+    if env is None:
+        return None, None
+    dt, sub = sim.dt, sim.substeps
+    h = dt / sub
+    periods = t[t < (ticks - 1.5) * dt]  # every tick but the run's last
+    tj = periods[:, None] + np.arange(sub) * h  # (periods, substeps)
+    stages = np.zeros((t.size, sub, 3, 3))
+    stages[:periods.size] = env.time_part(np.stack([tj, tj + 0.5 * h, tj + h], axis=-1))
+    return np.ascontiguousarray(env.time_part(t), dtype=float), stages
+
+
+def make_world(sim: LoopHost) -> object:
+    """The kernel's World of ``sim``: environment, sensors, drives, Coulomb friction."""
+    env, sens, plant = sim.environment, sim.sensors, sim.true_plant
+    empty = np.zeros(0)
+    K = env.spring_K if env is not None else np.zeros((3, 3))
+    D = env.spring_D if env is not None else np.zeros((3, 3))
+    walls = env.wall_rows() if env is not None else np.zeros((0, 12))
+    s = sens or Sensors()
+    return kernel().World(
+        kernel_model(plant.first.description), np.asarray(K, dtype=float),
+        np.asarray(D, dtype=float), walls, sens is not None, s.resolution(sim.revolute),
+        s.q_noise, s.dq_noise, s.force_noise, s.velocity_cutoff is not None,
+        Sensors.weight(s.velocity_cutoff, sim.dt), Sensors.weight(s.force_cutoff, sim.dt),
+        np.asarray(s.force_bias, dtype=float), s.delay, sim.actuators.delay,
+        empty if sim.torque_limit is None else sim.torque_limit,
+        empty if sim.rate_limit is None else sim.rate_limit,
+        empty if plant.coulomb is None else plant.coulomb, plant.coulomb_velocity)
+
+
+def _chunks(ticks: int, switches: list[tuple[int, int]]) -> Iterator[tuple[int, int, int]]:
+    """(k0, count, phase) of the chunks: CHUNK_TICKS long, cut at the plant's changes (lazily)."""
+    cuts = sorted(k for k, _ in switches if 0 < k < ticks)
+    phase_at = dict(switches)
+    a, phase = 0, 0
+    while a < ticks:
+        b = min((a // CHUNK_TICKS + 1) * CHUNK_TICKS, ticks)
+        b = min([b, *(c for c in cuts if a < c < b)])
+        phase = phase_at.get(a, phase)
+        yield a, b - a, phase
+        a = b
+
+
+def run_native(sim: LoopHost, plant: NativeRobot, q0: NDArray, dq0: NDArray, ticks: int,
+               recorder: Recorder, progress: Callable[[float], None] | None) -> None:
+    """Run ``ticks`` control periods in the kernel, chunk by chunk, into ``recorder``.
+
+    Raises:
+        SimulationError: the divergence guard, a non-finite torque or state, or a plant or
+            model outside its workspace (the message names the time, like the Python loop's).
+
+    """
+    ctrl = sim.controller
+    assert isinstance(ctrl, NativeCLIC)
+    n, p, dt = plant.n, ctrl.p, sim.dt
+    simulate = kernel().simulate
+    world = make_world(sim)
+    noise = Noise(sim.sensors.seed, n) if sim.sensors is not None else None
+    ww = kernel().world_width(n)
+    q = np.array(q0, dtype=float)
+    dq = np.array(dq0, dtype=float)
+    u_prev = np.zeros(n)
+    done = np.zeros(2, dtype=np.int32)
+    imp = sim.impedance
+    tel = np.zeros(0)
+    for k0, count, phase in _chunks(ticks, sim.switch_ticks()):
+        plant = sim.native_phases[phase]
+        t = (k0 + np.arange(count)) * dt
+        # what the user supplies is checked before it crosses into the kernel: the chunk stops
+        # before the first tick with a non-finite input, which then fails as in the Python loop
+        try:
+            desired = np.ascontiguousarray(np.hstack(sample(ctrl.trajectory, t)), dtype=float)
+            if desired.shape != (count, 3 * n):
+                raise ShapeError(f"the desired trajectory has shape {desired.shape}, expected "
+                                 f"{(count, 3 * n)}")
+            f_tick, f_stage = _forces(sim, t, ticks)
+            if f_tick is not None and f_tick.shape != (count, 3):
+                raise ShapeError(f"the force profile returned shape {f_tick.shape[1:]} per "
+                                 "instant, expected (3,) [N]")
+        except ClicError as exc:
+            raise sim.failure(k0 * dt, str(exc)) from exc
+        desired_ok = np.isfinite(desired).all(axis=1)
+        force_ok = (np.ones(count, dtype=bool) if f_tick is None or f_stage is None else
+                    np.isfinite(f_tick).all(axis=1) & np.isfinite(f_stage.reshape(count, -1)).all(axis=1))
+        good = desired_ok & force_ok
+        bad = None if good.all() else int(np.argmin(good))
+        # the Python loop's words: clic.sim.recording.check_force for the force
+        why = (None if bad is None else NON_FINITE_DESIRED if not desired_ok[bad] else
+               "the force profile returned non-finite values at this tick or its RK4 stages")
+        if bad == 0:
+            raise sim.failure(k0 * dt, why)
+        count = count if bad is None else bad
+        t, desired = t[:count], desired[:count]
+        if f_tick is not None and f_stage is not None:
+            f_tick, f_stage = np.ascontiguousarray(f_tick[:count]), np.ascontiguousarray(f_stage[:count])
+        out = np.zeros((count, 3 * n))
+        u, tau_e = np.zeros((count, n)), np.zeros((count, n))
+        tel = np.zeros((count, telemetry_width(n, p)))
+        wout = np.zeros((count, ww))
+        draws = None if noise is None else noise.rows(k0, count)
+        try:
+            simulate(plant.state, ctrl.kernel, world, k0, count, ticks, dt, sim.substeps,
+                     sim.frame_id, q, dq, u_prev, desired, f_tick, f_stage, draws, out, u, tau_e,
+                     tel, wout, done)
+            failed = None
+        except ClicError as exc:
+            failed = exc
+        rows = int(done[0])
+        sim.check_guard(k0, out[:rows, :n], out[:rows, n:2 * n], u[:rows])  # the first violation wins
+        if failed is not None:
+            raise sim.failure(int(done[1]) * dt, str(failed), diverged=ran_away(failed)) from failed
+        series = {"t": t, "q": out[:, :n], "dq": out[:, n:2 * n], "ddq": out[:, 2 * n:], "u": u,
+                  "tau_e": tau_e, "f_e": wout[:, 3 * n + 3:3 * n + 6],
+                  "q_d": desired[:, :n], "dq_d": desired[:, n:2 * n], "ddq_d": desired[:, 2 * n:],
+                  "u_cmd": wout[:, 2 * n:3 * n], "q_meas": wout[:, :n], "dq_meas": wout[:, n:2 * n],
+                  "f_e_meas": wout[:, 3 * n:3 * n + 3], "p_frame": wout[:, 3 * n + 6:3 * n + 9],
+                  "v_frame": wout[:, 3 * n + 9:],
+                  "theta_plant": np.broadcast_to(sim.truth.theta[phase], (count, p))}
+        series["e"] = imp.error(series["q"], series["dq"], series["ddq"], series["q_d"],
+                                series["dq_d"], series["ddq_d"], tau_e)
+        telemetry = split_telemetry(tel, n, p)
+        telemetry.pop("T_e")
+        series.update(telemetry)
+        recorder.add(k0, series)
+        if bad is not None:
+            raise sim.failure((k0 + bad) * dt, why)
+        if progress is not None:
+            progress((k0 + count) / ticks)
+    ctrl.finish_run(float((ticks - 1) * dt), tel[-1])

@@ -1,0 +1,272 @@
+"""Timing of the control tick and of whole simulations (used by scripts/benchmark.py).
+
+Every number is measured in this process, after a warm-up, as the median and 99th percentile
+over many repetitions; compare ratios measured in one run (the machines are shared and noisy).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from ..control.clic import CLIC
+from ..control.native_clic import NativeCLIC
+from ..control.trajectory import sample
+from ..errors import SimulationError
+from ..model.description import Robot, load_robot
+from ..model.paper import PaperFiveBar, paper_parametrisation
+from ..scenarios import (
+    PAPER_THETA_HAT0,
+    Scenario,
+    generic_scenario,
+    get,
+    make_controller,
+    paper_case,
+    run,
+    with_realism,
+)
+from ..sim.simulator import Result
+
+__all__ = ["LEARNING_TARGETS", "TARGETS", "format_table", "learning_summary", "measure", "replay",
+           "run_benchmarks"]
+
+
+def measure(fn: Callable[[int], Any], reps: int, warmup: int = 200) -> dict[str, float]:
+    """Median, 99th percentile, mean and maximum [us] of ``fn(i)`` over ``reps`` calls."""
+    for i in range(warmup):
+        fn(i)
+    samples = np.empty(reps)
+    clock = time.perf_counter_ns
+    for i in range(reps):
+        t0 = clock()
+        fn(warmup + i)
+        samples[i] = clock() - t0
+    return {**_stats(samples), "reps": reps}
+
+
+def _stats(samples_ns: np.ndarray) -> dict[str, float]:
+    """Median, 99th percentile, mean and maximum [us] of timings in ns."""
+    us = samples_ns * 1e-3
+    return {"median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99)),
+            "mean_us": float(np.mean(us)), "max_us": float(np.max(us))}
+
+
+def _floor(robot: Robot, reps: int) -> dict[str, float]:
+    """One computeJointTorqueRegressor call on the robot's tree (the floor)."""
+    model, data = robot.model, robot.model.createData()
+    rng = np.random.default_rng(0)
+    xs = rng.uniform(-1, 1, (64, 3, model.nv))
+    return measure(lambda i: pin.computeJointTorqueRegressor(model, data, *xs[i % 64]), reps)
+
+
+def replay(controller: CLIC, result: Result) -> dict[str, float]:
+    """Time every tick of a recorded closed-loop run, fed its own states and torques.
+
+    Unlike a synthetic sequence this goes through everything a run does: the window filling,
+    the T_e search (lambda_min every tick while searching) and the composite updates after
+    it. A first untimed replay warms up (caches, the compiled kernel's first calls).
+    """
+    t, q, dq, tau_e = result.t, result.q, result.dq, result.tau_e
+    clock = time.perf_counter_ns
+    samples = np.empty(t.size - 1)
+    for _ in range(2):  # the second pass overwrites the warm-up's samples
+        controller.reset(t[0], q[0], dq[0], tau_e[0])
+        for k in range(1, t.size):
+            t0 = clock()
+            controller.step(t[k], q[k], dq[k], tau_e[k])
+            samples[k - 1] = clock() - t0
+    return {**_stats(samples), "ticks": int(samples.size)}
+
+
+def _sim(scenario: Scenario, rate: int, duration: float, backend: str) -> tuple[Result, dict[str, Any]]:
+    """One run of ``scenario`` with CLIC at ``rate``.
+
+    The real-time factor is that of the simulation proper (``Simulator.run``: controller, RK4
+    plant, sampling of the desired motion and the force, logging); the model construction
+    (URDF, base parameters, kernel objects) is reported apart as ``setup_s``.
+    """
+    t0 = time.perf_counter()
+    res = run(scenario, "clic", rate, duration=duration, backend=backend)
+    total = time.perf_counter() - t0
+    wall = float(res.params["wall_time_s"])
+    return res, {"simulated_s": duration, "wall_s": wall, "realtime_factor": duration / wall,
+                 "us_per_tick": wall / (duration * rate) * 1e6, "setup_s": total - wall,
+                 "backend": backend}
+
+
+def run_benchmarks(reps: int = 3000, sim_duration: float = 18.0, python: bool = True,
+                   log: Callable[[str], None] = print) -> dict[str, dict[str, Any]]:
+    """Run every benchmark; returns the nested JSON-ready dict.
+
+    The compiled backend is what clic runs by default; with ``python`` the Python reference
+    implementation (the code before the compiled kernel) is measured in the same process for
+    comparison (keys ``python_*``; Case 1 at 10 kHz only compiled: the Python run takes ~6 min).
+    """
+    out: dict[str, dict[str, Any]] = {}
+    case1 = paper_case(1)
+    robot = load_robot("five_bar")
+    floor = _floor(robot, reps)["median_us"]
+    # whole runs: the paper's Case 1, controller + RK4 plant on the generic closed-loop model
+    res1, out["case1_1khz"] = _sim(case1, 1000, sim_duration, "native")
+    log(f"case1_1khz done: {out['case1_1khz']['wall_s']:.2f} s")
+    _, out["case1_10khz"] = _sim(case1, 10000, sim_duration, "native")
+    log(f"case1_10khz done: {out['case1_10khz']['wall_s']:.2f} s")
+    # five-bar ticks, replaying the 1 kHz run: generic Pinocchio path (compiled and Python) and
+    # the paper's closed form (Python)
+    par = paper_parametrisation(robot)
+    make = lambda cls, model, p: cls(model, case1.impedance, case1.trajectory, 1e-3, p,  # noqa: E731
+                                     PAPER_THETA_HAT0)
+    tick = replay(make(NativeCLIC, robot, par), res1)
+    paper = PaperFiveBar()
+    tick_cf = replay(make(CLIC, paper, paper.parametrisation()), res1)
+    out["five_bar"] = {
+        "floor_median_us": floor, "tick_median_us": tick["median_us"], "tick_p99_us": tick["p99_us"],
+        "tick_max_us": tick["max_us"], "tick_over_floor": tick["median_us"] / floor,
+        "p99_over_median": tick["p99_us"] / tick["median_us"],
+        "closed_form_tick_median_us": tick_cf["median_us"], "closed_form_tick_p99_us": tick_cf["p99_us"],
+        "ticks": tick["ticks"],
+    }
+    if python:
+        py = replay(make(CLIC, load_robot("five_bar"), par), res1)
+        out["five_bar"].update(python_tick_median_us=py["median_us"], python_tick_p99_us=py["p99_us"],
+                               python_tick_over_floor=py["median_us"] / floor)
+    log(f"five_bar done: tick {tick['median_us']:.1f} us")
+    # Panda (arm joints, fingers locked), the generic scenario's CLIC, replaying its 1 kHz run
+    # the tick's speed on the task alone (as measured before designed excitation existed)
+    sc = generic_scenario("panda", duration=min(5.0, sim_duration), excitation="none", rate=None)
+    panda = sc.load_robot()
+    pres = run(sc, "clic", 1000, backend="native")
+    pfloor = _floor(panda, reps)["median_us"]
+    ptick = replay(make_controller("clic", sc, panda, 1e-3, backend="native"), pres)
+    out["panda"] = {
+        "floor_median_us": pfloor, "tick_median_us": ptick["median_us"], "tick_p99_us": ptick["p99_us"],
+        "tick_max_us": ptick["max_us"], "tick_over_floor": ptick["median_us"] / pfloor,
+        "p99_over_median": ptick["p99_us"] / ptick["median_us"], "parameters": panda.base.rank,
+        "ticks": ptick["ticks"], "T_e": pres.T_e,
+    }
+    if python:
+        pp = replay(make_controller("clic", sc, sc.load_robot(), 1e-3, backend="python"), pres)
+        out["panda"].update(python_tick_median_us=pp["median_us"], python_tick_p99_us=pp["p99_us"],
+                            python_tick_over_floor=pp["median_us"] / pfloor)
+    log(f"panda done: tick {ptick['median_us']:.1f} us")
+    # the world: a contact with realistic sensors and a measurement delay; Panda on a table
+    wall = with_realism(get("five_bar_wall"), noise=1.0, delay=1)
+    _, out["five_bar_wall"] = _sim(wall, 1000, wall.duration, "native")
+    log(f"five_bar_wall done: {out['five_bar_wall']['realtime_factor']:.1f}x")
+    surface = get("panda_surface")
+    _, out["panda_surface"] = _sim(surface, 1000, surface.duration, "native")
+    log(f"panda_surface done: {out['panda_surface']['realtime_factor']:.1f}x")
+    if python:
+        _, py1 = _sim(case1, 1000, sim_duration, "python")
+        out["case1_1khz"].update(python_wall_s=py1["wall_s"], python_realtime_factor=py1["realtime_factor"])
+        log(f"case1_1khz (python) done: {py1['wall_s']:.1f} s")
+    return out
+
+
+#: the targets of the learning table (issue: every robot, 1 kHz, 10 s): relative theta error
+#: at 10 s, max |e| over the last 2 s relative to the peak |u|
+LEARNING_TARGETS = {"theta_rel_error_10s": 0.05, "e_over_peak_u": 0.02}
+
+
+def learning_summary(name: str, excitation: str = "designed", rate: float | None = 1.0,
+                     duration: float = 10.0, backend: str = "auto", tick: bool = False
+                     ) -> dict[str, Any]:
+    """One row of the README's robot table: CLIC at 1 kHz on the generic scenario.
+
+    T_e, lambda_min(Q_e), the relative parameter error at 5 s and at the end, max |e| over the
+    last 2 s, the peak |u| and their ratio, the design's lambda_min and run time, and with
+    ``tick`` the median CLIC tick [us] (every tick of the run replayed). A run that diverges is
+    a row with ``failed`` (the error without its diagnosis) and ``likely_cause``.
+    """
+    sc = generic_scenario(name, duration=duration, excitation=excitation, rate=rate)
+    robot = sc.load_robot()
+    try:
+        res = run(sc, "clic", 1000, backend=backend)
+    except SimulationError as exc:
+        return {"robot": name, "excitation": excitation, "rate": rate, "n": robot.n,
+                "base_parameters": robot.base.rank, "gamma": sc.gains["clic"]["gamma"],
+                "failed": exc.describe(hint=False), "likely_cause": exc.hint,
+                "targets_met": False}
+    # what the excitation costs the task: the motion's distance from the task's q_d
+    off_task = res.q - sample(sc.task or sc.trajectory, res.t).q
+    if tick:
+        replayed = replay(make_controller("clic", sc, robot, 1e-3, backend=backend), res)  # type: ignore[arg-type]
+    rel = res.theta_error  # against the plant's parameters in the controller's base
+    last = res.t >= res.t[-1] - 2.0
+    e_last = float(np.max(np.abs(res.e[last])))
+    peak_u = float(np.max(np.abs(res.u)))
+    lam = res.lambda_min
+    te = res.T_e
+    row: dict[str, Any] = {
+        "robot": name, "excitation": excitation, "rate": rate, "n": robot.n,
+        "base_parameters": robot.base.rank, "T_e": te, "gamma": sc.gains["clic"]["gamma"],
+        "theta_truth": res.params["theta_truth"],
+        "lambda_e": float(lam[np.searchsorted(res.t, te)]) if te is not None else None,
+        "theta_rel_error_0": float(rel[0]), "theta_rel_error_5s": float(rel[np.searchsorted(res.t, 5.0)]),
+        "theta_rel_error_10s": float(rel[-1]), "e_max_last2s": e_last, "peak_u": peak_u,
+        "e_over_peak_u": e_last / peak_u if peak_u > 0 else float("inf"),
+        "off_task_rms_last2s": float(np.sqrt(np.mean(np.sum(off_task[last] ** 2, axis=1)))),
+    }
+    if excitation != "none":
+        from ..scenarios import designed_excitation
+
+        d = designed_excitation(robot)
+        row.update(design_lambda_min=d.lambda_min, design_s=d.seconds,
+                   design_evaluations=d.evaluations)
+    row["targets_met"] = bool(te is not None and all(row[k] <= v for k, v in LEARNING_TARGETS.items()))
+    if tick:
+        row["tick_median_us"] = replayed["median_us"]
+    row["wall_s"] = res.params["wall_time_s"]
+    return row
+
+
+#: (label, group, key, python key or None, format, target as (op, bound) or None)
+TARGETS: tuple[tuple[str, str, str, str | None, str, tuple[str, float] | None], ...] = (
+    ("five-bar floor: one computeJointTorqueRegressor [us]", "five_bar", "floor_median_us", None,
+     "{:.2f}", None),
+    ("five-bar CLIC tick, median [us]", "five_bar", "tick_median_us", "python_tick_median_us",
+     "{:.1f}", None),
+    ("five-bar CLIC tick, p99 [us]", "five_bar", "tick_p99_us", "python_tick_p99_us", "{:.1f}", None),
+    ("five-bar tick / floor", "five_bar", "tick_over_floor", "python_tick_over_floor", "{:.2f}",
+     ("<=", 10.0)),
+    ("five-bar tick p99 / median", "five_bar", "p99_over_median", None, "{:.2f}", ("<=", 3.0)),
+    ("five-bar tick, paper's closed form (Python) [us]", "five_bar", "closed_form_tick_median_us",
+     None, "{:.1f}", None),
+    ("Panda floor [us]", "panda", "floor_median_us", None, "{:.2f}", None),
+    ("Panda CLIC tick, median [us]", "panda", "tick_median_us", "python_tick_median_us", "{:.1f}",
+     ("<=", 100.0)),
+    ("Panda tick / floor", "panda", "tick_over_floor", "python_tick_over_floor", "{:.2f}",
+     ("<=", 10.0)),
+    ("Panda tick p99 / median", "panda", "p99_over_median", None, "{:.2f}", None),
+    ("Case 1 at 1 kHz, 18 s: wall time [s]", "case1_1khz", "wall_s", "python_wall_s", "{:.2f}", None),
+    ("Case 1 at 1 kHz: real-time factor", "case1_1khz", "realtime_factor", "python_realtime_factor",
+     "{:.1f}x", (">=", 40.0)),
+    ("Case 1 at 10 kHz: real-time factor", "case1_10khz", "realtime_factor", None, "{:.2f}x", None),
+    ("five_bar_wall, noise x1 + 1-tick delay, 1 kHz: real-time factor", "five_bar_wall",
+     "realtime_factor", None, "{:.1f}x", (">=", 30.0)),
+    ("panda_surface at 1 kHz: real-time factor", "panda_surface", "realtime_factor", None,
+     "{:.1f}x", (">=", 10.0)),
+)
+
+
+def format_table(res: dict[str, dict[str, Any]]) -> str:
+    """The README's speed table: compiled and Python values, the target and the verdict."""
+    lines = ["| quantity | compiled | Python reference | target | verdict |", "|---|---|---|---|---|"]
+    for label, group, key, py_key, fmt, target in TARGETS:
+        vals = res.get(group, {})
+        if key not in vals:
+            continue
+        value = vals[key]
+        py = fmt.format(vals[py_key]) if py_key and py_key in vals else ""
+        if target is None:
+            goal, verdict = "", ""
+        else:
+            op, bound = target
+            ok = value <= bound if op == "<=" else value >= bound
+            goal, verdict = f"{op} {bound:g}", "**met**" if ok else "**missed**"
+        lines.append(f"| {label} | {fmt.format(value)} | {py} | {goal} | {verdict} |")
+    return "\n".join(lines)
