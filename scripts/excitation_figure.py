@@ -12,7 +12,8 @@ import sys
 from pathlib import Path
 
 from clic.errors import ClicError
-from clic.scenarios import generic_scenario, run
+from clic.scenarios.generic import generic_scenario
+from clic.sim.run import run
 from clic.util.files import check_output_file
 from clic_viz.figures import excitation_figure
 

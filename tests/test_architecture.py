@@ -1,5 +1,6 @@
-"""The shape of the code: no import cycles, no reads of another module's private names, and
-every module importable on its own (each in a fresh interpreter)."""
+"""The shape of the code: the layers (no import from a higher one), no import cycles, no reads
+of another module's private names, and every module importable on its own (each in a fresh
+interpreter)."""
 
 from __future__ import annotations
 
@@ -39,7 +40,15 @@ def _imports(name: str, path: Path) -> set[str]:
             target = target.rsplit(".", 1)[0] if "." in target else ""
         return target or None
 
-    for node in ast.walk(ast.parse(path.read_text())):
+    tree = ast.parse(path.read_text())
+    typing_only = set()  # `if TYPE_CHECKING:` blocks: annotations, not imports at run time
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and ast.unparse(node.test) in ("TYPE_CHECKING",
+                                                                  "typing.TYPE_CHECKING"):
+            typing_only |= {id(n) for n in ast.walk(node)}
+    for node in ast.walk(tree):
+        if id(node) in typing_only:
+            continue
         targets: list[str] = []
         if isinstance(node, ast.Import):
             targets = [a.name for a in node.names]
@@ -78,6 +87,44 @@ def test_no_import_cycles():
         if not state.get(node):
             visit(node, [])
     assert cycles == []
+
+
+#: the layers, lowest first: a module imports only from its own layer or lower ones
+#: (clic_viz, beside the programs, is an optional import behind the viz extra)
+LAYERS = (
+    ("clic", "clic.errors", "clic.util", "clic.native"),
+    ("clic.model",),
+    ("clic.control", "clic.world"),
+    ("clic.sim",),
+    ("clic.scenarios",),
+    ("clic.studies",),
+    ("clic.cli", "clic_viz"),
+)
+
+
+def _layer(module: str) -> int:
+    """The layer of a module: its longest package prefix in LAYERS (the package clic's own
+    ``__init__`` is the front door, above everything)."""
+    if module == "clic":
+        return len(LAYERS)
+    best, level = -1, -1
+    for i, names in enumerate(LAYERS):
+        for name in names:
+            if (module == name or module.startswith(name + ".")) and len(name) > best and \
+                    name != "clic":
+                best, level = len(name), i
+    assert level >= 0, f"{module} is in no layer: add it to LAYERS"
+    return level
+
+
+def test_no_module_imports_from_a_higher_layer():
+    wrong = []
+    for name, path in MODULES.items():
+        for target in _imports(name, path):
+            if _layer(target) > _layer(name):
+                wrong.append(f"{name} (layer {_layer(name)}) imports {target} "
+                             f"(layer {_layer(target)})")
+    assert wrong == []
 
 
 def test_no_module_reads_another_modules_private_names():

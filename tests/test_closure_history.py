@@ -43,7 +43,7 @@ def _evaluator(robot, backend: str):
         state = NativeRobot(robot)
 
         def values(q, dq, phi1, phi2):
-            _, S = state.full_configuration(q)
+            S = state.tangent_map(q)
             Y, Yp, Yo = state.regressors(q, dq, phi1, phi2)
             return [S, Yp, Y, Yo, state.forward_dynamics(q, dq, phi1)]
     return values

@@ -8,7 +8,9 @@ import pytest
 import clic
 from clic.control.clic import beta
 from clic.model.paper import PAPER_THETA
-from clic.scenarios import make_controller, paper_case, run
+from clic.scenarios.paper import paper_case
+from clic.sim.controllers import make_controller
+from clic.sim.run import run
 
 
 def test_beta_is_continuous_across_zero():
@@ -37,7 +39,7 @@ def test_adaptive_refuses_case_2():
 
 def test_unknown_controller_lists_the_known_ones():
     sc = paper_case(1)
-    with pytest.raises(clic.InvalidGainError, match="clic, clic_no_beta"):
+    with pytest.raises(clic.UnknownNameError, match="clic, clic_no_beta"):
         make_controller("pid", sc, sc.load_robot(), 1e-3)
 
 
@@ -77,7 +79,8 @@ def test_clic_finds_te_and_learns():
 
 def test_theta_hat_can_be_set_on_both_backends_alike():
     """Setting the estimate works on the Python and on the compiled CLIC, with the same effect."""
-    from clic.scenarios import make_controller, paper_case
+    from clic.scenarios.paper import paper_case
+    from clic.sim.controllers import make_controller
 
     sc = paper_case(1)
     torques = []

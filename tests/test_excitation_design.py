@@ -15,10 +15,12 @@ from clic.control.excitation_design import (
 )
 from clic.control.filters import FirstOrder
 from clic.control.trajectory import Phased, Sum, SumOfSines, sample
-from clic.errors import InvalidGainError
+from clic.errors import InvalidGainError, UnknownNameError
 from clic.model.description import load_robot
 from clic.native import available
-from clic.scenarios import designed_excitation, generic_scenario, home_posture, run
+from clic.scenarios.generic import designed_excitation, generic_scenario, home_posture
+from clic.sim.backend import resolve
+from clic.sim.run import run
 
 # a designed motion is scaled to its limits on a grid 16x finer than the design's samples
 LIMIT_TOL = 1e-9
@@ -34,7 +36,7 @@ def _dense(traj, period: float, points: int = 4000):
 def test_design_stays_within_its_limits_and_beats_its_start(name: str) -> None:
     robot = load_robot(name)
     home = home_posture(robot)
-    design = design_excitation(robot, home, evaluations=60)
+    design = design_excitation(robot, home, evaluations=60, dynamics=resolve("auto").dynamics(robot))
     limits = ExcitationLimits.for_robot(robot, home)
     des = _dense(design.trajectory, design.period)
     # the limits hold on the 16x grid by construction, and nearly between its points
@@ -51,8 +53,9 @@ def test_design_stays_within_its_limits_and_beats_its_start(name: str) -> None:
 def test_design_is_reproducible_and_excites_more_than_the_generic_task() -> None:
     robot = load_robot("five_bar_nonparallel")
     home = home_posture(robot)
-    a = design_excitation(robot, home, evaluations=40)
-    b = design_excitation(robot, home, evaluations=40)
+    dyn = resolve("auto").dynamics(robot)
+    a = design_excitation(robot, home, evaluations=40, dynamics=dyn)
+    b = design_excitation(robot, home, evaluations=40, dynamics=dyn)
     np.testing.assert_array_equal(a.trajectory.amplitude, b.trajectory.amplitude)
     assert a.evaluations == 40 and a.lambda_min == b.lambda_min
     task = generic_scenario("five_bar_nonparallel", excitation="none").trajectory
@@ -118,7 +121,7 @@ def test_rate_sets_the_slowest_mode_of_the_parameter_error() -> None:
     parameter error's slowest mode (Q_e's weakest eigenvector) decay at exactly ``rate``, and
     the faster ones at rate lambda_i / lambda_min, whatever the conditioning of Q_e."""
     from clic.control.clic import CLIC
-    from clic.scenarios import make_controller
+    from clic.sim.controllers import make_controller
 
     sc = generic_scenario("double_pendulum")
     robot = sc.load_robot()
@@ -144,7 +147,7 @@ def test_rate_sets_the_slowest_mode_of_the_parameter_error() -> None:
     assert CLICGains().checked(2).composite_weight(1e-3) == 4.0  # the paper: k_p as given
     with pytest.raises(InvalidGainError, match="rate"):
         CLICGains(rate=-1.0).checked(2)
-    with pytest.raises(InvalidGainError, match="excitation"):
+    with pytest.raises(UnknownNameError, match="excitation"):
         generic_scenario("double_pendulum", excitation="chirp")
 
 

@@ -29,12 +29,16 @@ from clic.errors import (
     ShapeError,
     SimulationError,
     SingularInertiaError,
+    UnknownNameError,
     UrdfError,
 )
 from clic.model.native_robot import NativeRobot
 from clic.model.urdf import MAX_URDF_BYTES, bundled_urdf_dir, example_robot_data_dir
 from clic.model.validation import run_checks
-from clic.scenarios import generic_scenario, make_controller, paper_case, run
+from clic.scenarios.generic import generic_scenario
+from clic.scenarios.paper import paper_case
+from clic.sim.controllers import make_controller
+from clic.sim.run import run
 from clic.sim.simulator import Result, Simulator
 from tolerances import EXACT
 
@@ -316,7 +320,7 @@ def test_run_options_are_checked(backend):
     for gain in ({"gamma": np.nan}, {"gamma": -1.0}, {"k2": [1.0, -1.0]}, {"rho": 0.0}):
         with pytest.raises(InvalidGainError):
             run(sc, "clic", duration=0.1, backend=backend, **gain)
-    with pytest.raises(InvalidGainError, match="unknown controller"):
+    with pytest.raises(UnknownNameError, match="unknown controller"):
         run(sc, "pid", duration=0.1, backend=backend)
     with pytest.raises(FrameNotFoundError):
         generic_scenario("double_pendulum", frame="nope")

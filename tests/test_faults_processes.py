@@ -31,11 +31,11 @@ from clic.sim.simulator import Result
 ROOT = Path(__file__).resolve().parents[1]
 RUN_SHORT = """
 import warnings
-from clic.scenarios import paper_case, run
+from clic.scenarios.paper import paper_case; from clic.sim.run import run
 with warnings.catch_warnings(record=True) as caught:
     warnings.simplefilter("always")
     res = run(paper_case(1), "clic", duration=0.05)
-print("backend", res.params["backend"])
+print("backend", res.params["backend"]["loop"])
 for w in caught:
     print("WARNING", w.message, "@", w.filename)
 """
@@ -382,7 +382,7 @@ def test_result_files_of_a_killed_writer_are_never_truncated(tmp_path):
     """SIGKILL in the middle of Result.save: the final name holds the old file or nothing."""
     code = f"""
         import os, signal, numpy as np
-        from clic.scenarios import paper_case, run
+        from clic.scenarios.paper import paper_case; from clic.sim.run import run
         res = run(paper_case(1), "clic", duration=2.0)
         res.save({str(tmp_path / 'r.npz')!r})
         real = np.savez_compressed

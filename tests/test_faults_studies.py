@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from clic.errors import InvalidGainError, StudyError
+from clic.errors import InvalidArgumentError, InvalidGainError, StudyError
 from clic.studies.study import (
     MAX_RUNS,
     Study,
@@ -196,7 +196,7 @@ def test_expansion_is_the_same_runs_as_before_in_the_same_order():
 def test_malformed_study_files_are_refused(tmp_path, text, what):
     path = tmp_path / "s.toml"
     path.write_text(text)
-    with pytest.raises(InvalidGainError, match=what):
+    with pytest.raises(InvalidArgumentError, match=what):
         load_study(path)
     proc = _cli("--config", str(path), "--out", str(tmp_path / "o"), "--workers", "0")
     assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr

@@ -34,11 +34,16 @@ from clic.errors import (
 )
 from clic.model.description import load_robot
 from clic.model.urdf import example_robot_data_dir, known_robots
-from clic.scenarios import generic_scenario, get, realism, run, with_realism
+from clic.scenarios import get
+from clic.scenarios.generic import generic_scenario
 from clic.sim.result import Result
+from clic.sim.run import run
+from clic.sim.scenario import with_realism
+from clic.world.drives import Actuators
 from clic.world.environments import Spring, Wall
 from clic.world.plant import Payload, Plant, PlantChanges
-from clic.world.sensors import Actuators, Sensors
+from clic.world.realism import typical_sensors
+from clic.world.sensors import Sensors
 from tolerances import EXACT
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -88,9 +93,9 @@ def test_whole_numbers_given_as_floats_run_alike_on_both_backends():
     assert Sensors(delay=2.0).delay == 2 and type(Sensors(delay=2.0).delay) is int
     assert type(Actuators(delay=np.float64(1)).delay) is int
     assert Sensors(seed=3.0).seed == 3 and type(Sensors(seed=3.0).seed) is int
-    sc = with_realism(get("paper1"), noise=1.0, delay=2.0, command_delay=np.float64(1), seed=3.0)
+    sc = with_realism(get("paper1"), noise=1.0, delay=2.0, command_delay=np.float64(1), sensor_seed=3.0)
     runs = [run(sc, "clic", duration=0.3, backend=b) for b in BOTH]
-    ref = run(with_realism(get("paper1"), noise=1.0, delay=2, command_delay=1, seed=3), "clic",
+    ref = run(with_realism(get("paper1"), noise=1.0, delay=2, command_delay=1, sensor_seed=3), "clic",
               duration=0.3, backend="python")
     for r in runs:
         np.testing.assert_allclose(r.u, ref.u, rtol=1e-9, atol=1e-9)
@@ -99,7 +104,7 @@ def test_whole_numbers_given_as_floats_run_alike_on_both_backends():
 def test_huge_integers_are_accepted_or_refused_cleanly():
     assert Sensors(seed=2**64).seed == 2**64
     assert Sensors(encoder_counts=2**70).encoder_counts == 2**70
-    run(with_realism(get("paper1"), noise=1.0, seed=2**64), "clic", duration=0.05)
+    run(with_realism(get("paper1"), noise=1.0, sensor_seed=2**64), "clic", duration=0.05)
     for bad in (True, -1, 1.5, float("nan"), "3", None, [1]):
         with pytest.raises(InvalidGainError, match="seed"):
             Sensors(seed=bad)
@@ -123,7 +128,7 @@ SETTINGS = [
     (lambda v: PlantChanges(coulomb=v), True),
     (lambda v: Plant(load_robot("five_bar"), PlantChanges(inertia_scale=v)), False),
     (lambda v: CLICGains(relearn=v).checked(2), True), (lambda v: CLICGains(k2=v).checked(2), False),
-    (lambda v: realism(v), False), (lambda v: get(v), False),
+    (lambda v: typical_sensors(v), False), (lambda v: get(v), False),
 ]
 
 
@@ -186,7 +191,7 @@ def test_a_wall_too_stiff_to_integrate_is_named():
 def test_the_control_rate_and_the_duration_are_refused_before_allocating():
     proc = _py("""
         import warnings; warnings.simplefilter("ignore")
-        from clic.scenarios import get, run
+        from clic.scenarios import get; from clic.sim.run import run
         from clic.errors import InvalidGainError
         for kw in (dict(rate_hz=1e9, duration=1.0), dict(duration=1e9), dict(rate_hz=1e7, duration=50.0)):
             for backend in ("python", "native"):
@@ -553,7 +558,7 @@ def test_the_frame_check_refuses_zero_and_negative_rates():
 
 
 def test_a_hunt_crossley_walls_stiffness_is_taken_at_its_exponent():
-    from clic.scenarios import make_controller
+    from clic.sim.controllers import make_controller
     from clic.sim.simulator import Simulator
 
     sc = get("paper1")

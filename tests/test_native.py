@@ -12,11 +12,14 @@ import numpy as np
 import pytest
 
 from clic.control.native_clic import NativeCLIC
-from clic.errors import AssemblyError, InvalidGainError, NonFiniteError, SimulationError
+from clic.errors import AssemblyError, NonFiniteError, SimulationError, UnknownNameError
 from clic.model.description import load_robot
 from clic.model.native_robot import NativeRobot
 from clic.native import use_native
-from clic.scenarios import generic_scenario, make_controller, paper_case, run
+from clic.scenarios.generic import generic_scenario
+from clic.scenarios.paper import paper_case
+from clic.sim.controllers import make_controller
+from clic.sim.run import run
 from clic.sim.simulator import Simulator
 
 # relative agreement of two exact evaluations of the same identity (rounding only)
@@ -48,7 +51,7 @@ def test_regressors_and_dynamics_match_python(name: str) -> None:
             _rel(Yo, robot.remaining_regressor(q, dq)),
             _rel(nat.forward_dynamics(q, dq, tau), robot.forward_dynamics(q, dq, tau)),
         ])
-        x, S = nat.full_configuration(q)
+        x, S = nat.full_configuration(q), nat.tangent_map(q)
         assert np.max(np.abs(x - robot.full_configuration(q))) < EXACT_TOL
         assert np.max(np.abs(S - robot.tangent_map(q))) < EXACT_TOL
     print(f"{name}: Y {worst[0]:.1e}, Y_p {worst[1]:.1e}, Y_o {worst[2]:.1e}, FD {worst[3]:.1e}")
@@ -84,7 +87,8 @@ def test_native_loop_reproduces_the_python_loop() -> None:
     """
     ref = run(paper_case(1), "clic", 1000, duration=4.5, backend="python")
     nat = run(paper_case(1), "clic", 1000, duration=4.5, backend="native")
-    assert nat.params["backend"] == "native" and ref.params["backend"] == "python"
+    assert nat.params["backend"] == {"plant": "native", "controller": "native", "loop": "native"}
+    assert ref.params["backend"] == {"plant": "python", "controller": "python", "loop": "python"}
     assert ref.T_e == nat.T_e == pytest.approx(4.0)
     assert sorted(ref.series) == sorted(nat.series)
     for key in ref.series:
@@ -99,7 +103,7 @@ def test_native_tick_in_the_python_loop() -> None:
     sim = Simulator(sc.load_robot(), ctrl, sc.impedance, sc.force, sc.frame, 1e-3, backend="python")
     py = sim.run(sc.q0, sc.dq0, 1.0)
     nat = run(sc, "clic", 1000, duration=1.0, backend="native", tau_d=0.5, rho=1e-5)
-    assert py.params["backend"] == "python"
+    assert py.params["backend"] == {"plant": "python", "controller": "native", "loop": "python"}
     assert py.T_e == nat.T_e == pytest.approx(0.5)
     for key in nat.series:
         assert _rel(py.series[key], nat.series[key]) < EXACT_TOL, key
@@ -115,7 +119,7 @@ def test_native_generic_robot_runs_like_python() -> None:
 
 
 def test_backend_errors() -> None:
-    with pytest.raises(InvalidGainError, match="backend='gpu'"):
+    with pytest.raises(UnknownNameError, match="backend='gpu'"):
         use_native("gpu")
     nat = NativeRobot(load_robot("five_bar"))
     with pytest.raises(NonFiniteError, match="non-finite"):

@@ -7,7 +7,8 @@ import pytest
 
 import clic
 from clic.model.validation import run_checks
-from clic.scenarios import generic_scenario, run
+from clic.scenarios.generic import generic_scenario
+from clic.sim.run import run
 
 ROBOTS = ["panda", "ur5", "double_pendulum", "z1", "five_bar_nonparallel", "five_bar_heavy"]
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from clic.errors import InvalidGainError
+from clic.errors import InvalidArgumentError
 from clic.studies.study import Study, expand, load_study, read_rows, run_study
 
 distributed = pytest.importorskip("distributed")
@@ -50,7 +50,7 @@ def test_a_study_file_is_read_and_bad_ones_refused(tmp_path):
     assert s.name == "x" and len(list(expand(s))) == 6
     bad = tmp_path / "b.toml"
     bad.write_text('[fixed]\nscenario = "paper1"\n[grid]\ngama = [1, 2]\n')
-    with pytest.raises(InvalidGainError, match="unknown setting 'gama'"):
+    with pytest.raises(InvalidArgumentError, match="unknown setting 'gama'"):
         load_study(bad)
     for cfg in (ROOT / "docs" / "studies").glob("*.toml"):  # the shipped studies parse
         assert list(expand(load_study(cfg)))

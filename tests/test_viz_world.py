@@ -16,8 +16,8 @@ import pytest
 
 pytest.importorskip("meshcat")
 
-from clic import scenarios  # noqa: E402
-from clic.scenarios import with_realism  # noqa: E402
+from clic import run, scenarios  # noqa: E402
+from clic.sim.scenario import with_realism  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -56,7 +56,7 @@ class Recorder:
 def _animate(scenario, duration: float = 0.05) -> tuple[Recorder, object]:  # type: ignore[no-untyped-def]
     from clic_viz.animation import animate
 
-    result = scenarios.run(scenario, "clic", 1000.0, duration=duration)
+    result = run(scenario, "clic", 1000.0, duration=duration)
     rec = Recorder()
     animate(result, scenario.load_robot(), rec, fps=20.0, ghosts=False, play=False,
             environment=scenario.force)
@@ -128,7 +128,7 @@ def test_cli_parses_scenario_and_realism_flags(monkeypatch):
     monkeypatch.setattr(cli, "_run", fake_run)
     assert cli.main(["--scenario", "five_bar_wall", "--noise", "1", "--delay", "2",
                      "--command-delay", "1", "--torque-limit", "urdf", "--rate-limit", "1000",
-                     "--seed", "7", "--coulomb", "0.1", "--no-wait"]) == 0
+                     "--sensor-seed", "7", "--coulomb", "0.1", "--no-wait"]) == 0
     sc = seen["scenario"]
     assert sc.name == "five_bar_wall" and len(sc.force.walls) == 1
     assert sc.sensors.delay == 2 and sc.sensors.seed == 7 and sc.sensors.force_noise > 0
@@ -149,7 +149,7 @@ def test_cli_parses_scenario_and_realism_flags(monkeypatch):
     (["--torque-limit", "lots"], "--torque-limit must be urdf, none or a number"),
     (["--torque-limit", "-3"], "--torque-limit must be"),
     (["--rate-limit", "0"], "--rate-limit must be"),
-    (["--seed", "-2"], "--seed must be"),
+    (["--sensor-seed", "-2"], "--sensor-seed must be"),
     (["--coulomb", "nan"], "--coulomb must be"),
 ])
 def test_cli_bad_realism_values_are_argparse_errors(argv, message):

@@ -13,13 +13,18 @@ import pytest
 from clic import load_robot
 from clic.control.base import Controller
 from clic.control.trajectory import Desired
-from clic.errors import InvalidGainError, ShapeError
+from clic.errors import InvalidGainError, ShapeError, UnknownNameError
 from clic.native import available
-from clic.scenarios import generic_scenario, get, make_controller, run, with_realism
+from clic.scenarios import get
+from clic.scenarios.generic import generic_scenario
+from clic.sim.controllers import make_controller
+from clic.sim.run import run
+from clic.sim.scenario import with_realism
 from clic.sim.simulator import Simulator
+from clic.world.drives import Actuators
 from clic.world.environments import Environment, LinearAnchor, PrescribedForce, Spring, Wall
 from clic.world.plant import Payload, Plant, PlantChanges
-from clic.world.sensors import Actuators, Sensors
+from clic.world.sensors import Sensors
 from tolerances import EXACT
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -131,7 +136,7 @@ def test_seeded_runs_repeat_and_seeds_differ(backend):
     sc = dataclasses.replace(get("five_bar_wall"), **EVERYTHING)
     a = run(sc, "clic", duration=0.5, backend=backend)
     b = run(sc, "clic", duration=0.5, backend=backend)
-    c = run(with_realism(sc, seed=8), "clic", duration=0.5, backend=backend)
+    c = run(with_realism(sc, sensor_seed=8), "clic", duration=0.5, backend=backend)
     for key in ("q", "q_meas", "dq_meas", "f_e_meas", "u", "theta_hat"):
         assert np.array_equal(a.series[key], b.series[key]), key
     assert not np.array_equal(a.q_meas, c.q_meas)
@@ -143,7 +148,7 @@ def test_backends_agree_on_five_bar_wall_with_every_effect_on():
     sc = dataclasses.replace(get("five_bar_wall"), **EVERYTHING)
     a = run(sc, "clic", duration=2.0, backend="native")
     b = run(sc, "clic", duration=2.0, backend="python")
-    assert a.params["backend"] == "native" and b.params["backend"] == "python"
+    assert a.params["backend"]["loop"] == "native" and b.params["backend"]["loop"] == "python"
     assert set(a.series) == set(b.series)
     for key in a.series:
         scale = max(1.0, float(np.abs(b.series[key]).max()))
@@ -199,7 +204,7 @@ def test_payload_changes_the_plant_not_the_model():
 def test_bad_world_input_is_refused_with_the_fix():
     with pytest.raises(ShapeError, match="normal is zero"):
         Wall([0, 0, 0], [0, 0, 0])
-    with pytest.raises(InvalidGainError, match="law"):
+    with pytest.raises(UnknownNameError, match="law"):
         Wall([0, 0, 0], [0, 0, 1], law="rubber")
     with pytest.raises(InvalidGainError, match="symmetric positive semi-definite"):
         Spring([0, 0, 0], -1.0)
@@ -209,7 +214,7 @@ def test_bad_world_input_is_refused_with_the_fix():
         Sensors(encoder_counts=0)
     with pytest.raises(InvalidGainError, match="t_off"):
         Payload(1.0, "P", t_on=2.0, t_off=1.0)
-    with pytest.raises(InvalidGainError, match="inertia_scale"):
+    with pytest.raises(UnknownNameError, match="inertia_scale"):
         Plant(load_robot("five_bar"), PlantChanges(inertia_scale={"nope": 2.0}))
     with pytest.raises(InvalidGainError, match="delay"):
         Sensors(delay=float("nan"))
@@ -223,7 +228,7 @@ def test_bad_world_input_is_refused_with_the_fix():
         Payload(1.0, "P", inertia=(1.0, 0.0, 0.0))
     with pytest.raises(InvalidGainError, match="coulomb"):
         PlantChanges(coulomb=float("nan"))
-    with pytest.raises(InvalidGainError, match="unknown scenario"):
+    with pytest.raises(UnknownNameError, match="unknown scenario"):
         get("moon_landing")
     sc = get("five_bar_wall")
     with pytest.raises(InvalidGainError, match="torque_limit is given twice"):
@@ -244,7 +249,8 @@ def test_a_users_own_environment_acts_on_both_backends(backend):
     r = run(sc, "clic", duration=0.3, backend=backend)
     expected = np.stack([5.0 * np.sin(r.t), np.ones_like(r.t), np.zeros_like(r.t)], axis=1)
     assert np.abs(r.f_e - (expected - 10.0 * r.v_frame)).max() <= EXACT
-    assert r.params["backend"] == "python"  # the Python loop evaluates it (compiled tick)
+    # the Python loop evaluates it (with the compiled tick and plant on the native backend)
+    assert r.params["backend"] == {"plant": backend, "controller": backend, "loop": "python"}
 
 
 def test_prismatic_joints_are_not_quantised_as_angles(tmp_path):
@@ -293,7 +299,7 @@ def test_panda_payload_relearns_and_the_frozen_rule_does_not():
 def test_the_implied_force_is_the_press_force_the_scenario_asked_for():
     """five_bar_wall sets its depth from the linearised target and wall stiffnesses in series
     (PRESS_FORCE); the equilibrium solved on the nonlinear model agrees to the linearisation."""
-    from clic.scenarios import APPROACH, PRESS_FORCE
+    from clic.scenarios.contact import APPROACH, PRESS_FORCE
     from clic.sim.contact import implied_force
 
     sc = get("five_bar_wall")

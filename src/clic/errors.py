@@ -17,6 +17,7 @@ __all__ = [
     "FactorisationError",
     "FloatingBaseWarning",
     "FrameNotFoundError",
+    "InvalidArgumentError",
     "InvalidGainError",
     "NativeUnavailableError",
     "NonFiniteError",
@@ -28,6 +29,7 @@ __all__ = [
     "SingularInertiaError",
     "StudyError",
     "UrdfError",
+    "UnknownNameError",
     "UrdfNotFoundError",
 ]
 
@@ -60,23 +62,31 @@ class AssemblyError(ClosureError):
     """The loop closures cannot be satisfied (the mechanism cannot be assembled)."""
 
 
-class FrameNotFoundError(ClicError, KeyError):
-    """An unknown frame name was requested; the message lists the known frames."""
+class InvalidArgumentError(ClicError, ValueError):
+    """A bad argument: of the wrong type or shape, out of its range, an unknown name."""
+
+
+class ShapeError(InvalidArgumentError):
+    """An array has the wrong shape."""
+
+
+class NonFiniteError(ClicError, ValueError):
+    """An array holds NaN or infinity (an input, or a result that overflowed)."""
+
+
+class InvalidGainError(InvalidArgumentError):
+    """A gain, a setting or a model parameter is out of its admissible range or type."""
+
+
+class UnknownNameError(InvalidArgumentError, KeyError):
+    """An unknown name (a scenario, a controller, a backend, a law); the message lists the known."""
 
     def __str__(self) -> str:  # KeyError would quote the message
         return str(self.args[0]) if self.args else ""
 
 
-class ShapeError(ClicError, ValueError):
-    """An array has the wrong shape."""
-
-
-class NonFiniteError(ClicError, ValueError):
-    """An array holds NaN or infinity."""
-
-
-class InvalidGainError(ClicError, ValueError):
-    """A gain or model parameter is out of its admissible range."""
+class FrameNotFoundError(UnknownNameError):
+    """An unknown frame name (or id) was requested; the message lists the known frames."""
 
 
 class FactorisationError(ClicError, ValueError):

@@ -29,7 +29,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from clic.errors import InvalidGainError
-from clic.model.description import Robot
+from clic.model.state import Robot
 from clic.sim.simulator import Result
 from clic.util.arguments import positive
 

@@ -26,16 +26,17 @@ import os
 import signal
 import sys
 import time
+from dataclasses import fields
 from pathlib import Path
 
 from clic.cli import add_backend, positive, progress_bar, run_main
-from clic.scenarios import CONTROLLERS, generic_scenario, paper_case, run
+from clic.scenarios.generic import generic_scenario
+from clic.scenarios.paper import paper_case
+from clic.sim.controllers import CONTROLLERS
+from clic.sim.run import run
+from clic.sim.scenario import with_realism
 from clic.util.files import check_output_file, write_text
-
-#: realism flag -> keyword of clic.scenarios.with_realism
-REALISM = {"noise": "noise", "delay": "delay", "command_delay": "command_delay",
-           "torque_limit": "torque_limit", "rate_limit": "rate_limit", "seed": "seed",
-           "coulomb": "coulomb"}
+from clic.world.realism import REALISM, Realism
 
 
 def _scenario_names() -> list[str]:
@@ -77,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="the paper's impedance profile: 1 (Kd = 21 I) or 2 (Kd = 30 I); default 1")
     p.add_argument("--controller", choices=list(CONTROLLERS), default="clic", metavar="NAME",
                    help="controller (default clic): "
-                        + "; ".join(f"{k}: {v}" for k, v in CONTROLLERS.items()))
+                        + "; ".join(f"{k}: {v.description}" for k, v in CONTROLLERS.items()))
     p.add_argument("--rate", type=positive(float, "--rate"), default=1000.0, metavar="HZ",
                    help="control rate [Hz] (default 1000)")
     p.add_argument("--duration", type=positive(float, "--duration"), default=None, metavar="S",
@@ -102,22 +103,12 @@ def main(argv: list[str] | None = None) -> int:
                    help="a named scenario instead of --case / --robot: "
                         + ", ".join(_scenario_names()) + " (its own duration by default)")
     real = p.add_argument_group("realism (override the scenario's; default: keep them)")
-    real.add_argument("--noise", type=positive(float, "--noise", allow_zero=True), metavar="LEVEL",
-                      help="sensor noise level (0: exact sensing, 1: a typical arm's encoders "
-                           "and force sensor)")
-    real.add_argument("--delay", type=positive(int, "--delay", allow_zero=True), metavar="TICKS",
-                      help="measurement delay [control ticks]")
-    real.add_argument("--command-delay", type=positive(int, "--command-delay", allow_zero=True),
-                      metavar="TICKS",
-                      help="command delay [control ticks]")
-    real.add_argument("--torque-limit", type=_torque_limit, metavar="{urdf,none,NUMBER}",
-                      help="drive torque limit: the URDF effort, none, or N m on every joint")
-    real.add_argument("--rate-limit", type=positive(float, "--rate-limit"), metavar="NMS",
-                      help="drive torque rate limit [N m/s] (libfranka: 1000)")
-    real.add_argument("--seed", type=positive(int, "--seed", allow_zero=True), metavar="N",
-                      help="seed of the sensor noise")
-    real.add_argument("--coulomb", type=positive(float, "--coulomb", allow_zero=True), metavar="NM",
-                      help="Coulomb friction [N m] on every joint of the plant")
+    for f in fields(Realism):  # one option per realism setting (clic.world.realism)
+        flag, kind = "--" + f.name.replace("_", "-"), f.metadata["kind"]
+        parse = (_torque_limit if kind == "limit" else
+                 positive(int if kind.startswith("int") else float, flag,
+                          allow_zero=kind.endswith(">=0")))
+        real.add_argument(flag, type=parse, metavar=f.metadata["metavar"], help=f.metadata["help"])
     add_backend(p)
     args = p.parse_args(argv)
     for opt, suffix in (("save", ".html"), ("plot", ".png")):
@@ -138,11 +129,8 @@ def _scenario(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     else:
         scenario = generic_scenario(args.robot, frame=args.frame, rate_hz=args.rate,
                                     effort_limits="ignore" if args.ignore_effort else "urdf")
-    overrides = {kw: getattr(args, opt) for opt, kw in REALISM.items()
-                 if getattr(args, opt) is not None}
+    overrides = {name: getattr(args, name) for name in REALISM if getattr(args, name) is not None}
     if overrides:
-        from clic.scenarios import with_realism
-
         scenario = with_realism(scenario, **overrides)
     return scenario
 
@@ -162,7 +150,7 @@ def _run(args: argparse.Namespace) -> int:
     check_meshes(robot)
     duration = args.duration or scenario.duration
     check_frames(duration, args.fps, args.speed)
-    print(f"{scenario.name}: {CONTROLLERS[args.controller]} at {args.rate:g} Hz, "
+    print(f"{scenario.name}: {CONTROLLERS[args.controller].description} at {args.rate:g} Hz, "
           f"{duration:g} s on {scenario.robot}, force at {scenario.frame}")
     with progress_bar("simulating") as bar:
         result = run(scenario, args.controller, args.rate, duration=duration, progress=bar,

@@ -17,7 +17,7 @@ from lxml import etree
 from numpy.typing import NDArray
 
 from clic.errors import UrdfError
-from clic.model.description import Robot
+from clic.model.state import Robot
 
 from ._deps import require
 from .meshes import binary_mesh, mesh_arrays, simplified

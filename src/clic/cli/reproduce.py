@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from ..errors import ClicError, OptionalDependencyError
-from ..scenarios import CONTROLLERS
+from ..sim.controllers import CONTROLLERS
 from ..sim.result import Result
 from ..studies.report import run_key
 from ..studies.reproduction import FIGURES, BatchInterrupted, default_specs, run_batch
@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             res = Result.load(Path(args.out) / f"{key}.npz")
             path = paper_figure(res, Path(args.out) / f"fig{num}.png",
-                                title=f"Fig. {num}: Case {case}, {CONTROLLERS[ctrl]} "
+                                title=f"Fig. {num}: Case {case}, {CONTROLLERS[ctrl].description} "
                                       f"({res.params['rate_hz']} Hz)")
             print(f"wrote {path}")
     print(f"wrote {Path(args.out) / 'metrics.json'} and {Path(args.out) / 'report.md'}")

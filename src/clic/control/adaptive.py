@@ -16,8 +16,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..model.description import Robot
 from ..model.regressor import Parametrisation
+from ..model.state import Robot
 from ..util.arguments import positive, positive_gain
 from .base import ImpedanceController
 from .filters import FirstOrder

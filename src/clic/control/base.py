@@ -16,8 +16,8 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..model.description import Robot
 from ..model.regressor import Parametrisation
+from ..model.state import Robot
 from ..util.arguments import all_finite, as_vector, positive
 from .impedance import ImpedanceModel, ReferenceGenerator
 from .trajectory import Desired, Trajectory
@@ -134,6 +134,11 @@ class ImpedanceController(ImpedanceSetup):
         self.theta_hat = self.theta_hat0.copy()
         self.reference = ReferenceGenerator(impedance, dt)
         self._compiled: RegressorModel | None = None
+
+    @property
+    def compiled_model(self) -> bool:
+        """Whether the regressor is evaluated by a compiled model (:meth:`use_compiled_model`)."""
+        return self._compiled is not None
 
     def use_compiled_model(self, model: RegressorModel) -> None:
         """Evaluate the regressor with ``model`` instead of the Python model.

@@ -28,9 +28,9 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import InvalidGainError
-from ..model.description import Robot
+from ..errors import UnknownNameError
 from ..model.regressor import Parametrisation
+from ..model.state import Robot
 from ..util.arguments import positive, positive_gain
 from .base import ImpedanceController
 from .excitation import TE_RULES, Excitation
@@ -114,7 +114,7 @@ class CLICGains:
 
         """
         if self.te_rule not in TE_RULES:
-            raise InvalidGainError(f"te_rule={self.te_rule!r}: use one of {', '.join(TE_RULES)}")
+            raise UnknownNameError(f"te_rule={self.te_rule!r}: use one of {', '.join(TE_RULES)}")
         k2 = positive_gain("k2", self.k2, n)
         k2.setflags(write=False)
         return replace(self, k1=positive("k1", self.k1), k2=k2, gamma=positive("gamma", self.gamma),
@@ -145,7 +145,7 @@ def clic_gains(n: int, gains: CLICGains | None, overrides: dict[str, object]) ->
     base = gains or CLICGains()
     unknown = sorted(set(overrides) - _GAIN_NAMES)
     if unknown:
-        raise InvalidGainError(f"unknown CLIC gains {unknown}; the gains are "
+        raise UnknownNameError(f"unknown CLIC gains {unknown}; the gains are "
                                f"{', '.join(f.name for f in fields(CLICGains))}")
     return replace(base, **overrides).checked(n)  # type: ignore[arg-type]
 

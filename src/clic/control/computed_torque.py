@@ -14,8 +14,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..model.description import Robot
 from ..model.regressor import Parametrisation
+from ..model.state import Robot
 from .base import ImpedanceController
 from .impedance import ImpedanceModel
 from .trajectory import Trajectory

@@ -29,7 +29,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import AssemblyError, InvalidGainError
-from ..model.description import Robot
+from ..model.dynamics import Dynamics
+from ..model.state import Robot
 from ..util.arguments import positive
 from .filters import FirstOrder
 from .trajectory import SumOfSines, sample
@@ -144,15 +145,15 @@ def _scaled(coef: NDArray, period: float, limits: ExcitationLimits, t: NDArray) 
 
 
 def filtered_regressor(robot: Robot, trajectory: SumOfSines | object, period: float,
-                       samples: int = 48, alpha: float = 1.0, native: object | None = None
+                       samples: int = 48, alpha: float = 1.0, dynamics: Dynamics | None = None
                        ) -> NDArray[np.float64]:
     """CLIC's filtered regressor W at ``samples`` instants of one period of a periodic motion.
 
     W = alpha Y_p + LP[Y_o - alpha Y_p] on the base parameters (Eq. (17) without
     accelerations, docs/design.md section 3), the low-pass alpha/(s+alpha) run over three
     periods, to its periodic steady state within exp(-2 alpha period), with a first-order hold
-    between the samples. Returns a (samples, n, p) array. ``native``: a
-    :class:`~clic.model.native_robot.NativeRobot` of the robot to evaluate the regressors with.
+    between the samples. Returns a (samples, n, p) array. ``dynamics``: what evaluates the
+    regressors (:class:`~clic.model.dynamics.Dynamics`: a compiled one, or ``robot`` itself).
 
     Raises:
         AssemblyError: if the motion leaves the closure's workspace.
@@ -162,11 +163,9 @@ def filtered_regressor(robot: Robot, trajectory: SumOfSines | object, period: fl
     des = sample(trajectory, t)  # type: ignore[arg-type]
     Yp, Z = [], []
     zero = np.zeros(robot.n)
+    dyn = dynamics or robot
     for q, dq in zip(des.q, des.dq, strict=True):
-        if native is not None:
-            _, yp, yo = native.regressors(q, dq, zero, zero)  # type: ignore[attr-defined]
-        else:
-            yp, yo = robot.momentum_regressor(q, dq), robot.remaining_regressor(q, dq)
+        _, yp, yo = dyn.regressors(q, dq, zero, zero)
         Yp.append(yp)
         Z.append(yo - alpha * yp)
     lp = FirstOrder(alpha, period / samples, Yp[0].shape)
@@ -182,7 +181,7 @@ def filtered_regressor(robot: Robot, trajectory: SumOfSines | object, period: fl
 
 
 def information_matrix(robot: Robot, trajectory: SumOfSines | object, period: float,
-                       samples: int = 48, alpha: float = 1.0, native: object | None = None
+                       samples: int = 48, alpha: float = 1.0, dynamics: Dynamics | None = None
                        ) -> NDArray[np.float64]:
     """Q = int W^T W dt over one period of a periodic motion (see :func:`filtered_regressor`).
 
@@ -190,25 +189,21 @@ def information_matrix(robot: Robot, trajectory: SumOfSines | object, period: fl
         AssemblyError: if the motion leaves the closure's workspace.
 
     """
-    W = filtered_regressor(robot, trajectory, period, samples, alpha, native)
+    W = filtered_regressor(robot, trajectory, period, samples, alpha, dynamics)
     return np.einsum("kij,kil->jl", W, W) * (period / samples)
 
 
-def max_transmission(state: object, trajectory: SumOfSines, t: NDArray) -> float:
+def max_transmission(state: Dynamics, trajectory: SumOfSines, t: NDArray) -> float:
     """Largest |S| along the motion (inf where it cannot be assembled).
 
-    ``state``: a :class:`~clic.model.description.Robot` or :class:`~clic.model.native_robot.NativeRobot` of a
-    closed chain (the model is a function of the state, so one state serves every query).
+    ``state``: a closed chain's :class:`~clic.model.dynamics.Dynamics` (the model is a function
+    of the state, so one state serves every query).
     """
     des = sample(trajectory, t)
     worst = 0.0
     try:
         for q in des.q:
-            if isinstance(state, Robot):
-                S = state.tangent_map(q)
-            else:
-                S = state.full_configuration(q)[1]  # type: ignore[attr-defined]
-            worst = max(worst, float(np.max(np.abs(S))))
+            worst = max(worst, float(np.max(np.abs(state.tangent_map(q)))))
     except AssemblyError:
         return float("inf")
     return worst
@@ -226,7 +221,7 @@ def design_excitation(
     evaluations: int = 300,
     budget_s: float = 60.0,
     seed: int = 0,
-    backend: str = "auto",
+    dynamics: Dynamics | None = None,
 ) -> ExcitationDesign:
     """A Fourier-series motion of period ``period`` maximising lambda_min(Q) for ``robot``.
 
@@ -241,15 +236,15 @@ def design_excitation(
         evaluations: information matrices the search may compute (its reproducible bound).
         budget_s: [s] wall-time bound of the search (stops it earlier on a slow machine).
         seed: seed of the random starts and of the search.
-        backend: ``"auto"``, ``"native"`` or ``"python"``: who evaluates the regressors.
+        dynamics: what evaluates the regressors and the closure
+            (:class:`~clic.model.dynamics.Dynamics`, from the resolved backend; None: a new
+            Python state of ``robot``).
 
     Raises:
         InvalidGainError: for a non-positive period, harmonics, samples or evaluations.
         AssemblyError: if no motion of any size around ``center`` can be assembled.
 
     """
-    from ..native import use_native
-
     start = time.perf_counter()
     period = positive("period", period)
     if harmonics < 1 or samples < 4 * harmonics or evaluations < 1:
@@ -257,12 +252,7 @@ def design_excitation(
                                f"4 harmonics and evaluations={evaluations} >= 1")
     c = robot.q_ref.copy() if center is None else np.asarray(center, dtype=float).copy()
     limits = limits or ExcitationLimits.for_robot(robot, c)
-    native = None
-    if use_native(backend):
-        from ..model.native_robot import NativeRobot
-
-        native = NativeRobot(robot)
-    closed = native if native is not None else robot.create_state()
+    closed = dynamics or robot.create_state()
     t = np.arange(samples) * (period / samples)
     dense = np.arange(16 * samples) * (period / (16 * samples))  # for the limits, between samples
     rng = np.random.default_rng(seed)
@@ -278,7 +268,7 @@ def design_excitation(
             transmission = 1.0 if robot.closures is None else max_transmission(closed, traj, t)
             if transmission <= limits.max_transmission:
                 count += 1
-                Q = information_matrix(robot, traj, period, samples, alpha, native)
+                Q = information_matrix(robot, traj, period, samples, alpha, closed)
                 lam = float(np.linalg.eigvalsh(Q)[0])
                 return (np.log(lam) if lam > 0 else -np.inf), coef, transmission, Q
             coef = 0.7 * coef

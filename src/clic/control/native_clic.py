@@ -14,9 +14,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..model.description import Robot
 from ..model.native_robot import NativeRobot
 from ..model.regressor import Parametrisation
+from ..model.state import Robot
 from ..native import kernel
 from ..util.arguments import as_vector
 from .base import ImpedanceSetup

@@ -22,8 +22,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..model.description import Robot
 from ..model.regressor import Parametrisation
+from ..model.state import Robot
 from ..util.arguments import positive
 from .base import ImpedanceController
 from .filters import FirstOrder

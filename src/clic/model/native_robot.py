@@ -32,7 +32,8 @@ from .closure import (
     RESIDUAL_FLOOR_ULPS,
     SINGULAR_RTOL,
 )
-from .description import POLARISATION_BALANCE, Robot, RobotModel
+from .description import RobotModel
+from .state import POLARISATION_BALANCE, Robot
 
 __all__ = ["NativeRobot", "kernel_model", "tolerances"]
 
@@ -114,9 +115,13 @@ class NativeRobot:
         Y = self.state.regressors(q, dq, self._vec("phi1", phi1), self._vec("phi2", phi2), False)[0]
         return finite_output("regressor", Y, q, dq)
 
-    def full_configuration(self, q: ArrayLike) -> tuple[NDArray, NDArray]:
-        """Tree configuration x and tangent map S at q."""
-        return self.state.full_configuration(self._vec("q", q))
+    def full_configuration(self, q: ArrayLike) -> NDArray[np.float64]:
+        """Tree configuration x at q, as :meth:`Robot.full_configuration`."""
+        return self.state.full_configuration(self._vec("q", q))[0]
+
+    def tangent_map(self, q: ArrayLike) -> NDArray[np.float64]:
+        """Tangent map S at q, as :meth:`Robot.tangent_map`."""
+        return self.state.full_configuration(self._vec("q", q))[1]
 
     def frame_jacobian3(self, q: ArrayLike, frame: str | int) -> NDArray[np.float64]:
         """(3, n) linear rows of the world-aligned Jacobian of a frame (name or Pinocchio id).

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from ..errors import AssemblyError
 from .consistency import READER_TOL, compare_readers, read_reference
-from .description import Robot
+from .state import Robot
 
 __all__ = ["HISTORY_TOL", "Check", "constraint_dynamics", "history_error", "random_states", "run_checks"]
 

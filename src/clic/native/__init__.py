@@ -26,7 +26,7 @@ from functools import lru_cache
 from pathlib import Path
 from types import ModuleType
 
-from ..errors import InvalidGainError, NativeUnavailableError
+from ..errors import NativeUnavailableError, UnknownNameError
 
 __all__ = ["BACKENDS", "available", "kernel", "use_native"]
 
@@ -129,7 +129,7 @@ def use_native(backend: str) -> bool:
 
     """
     if backend not in BACKENDS:
-        raise InvalidGainError(f"backend={backend!r}: use one of {', '.join(BACKENDS)}")
+        raise UnknownNameError(f"backend={backend!r}: use one of {', '.join(BACKENDS)}")
     if backend == "python":
         return False
     module, why = _load()

@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 from ..control.impedance import ImpedanceModel
 from ..control.trajectory import Trajectory
 from ..errors import ShapeError
-from ..model.description import Robot
+from ..model.state import Robot
 from ..world.environments import Environment, Wall
 from .metrics import settle_time
 from .result import Result

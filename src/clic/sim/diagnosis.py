@@ -47,7 +47,7 @@ from numpy.typing import NDArray
 
 from ..control.impedance import ImpedanceModel
 from ..control.trajectory import Trajectory, sample
-from ..model.description import Robot
+from ..model.state import Robot
 from ..world.environments import Environment
 from ..world.sensors import Sensors
 from .guard import GuardBounds, gravity_over_effort, known, limited, placeholder_message

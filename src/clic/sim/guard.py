@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import ClicError, NonFiniteError, SimulationError
-from ..model.description import Robot
+from ..model.state import Robot
 from ..util.arguments import positive
 
 __all__ = ["UNLIMITED", "DivergenceGuard", "GuardBounds", "gravity_over_effort", "known", "limited",

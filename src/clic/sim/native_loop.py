@@ -40,7 +40,7 @@ class LoopHost(Protocol):
     impedance: ImpedanceModel
     environment: Environment | None
     true_plant: Plant
-    native_phases: list[NativeRobot]
+    phase_dynamics: list[NativeRobot]
     truth: PlantTruth
     sensors: Sensors | None
     revolute: NDArray[np.bool_]
@@ -110,7 +110,7 @@ def _chunks(ticks: int, switches: list[tuple[int, int]]) -> Iterator[tuple[int, 
         a = b
 
 
-def run_native(sim: LoopHost, plant: NativeRobot, q0: NDArray, dq0: NDArray, ticks: int,
+def run_native(sim: LoopHost, q0: NDArray, dq0: NDArray, ticks: int,
                recorder: Recorder, progress: Callable[[float], None] | None) -> None:
     """Run ``ticks`` control periods in the kernel, chunk by chunk, into ``recorder``.
 
@@ -121,7 +121,7 @@ def run_native(sim: LoopHost, plant: NativeRobot, q0: NDArray, dq0: NDArray, tic
     """
     ctrl = sim.controller
     assert isinstance(ctrl, NativeCLIC)
-    n, p, dt = plant.n, ctrl.p, sim.dt
+    n, p, dt = ctrl.robot.n, ctrl.p, sim.dt
     simulate = kernel().simulate
     world = make_world(sim)
     noise = Noise(sim.sensors.seed, n) if sim.sensors is not None else None
@@ -133,7 +133,7 @@ def run_native(sim: LoopHost, plant: NativeRobot, q0: NDArray, dq0: NDArray, tic
     imp = sim.impedance
     tel = np.zeros(0)
     for k0, count, phase in _chunks(ticks, sim.switch_ticks()):
-        plant = sim.native_phases[phase]
+        plant = sim.phase_dynamics[phase]
         t = (k0 + np.arange(count)) * dt
         # what the user supplies is checked before it crosses into the kernel: the chunk stops
         # before the first tick with a non-finite input, which then fails as in the Python loop

@@ -36,13 +36,15 @@ from numpy.typing import ArrayLike, NDArray
 from ..control.base import Controller
 from ..control.impedance import ImpedanceModel
 from ..errors import ClicError, InvalidGainError, ShapeError, SimulationError, SingularInertiaError
-from ..model.description import Robot, singular_inertia_message
-from ..native import use_native
+from ..model.dynamics import Dynamics
+from ..model.state import Robot, singular_inertia_message
 from ..util.arguments import all_finite, as_vector, positive, whole
+from ..world.drives import ActuatorChain, Actuators
 from ..world.environments import KERNEL_ENVIRONMENTS, Environment, as_environment
 from ..world.plant import Plant, PlantTruth
 from ..world.profiles import ForceProfile
-from ..world.sensors import ActuatorChain, Actuators, MeasurementChain, Sensors
+from ..world.sensors import MeasurementChain, Sensors
+from .backend import Backend, resolve
 from .diagnosis import RK4_STEP, likely_cause
 from .guard import DivergenceGuard, GuardBounds, ran_away
 from .recording import CHUNK_TICKS, NON_FINITE_DESIRED, Recorder, check_force, check_run_size
@@ -77,7 +79,9 @@ class Simulator:
             same as ``actuators=Actuators(torque_limit=...)``.
         sensors: :class:`~clic.world.sensors.Sensors` (None: exact measurements).
         actuators: :class:`~clic.world.sensors.Actuators` (None: u applied as commanded).
-        backend: ``"auto"`` / ``"native"`` run the whole loop compiled when the controller is a
+        backend: a name (``"auto"``, ``"native"``, ``"python"``) or a resolved
+            :class:`~clic.sim.backend.Backend`: the plant's model per tick compiled or not, and
+            the whole loop compiled when the controller is a
             :class:`~clic.control.native_clic.NativeCLIC` (and, for any other controller, the
             plant's forward dynamics); ``"python"`` runs the reference loop (:mod:`clic.native`).
         log_every: keep every k-th tick in the log (and the last); the metrics are computed on
@@ -89,7 +93,7 @@ class Simulator:
     def __init__(self, plant: Robot, controller: Controller, impedance: ImpedanceModel,
                  force: ForceProfile | None = None, frame: str | None = None, dt: float = 1e-3,
                  substeps: int | None = None, torque_limit: ArrayLike | None = None,
-                 backend: str = "auto", log_every: int = 1,
+                 backend: str | Backend = "auto", log_every: int = 1,
                  guard: DivergenceGuard | None = DEFAULT_GUARD, sensors: Sensors | None = None,
                  actuators: Actuators | None = None) -> None:
         self.true_plant = Plant.of(plant)
@@ -122,13 +126,10 @@ class Simulator:
                                   for j in _joint_ids(plant)], dtype=bool)
         self.guard = guard
         self.bounds: GuardBounds | None = guard.bounds(plant) if guard is not None else None
-        self.native_plant = None
-        self.native_phases: list = []
-        if use_native(backend):
-            from ..model.native_robot import NativeRobot
-
-            self.native_phases = [NativeRobot(r) for _, r in self.true_plant.phases]
-            self.native_plant = self.native_phases[0]
+        self.backend = resolve(backend)
+        #: the plant's model per tick, per phase (compiled or the Python states)
+        self.phase_dynamics: list[Dynamics] = [self.backend.dynamics(r)
+                                               for _, r in self.true_plant.phases]
         self._sensor_robot = plant.create_state()  # J(q_m) of the measured tau_e
         par, model = getattr(controller, "par", None), getattr(controller, "robot", None)
         #: the truth theta_hat is measured against: the plant's, phase by phase
@@ -149,22 +150,13 @@ class Simulator:
     def _use(self, phase: int) -> None:
         """Integrate with the plant of ``phase`` from now on."""
         self.phase = phase
-        self._phase_robot = self.true_plant.phases[phase][1]
-        native = self.native_phases[phase] if self.native_phases else None
-        self._fd = native.forward_dynamics if native is not None else self._phase_robot.forward_dynamics
-        self._jac = (native.frame_jacobian3 if native is not None
-                     else lambda q, fid: self._phase_robot.frame_jacobian(q, fid)[:3])
-        self._jac_p = (native.frame_state if native is not None else
-                       lambda q, fid: (self._phase_robot.frame_jacobian(q, fid)[:3],
-                                       self._phase_robot.frame_position(q, fid)))
+        dyn = self.phase_dynamics[phase]
+        self._fd, self._jac, self._jac_p = dyn.forward_dynamics, dyn.frame_jacobian3, dyn.frame_state
 
     @property
     def compiled_loop(self) -> bool:
         """Whether run() goes through the compiled loop (a compiled plant and a NativeCLIC)."""
-        from ..control.native_clic import NativeCLIC
-
-        return (self.native_plant is not None and isinstance(self.controller, NativeCLIC)
-                and self.kernel_environment)
+        return self.backend.loop(self.controller, self.kernel_environment) == "native"
 
     @property
     def kernel_environment(self) -> bool:
@@ -336,8 +328,7 @@ class Simulator:
         if self.compiled_loop:
             from .native_loop import run_native
 
-            assert self.native_plant is not None
-            run_native(self, self.native_plant, q, dq, ticks, recorder, progress)
+            run_native(self, q, dq, ticks, recorder, progress)
         else:
             self._run_python(q, dq, ticks, recorder, progress)
         if progress is not None:
@@ -425,7 +416,9 @@ class Simulator:
                   "duration": duration, "frame": self.frame, "T_e": T_e,
                   "impedance": {"Md": imp.md.tolist(), "Bd": imp.bd.tolist(), "Kd": imp.kd.tolist()},
                   "parameter_names": list(par.names) if par is not None else [],
-                  "backend": "native" if self.compiled_loop else "python",
+                  # where each part ran (clic.sim.backend)
+                  "backend": {"plant": self.backend.name, "controller": self.backend.part(ctrl),
+                              "loop": "native" if self.compiled_loop else "python"},
                   "ticks": ticks, "log_every": self.log_every,
                   "metrics": recorder.metrics.result(T_e),
                   # which truth theta_rel_error (and the logged theta_plant) is measured against

@@ -17,18 +17,15 @@ from ..control.clic import CLIC
 from ..control.native_clic import NativeCLIC
 from ..control.trajectory import sample
 from ..errors import SimulationError
-from ..model.description import Robot, load_robot
+from ..model.description import load_robot
 from ..model.paper import PaperFiveBar, paper_parametrisation
-from ..scenarios import (
-    PAPER_THETA_HAT0,
-    Scenario,
-    generic_scenario,
-    get,
-    make_controller,
-    paper_case,
-    run,
-    with_realism,
-)
+from ..model.state import Robot
+from ..scenarios import get
+from ..scenarios.generic import generic_scenario
+from ..scenarios.paper import PAPER_THETA_HAT0, paper_case
+from ..sim.controllers import make_controller
+from ..sim.run import run
+from ..sim.scenario import Scenario, with_realism
 from ..sim.simulator import Result
 
 __all__ = ["LEARNING_TARGETS", "TARGETS", "format_table", "learning_summary", "measure", "replay",
@@ -212,7 +209,7 @@ def learning_summary(name: str, excitation: str = "designed", rate: float | None
         "off_task_rms_last2s": float(np.sqrt(np.mean(np.sum(off_task[last] ** 2, axis=1)))),
     }
     if excitation != "none":
-        from ..scenarios import designed_excitation
+        from ..scenarios.generic import designed_excitation
 
         d = designed_excitation(robot)
         row.update(design_lambda_min=d.lambda_min, design_s=d.seconds,

@@ -17,7 +17,8 @@ from pathlib import Path
 from typing import Any
 
 from ..model.paper import PAPER_THETA
-from ..scenarios import paper_case, run
+from ..scenarios.paper import paper_case
+from ..sim.run import run
 from ..util.files import check_output_dir, remove_stale_temporaries, write_text
 from ..util.process import die_with_parent
 from ..util.progress import progress_bar

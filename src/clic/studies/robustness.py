@@ -27,10 +27,13 @@ from typing import Any
 import numpy as np
 
 from ..errors import ClicError, SimulationError
-from ..scenarios import Scenario, get, realism, run, with_realism
+from ..scenarios import get
 from ..sim.contact import contact_metrics, relearning_metrics
+from ..sim.run import run
+from ..sim.scenario import Scenario, with_realism
 from ..util.process import die_with_parent
 from ..world.plant import Payload, PlantChanges
+from ..world.realism import typical_sensors
 
 __all__ = ["CONTACT_FACTORS", "CONTROLLERS", "FACTORS", "RELEARN_RULES", "relearning_rows",
            "render", "render_relearning", "run_study"]
@@ -52,9 +55,9 @@ def _payload(sc: Scenario) -> Scenario:
 #: factor name -> how it changes a scenario
 FACTORS: dict[str, Callable[[Scenario], Scenario]] = {
     "ideal": lambda sc: sc,
-    "noise x0.5": lambda sc: dataclasses.replace(sc, sensors=realism(0.5)),
-    "noise x1": lambda sc: dataclasses.replace(sc, sensors=realism(1.0)),
-    "noise x2": lambda sc: dataclasses.replace(sc, sensors=realism(2.0)),
+    "noise x0.5": lambda sc: dataclasses.replace(sc, sensors=typical_sensors(0.5)),
+    "noise x1": lambda sc: dataclasses.replace(sc, sensors=typical_sensors(1.0)),
+    "noise x2": lambda sc: dataclasses.replace(sc, sensors=typical_sensors(2.0)),
     "delay 1 tick": lambda sc: with_realism(sc, delay=1),
     "delay 2 ticks": lambda sc: with_realism(sc, delay=2),
     "command delay 1 tick": lambda sc: with_realism(sc, command_delay=1),

@@ -48,28 +48,23 @@ from ..errors import (
     OptionalDependencyError,
     SimulationError,
     StudyError,
+    UnknownNameError,
 )
+from ..sim.controllers import CONTROLLERS
 from ..sim.metrics import METRICS
 from ..util.arguments import number
 from ..util.files import check_output_dir, read_regular, write_text
+from ..world.realism import REALISM
 
-__all__ = ["GAINS", "MAX_RUNS", "REALISM", "Study", "StudyLock", "StudyWarning", "TableScan",
+__all__ = ["GAINS", "MAX_RUNS", "Study", "StudyLock", "StudyWarning", "TableScan",
            "count_runs", "expand", "load_study", "read_rows", "run_one", "run_study",
            "scan_table", "summarise"]
 
 
-def _controller_gains() -> tuple[str, ...]:
-    from ..scenarios import CONTROLLERS, controller_gains
-
-    return tuple(dict.fromkeys(g for c in CONTROLLERS for g in controller_gains(c)))
-
-
-#: settings that are controller gains (passed as overrides to clic.scenarios.run): every gain
-#: of every controller (clic.scenarios.controller_gains)
-GAINS = _controller_gains()
-#: settings that are realism (clic.scenarios.with_realism)
-REALISM = ("noise", "delay", "command_delay", "torque_limit", "rate_limit", "sensor_seed",
-           "coulomb")
+#: settings that are controller gains (passed as overrides to clic.sim.run.run): every gain of
+#: every controller of clic.sim.controllers.CONTROLLERS; the realism settings are
+#: clic.world.realism.REALISM
+GAINS = tuple(dict.fromkeys(g for spec in CONTROLLERS.values() for g in spec.gains))
 #: the other settings a run understands
 RUN_SETTINGS = ("scenario", "controller", "rate_hz", "duration", "theta0_spread", "theta0_seed",
                 "backend")
@@ -178,7 +173,7 @@ class Study:
         known = set(GAINS) | set(REALISM) | set(RUN_SETTINGS)
         for name in [*self.fixed, *self.grid, *self.random]:
             if name not in known:
-                raise InvalidGainError(f"study {self.name!r}: unknown setting {name!r}; the "
+                raise UnknownNameError(f"study {self.name!r}: unknown setting {name!r}; the "
                                        f"settings are {', '.join(sorted(known))}")
         grid = dict(self.grid)
         for name, values in grid.items():
@@ -203,7 +198,7 @@ class Study:
                                    f"{self.metrics!r} (write metrics = [\"u_peak\"])")
         unknown = [m for m in self.metrics if m not in METRICS]
         if unknown:
-            raise InvalidGainError(f"study {self.name!r}: unknown metrics {unknown}; the metrics "
+            raise UnknownNameError(f"study {self.name!r}: unknown metrics {unknown}; the metrics "
                                    f"are {', '.join(METRICS)}")
         object.__setattr__(self, "metrics", tuple(dict.fromkeys(m for m in self.metrics
                                                                  if m != "T_e")))
@@ -244,14 +239,14 @@ def load_study(path: str | os.PathLike[str]) -> Study:
         raise InvalidGainError(f"cannot read the study {path}: {exc}") from None
     unknown = sorted(set(data) - {"study", "fixed", "grid", "random"})
     if unknown:
-        raise InvalidGainError(f"{path}: unknown sections {unknown}; use [study], [fixed], "
+        raise UnknownNameError(f"{path}: unknown sections {unknown}; use [study], [fixed], "
                                "[grid], [random]")
     head = data.get("study", {})
     if not isinstance(head, dict):
         raise InvalidGainError(f"{path}: [study] must be a table")
     extra = sorted(set(head) - set(STUDY_KEYS))
     if extra:
-        raise InvalidGainError(f"{path}: unknown keys {extra} in [study]; its keys are "
+        raise UnknownNameError(f"{path}: unknown keys {extra} in [study]; its keys are "
                                f"{', '.join(STUDY_KEYS)}")
     return Study(name=str(head.get("name", Path(path).stem)), fixed=data.get("fixed", {}),
                  grid=data.get("grid", {}), random=data.get("random", {}),
@@ -326,14 +321,15 @@ def run_one(settings: dict[str, Any], metrics: tuple[str, ...]) -> dict[str, Any
     its diagnosis, which :class:`~clic.errors.SimulationError` keeps apart). A run whose metrics
     are not finite is a failure too (a table row never holds NaN for "ok").
     """
-    from ..scenarios import get, run, with_realism
+    from ..scenarios import get
+    from ..sim.run import run
+    from ..sim.scenario import with_realism
 
     row: dict[str, Any] = dict(settings)
     start = time.perf_counter()
     try:
         sc = get(settings["scenario"])
-        real = {("seed" if k == "sensor_seed" else k): v for k, v in settings.items()
-                if k in REALISM and v is not None}
+        real = {k: v for k, v in settings.items() if k in REALISM and v is not None}
         if real:
             sc = with_realism(sc, **real)
         spread = settings.get("theta0_spread")

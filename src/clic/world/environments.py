@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import ClicError, InvalidGainError, NonFiniteError, ShapeError
+from ..errors import ClicError, InvalidGainError, NonFiniteError, ShapeError, UnknownNameError
 from ..util.arguments import number, positive, real_array, unit_vector, vector3
 from .profiles import ForceProfile, sample_forces
 
@@ -174,7 +174,7 @@ class Wall(Environment):
         positive("mu", self.mu, allow_zero=True)
         positive("v_slip", self.v_slip)
         if not isinstance(self.law, str) or self.law not in WALL_LAWS:
-            raise InvalidGainError(f"law={self.law!r}: use one of {', '.join(WALL_LAWS)}")
+            raise UnknownNameError(f"law={self.law!r}: use one of {', '.join(WALL_LAWS)}")
         exponent = number("exponent", self.exponent)
         if not (np.isfinite(exponent) and exponent >= 1.0):
             raise InvalidGainError(f"exponent={self.exponent!r} must be finite and >= 1")

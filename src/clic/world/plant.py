@@ -25,9 +25,10 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import InvalidGainError, UrdfError
-from ..model.description import Robot, RobotModel
+from ..errors import InvalidGainError, UnknownNameError, UrdfError
+from ..model.description import RobotModel
 from ..model.regressor import Parametrisation
+from ..model.state import Robot
 from ..util.arguments import positive, positive_gain, real_array, vector3
 
 __all__ = ["Payload", "Plant", "PlantChanges", "PlantTruth"]
@@ -142,7 +143,7 @@ def _changed_model(base: RobotModel, changes: PlantChanges, with_payload: bool) 
     model = pin.Model(base.model)
     for joint, factor in changes.inertia_scale.items():
         if not model.existJointName(joint):
-            raise InvalidGainError(f"inertia_scale: {joint!r} is not a joint of {base.name} "
+            raise UnknownNameError(f"inertia_scale: {joint!r} is not a joint of {base.name} "
                                    f"(joints: {', '.join(list(model.names)[1:])})")
         j = model.getJointId(joint)
         inertia = model.inertias[j]

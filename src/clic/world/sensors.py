@@ -1,9 +1,9 @@
-"""What the controller measures and what the drives apply: sensors and actuators.
+"""What the controller measures: the sensors (the drives are :mod:`clic.world.drives`).
 
-Both are off by default (a :class:`~clic.sim.simulator.Simulator` without them measures q, dq and f_e
-exactly and applies u as commanded) and are the same arithmetic on both backends
-(``native/loop.cpp`` beside :class:`MeasurementChain` and :class:`ActuatorChain`; docs/design.md
-section 7). At tick k, with the plant's true q, dq and force f_e:
+Off by default (a :class:`~clic.sim.simulator.Simulator` without them measures q, dq and f_e
+exactly) and the same arithmetic on both backends (``native/loop.cpp`` beside
+:class:`MeasurementChain`; docs/design.md section 7). At tick k, with the plant's true q, dq
+and force f_e:
 
 * encoders: q_m = res round(q / res) + sigma_q n_q, res = 2 pi / ``encoder_counts`` on revolute
   joints (prismatic joints are not quantised); without counts, q_m = q + sigma_q n_q;
@@ -17,15 +17,10 @@ section 7). At tick k, with the plant's true q, dq and force f_e:
 LP is the first-order low-pass y_k = a y_{k-1} + (1 - a) x_k, a = exp(-2 pi f_c dt), started at
 y_0 = x_0; the differentiated velocity's x_0 is the true dq(0) (no earlier reading).
 
-The drives, at tick k: the command of tick max(k - d_u, 0) (``Actuators.delay``: until the
-first command arrives the drives hold it, as a brake release does), clipped to
-``torque_limit``, then moved at most ``rate_limit`` dt from the torque applied at tick k - 1
-(the first applied torque is not rate-limited).
-
 Noise: n_q, n_dq (n each) and n_f (3) per tick are standard normal, drawn by
-:func:`noise_block` in blocks of CHUNK_TICKS ticks from ``numpy.random.default_rng((seed,
-block))``: the same seed gives the same run on both backends whatever the chunks, and a
-different seed a different one.
+:func:`noise_block` in blocks of NOISE_BLOCK ticks from ``numpy.random.default_rng((seed,
+block))``: the same seed gives the same run on both backends whatever the chunks the loops run
+in, and a different seed a different one.
 """
 
 from __future__ import annotations
@@ -35,22 +30,22 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import InvalidGainError
-from ..sim.recording import CHUNK_TICKS
-from ..util.arguments import positive, positive_gain, vector3, whole
+from ..util.arguments import positive, vector3, whole
 
-__all__ = ["LIBFRANKA_RATE_LIMIT", "ActuatorChain", "Actuators", "MeasurementChain", "Noise",
-           "Sensors", "noise_block"]
+__all__ = ["MAX_DELAY", "NOISE_BLOCK", "MeasurementChain", "Noise", "Sensors", "noise_block",
+           "ticks"]
 
-#: [N m/s] libfranka's documented limit on the commanded torque's rate (1000 N m/s = 1 N m/ms)
-LIBFRANKA_RATE_LIMIT = 1000.0
+#: ticks of noise drawn from one seed (the draws of tick k do not depend on how a loop chunks)
+NOISE_BLOCK = 1000
+
 
 
 #: [ticks] the longest delay accepted (10 s at 1 kHz; the kernel holds that many readings)
 MAX_DELAY = 10_000
 
 
-def _ticks(name: str, value: int) -> int:
+def ticks(name: str, value: int) -> int:
+    """A delay in control ticks, checked (a whole number in 0..MAX_DELAY)."""
     return whole(f"{name} [ticks]", value, 0, MAX_DELAY)
 
 
@@ -93,7 +88,7 @@ class Sensors:
             if getattr(self, name) is not None:
                 object.__setattr__(self, name, positive(name, getattr(self, name)))
         object.__setattr__(self, "force_bias", vector3("force_bias", self.force_bias, "N"))
-        object.__setattr__(self, "delay", _ticks("delay", self.delay))
+        object.__setattr__(self, "delay", ticks("delay", self.delay))
         object.__setattr__(self, "seed", whole("seed", self.seed, 0))
 
     def resolution(self, revolute: NDArray[np.bool_]) -> NDArray[np.float64]:
@@ -108,47 +103,11 @@ class Sensors:
         return 0.0 if cutoff is None else float(np.exp(-2 * np.pi * cutoff * dt))
 
 
-@dataclass(frozen=True)
-class Actuators:
-    """The drives (module docstring); every effect is off by default.
-
-    Attributes:
-        torque_limit: [N m] None, ``"urdf"`` (the URDF ``effort`` of each joint), a scalar or
-            one value per joint.
-        rate_limit: [N m/s] None, or a scalar or one value per joint (libfranka documents
-            :data:`LIBFRANKA_RATE_LIMIT`).
-        delay: [ticks] command delay.
-
-    """
-
-    torque_limit: ArrayLike | str | None = None
-    rate_limit: ArrayLike | None = None
-    delay: int = 0
-
-    def __post_init__(self) -> None:
-        if isinstance(self.torque_limit, str) and self.torque_limit != "urdf":
-            raise InvalidGainError(f"torque_limit={self.torque_limit!r}: use 'urdf', a number, "
-                                   "one per joint, or None")
-        object.__setattr__(self, "delay", _ticks("delay", self.delay))
-
-    def limits(self, effort: NDArray[np.float64]) -> tuple[NDArray | None, NDArray | None]:
-        """(torque limit, rate limit) as n positive values each, or None; ``effort``: URDF's."""
-        n = effort.size
-        torque = self.torque_limit
-        if isinstance(torque, str):
-            if np.any(effort <= 0):
-                raise InvalidGainError(f"torque_limit='urdf' but the URDF gives no effort limit "
-                                       f"on joints {np.flatnonzero(effort <= 0).tolist()}: "
-                                       "give the limits")
-            torque = effort
-        t_lim = None if torque is None else positive_gain("torque_limit", torque, n)
-        r_lim = None if self.rate_limit is None else positive_gain("rate_limit", self.rate_limit, n)
-        return t_lim, r_lim
 
 
 def noise_block(seed: int, block: int, n: int) -> NDArray[np.float64]:
-    """(CHUNK_TICKS, 2n + 3) standard normal draws [n_q, n_dq, n_f] of block ``block``."""
-    return np.random.default_rng((seed, block)).standard_normal((CHUNK_TICKS, 2 * n + 3))
+    """(NOISE_BLOCK, 2n + 3) standard normal draws [n_q, n_dq, n_f] of block ``block``."""
+    return np.random.default_rng((seed, block)).standard_normal((NOISE_BLOCK, 2 * n + 3))
 
 
 @dataclass
@@ -164,10 +123,10 @@ class Noise:
         out = np.empty((count, 2 * self.n + 3))
         k = k0
         while k < k0 + count:
-            block, offset = divmod(k, CHUNK_TICKS)
+            block, offset = divmod(k, NOISE_BLOCK)
             if block not in self._cache:
                 self._cache = {block: noise_block(self.seed, block, self.n)}
-            take = min(CHUNK_TICKS - offset, k0 + count - k)
+            take = min(NOISE_BLOCK - offset, k0 + count - k)
             out[k - k0:k - k0 + take] = self._cache[block][offset:offset + take]
             k += take
         return out
@@ -222,30 +181,3 @@ class MeasurementChain:
         return self.history[0]
 
 
-class ActuatorChain:
-    """The Python reference of the drives: one :meth:`apply` per tick (module docstring).
-
-    Args:
-        delay: [ticks]; torque_limit, rate_limit: n values each or None; dt: [s].
-
-    """
-
-    def __init__(self, delay: int, torque_limit: NDArray | None, rate_limit: NDArray | None,
-                 dt: float) -> None:
-        self.delay, self.torque_limit, self.rate_limit, self.dt = delay, torque_limit, rate_limit, dt
-        self.commands: list[NDArray] = []
-        self.applied: NDArray | None = None
-
-    def apply(self, u_cmd: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The torque the drives apply this tick, given this tick's command."""
-        self.commands.append(u_cmd)
-        if len(self.commands) > self.delay + 1:
-            self.commands.pop(0)
-        u = self.commands[0]
-        if self.torque_limit is not None:
-            u = np.clip(u, -self.torque_limit, self.torque_limit)
-        if self.rate_limit is not None and self.applied is not None:
-            step = self.rate_limit * self.dt
-            u = self.applied + np.clip(u - self.applied, -step, step)
-        self.applied = u
-        return u

@@ -1,0 +1,111 @@
+"""A scenario: everything that defines a run but the controller and the rate.
+
+:class:`Scenario` is the record :func:`clic.sim.run.run` simulates (the robot, its target
+impedance, the desired motion, the world around it and the initial estimate);
+:func:`with_realism` replaces some of its realism settings (:class:`clic.world.realism.Realism`).
+The named scenarios are built in :mod:`clic.scenarios`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..control.impedance import ImpedanceModel
+from ..control.trajectory import Trajectory
+from ..errors import UnknownNameError
+from ..model.description import load_robot
+from ..model.regressor import Parametrisation
+from ..model.state import Robot
+from ..world.drives import Actuators
+from ..world.plant import PlantChanges
+from ..world.profiles import ForceProfile
+from ..world.realism import REALISM, Realism
+from ..world.sensors import Sensors
+from .guard import DivergenceGuard
+from .simulator import DEFAULT_GUARD
+
+__all__ = ["Scenario", "with_realism"]
+
+
+@dataclass
+class Scenario:
+    """Everything that defines a run, except the controller and the rate.
+
+    Attributes:
+        name: short name (``case1``, ``case2``, ...).
+        robot: robot name or URDF path.
+        impedance: target impedance.
+        trajectory: desired motion.
+        force: the environment (:mod:`clic.world.environments`) or a force profile f_e(t), at ``frame``.
+        frame: frame of the interaction point.
+        q0, dq0: initial state.
+        duration: [s] simulated time.
+        theta_hat0: initial estimate in the parametrisation (None: zeros).
+        parametrisation: ``"paper"`` (the five-bar's 5 parameters) or ``"base"``.
+        gains: per-controller keyword overrides, e.g. ``{"clic": {"rho": 0.02}}``.
+        robot_kwargs: extra arguments of :func:`clic.load_robot` (locked joints).
+        task: the task part of ``trajectory`` when an excitation is mixed in (None: the
+            trajectory is the task), to measure what the excitation costs the task.
+        sensors, actuators: :class:`~clic.world.sensors.Sensors`, :class:`~clic.world.sensors.Actuators`
+            (None: ideal); changes: what the plant has that the model has not
+            (:class:`~clic.world.plant.PlantChanges`, None: the plant is the URDF).
+        guard: the divergence guard of its runs (:class:`~clic.sim.guard.DivergenceGuard`, None:
+            none).
+
+    """
+
+    name: str
+    robot: str
+    impedance: ImpedanceModel
+    trajectory: Trajectory
+    force: ForceProfile | None
+    frame: str | None
+    q0: NDArray[np.float64]
+    dq0: NDArray[np.float64]
+    duration: float
+    theta_hat0: NDArray[np.float64] | None = None
+    parametrisation: str = "base"
+    gains: dict[str, dict[str, Any]] = field(default_factory=dict)
+    robot_kwargs: dict[str, Any] = field(default_factory=dict)
+    task: Trajectory | None = None
+    sensors: Sensors | None = None
+    actuators: Actuators | None = None
+    changes: PlantChanges | None = None
+    guard: DivergenceGuard | None = DEFAULT_GUARD
+
+    def load_robot(self) -> Robot:
+        """A fresh robot instance (plant and controller each get their own)."""
+        return load_robot(self.robot, **self.robot_kwargs)
+
+    def make_parametrisation(self, robot: Robot) -> Parametrisation:
+        """The controller's parametrisation on ``robot``."""
+        if self.parametrisation == "paper":
+            from ..model.paper import paper_parametrisation
+
+            return paper_parametrisation(robot)
+        return robot.parametrisation()
+
+
+def with_realism(scenario: Scenario, **settings: object) -> Scenario:
+    """``scenario`` with some realism settings replaced (the fields of :class:`Realism`).
+
+    ``noise``: a :func:`~clic.world.realism.typical_sensors` level; ``delay`` /
+    ``command_delay``: [ticks]; ``torque_limit``: ``"urdf"``, a number [N m], or ``"none"``;
+    ``rate_limit``: [N m/s]; ``sensor_seed``: the sensors' seed; ``coulomb``: [N m] Coulomb
+    friction on every joint of the plant. None keeps the scenario's.
+
+    Raises:
+        InvalidGainError: for a setting that is not one (the message lists them).
+
+    """
+    unknown = sorted(set(settings) - set(REALISM))
+    if unknown:
+        raise UnknownNameError(f"unknown realism settings {unknown}; they are {', '.join(REALISM)}")
+    sens, act, changes = Realism(**settings).apply(  # type: ignore[arg-type]
+        scenario.sensors, scenario.actuators, scenario.changes)
+    return dataclasses.replace(scenario, sensors=sens, actuators=act, changes=changes)
