@@ -207,10 +207,10 @@ def _check_no_file_claims_completeness(out: Path, complete: bool) -> dict:  # ty
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("jobs", ["1", "2"])
-def test_ctrl_c_stops_the_batch_within_seconds(tmp_path, jobs):
+@pytest.mark.parametrize("workers", ["0", "2"])
+def test_ctrl_c_stops_the_batch_within_seconds(tmp_path, workers):
     out = tmp_path / "out"
-    proc = _start_batch(out, "--jobs", jobs, "--rate", "1000", "--rate", "10000")
+    proc = _start_batch(out, "--workers", workers, "--rate", "1000", "--rate", "10000")
     _wait_for_runs(proc, 1)
     start = time.monotonic()
     os.killpg(proc.pid, signal.SIGINT)  # as a terminal does: the whole foreground group
@@ -229,7 +229,7 @@ def test_ctrl_c_stops_the_batch_within_seconds(tmp_path, jobs):
 @pytest.mark.slow
 def test_sigkill_of_a_batch_leaves_only_whole_files(tmp_path):
     out = tmp_path / "out"
-    proc = _start_batch(out, "--jobs", "2", "--rate", "10000", "--case", "1")
+    proc = _start_batch(out, "--workers", "2", "--rate", "10000", "--case", "1")
     _wait_for_runs(proc, 1)
     time.sleep(1.0)  # the workers are mid-run and mid-write now and then
     os.kill(proc.pid, signal.SIGKILL)  # the batch alone: its workers must follow it
@@ -250,7 +250,7 @@ def test_a_new_batch_replaces_the_old_batch_files(tmp_path):
     assert old.returncode == 0, old.stderr
     first = json.loads((out / "metrics.json").read_text())
     assert first["complete"] and (out / "report.md").exists() and (out / "fig2.png").exists()
-    proc = _start_batch(out, "--jobs", "1", "--rate", "10000", "--case", "2")
+    proc = _start_batch(out, "--workers", "0", "--rate", "10000", "--case", "2")
     _wait_for_runs(proc, 1)
     os.killpg(proc.pid, signal.SIGINT)
     proc.communicate(timeout=30)

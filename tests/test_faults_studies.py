@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 
 from clic.errors import InvalidArgumentError, InvalidGainError, StudyError
+from clic.studies.engine import Engine
 from clic.studies.study import (
     MAX_RUNS,
     Study,
@@ -76,10 +77,10 @@ def test_a_second_study_on_the_same_folder_is_refused_naming_the_first(tmp_path)
 
 def test_a_table_with_only_its_header_is_appended_to_not_replaced(tmp_path):
     study = _study()
-    path = run_study(_study(grid={"gamma": [1.0]}), tmp_path, workers=0)
+    path = run_study(_study(grid={"gamma": [1.0]}), tmp_path, Engine(workers=0))
     path.write_text(path.read_text().splitlines(keepends=True)[0])  # the header alone
     inode = path.stat().st_ino
-    run_study(study, tmp_path, workers=0)
+    run_study(study, tmp_path, Engine(workers=0))
     assert path.stat().st_ino == inode and len(read_rows(path)) == 3
 
 
@@ -218,7 +219,7 @@ def test_binary_and_unreadable_study_files_are_refused(tmp_path):
 
 def test_resume_drops_damaged_lines_and_reruns_them(tmp_path):
     study = _study()
-    path = run_study(study, tmp_path, workers=0)
+    path = run_study(study, tmp_path, Engine(workers=0))
     header, *rows = path.read_text().splitlines(keepends=True)
     ok = [r for r in rows]
     nan_row = ok[1].replace(",ok,", ",ok,").split(",")
@@ -233,7 +234,7 @@ def test_resume_drops_damaged_lines_and_reruns_them(tmp_path):
                ok[2].rstrip("\n") + ",extra,fields\n"]
     path.write_bytes("".join(damaged).encode() + b"\xff\xfe invalid utf-8\n")
     with pytest.warns(StudyWarning) as said:
-        run_study(study, tmp_path, workers=0)
+        run_study(study, tmp_path, Engine(workers=0))
     reasons = [str(w.message) for w in said]
     assert len(reasons) == 7, reasons
     for what in ("fields, the header", "repeats the id", "is 'ok' with e_max_last2s = nan",
@@ -256,7 +257,7 @@ def test_a_table_that_is_a_folder_is_one_line(tmp_path):
 
 def test_a_run_refused_for_its_size_is_a_failed_row_not_an_aborted_study(tmp_path):
     study = _study(grid={"rate_hz": [1e9, 1000.0]})
-    rows = read_rows(run_study(study, tmp_path, workers=0))
+    rows = read_rows(run_study(study, tmp_path, Engine(workers=0)))
     assert [r["status"] for r in rows] == ["failed", "ok"]
     assert "InvalidGainError" in rows[0]["error"] and "samples" in rows[0]["error"]
 
@@ -291,7 +292,7 @@ def test_tables_that_are_not_study_tables_are_one_error(tmp_path):
 def test_a_lock_file_that_is_a_folder_is_one_error(tmp_path):
     (tmp_path / ".clic-study.lock").mkdir()
     with pytest.raises(StudyError, match="cannot open the lock file"):
-        run_study(_study(), tmp_path, workers=0)
+        run_study(_study(), tmp_path, Engine(workers=0))
 
 
 def test_a_local_cluster_can_be_started_from_another_thread(tmp_path):
@@ -299,7 +300,7 @@ def test_a_local_cluster_can_be_started_from_another_thread(tmp_path):
 
     def study() -> None:
         try:
-            run_study(_study(grid={"gamma": [1.0, 2.0]}), tmp_path, workers=1)
+            run_study(_study(grid={"gamma": [1.0, 2.0]}), tmp_path, Engine(workers=1))
         except BaseException as exc:  # noqa: BLE001 (handed to the test)
             errors.append(exc)
 

@@ -132,3 +132,61 @@ def test_native_divergence_is_reported_with_its_time() -> None:
     # the five-bar flies apart within a few periods: reported as leaving the workspace
     with pytest.raises(SimulationError, match=r"at t=0\.0\d{3} s"):
         run(paper_case(1), "clic", 200, duration=2.0, backend="native", k2=5000.0)
+
+
+# -- the boundary: every layout and argument list declared once, in the kernel ---------------
+
+
+def test_the_python_clic_logs_the_kernels_telemetry() -> None:
+    """The Python CLIC's telemetry has the kernel's TELEMETRY parts (T_e is a property there)."""
+    from clic.native import kernel
+    from clic.native.layout import columns
+
+    sc = paper_case(1)
+    robot = sc.load_robot()
+    ctrl = make_controller("clic", sc, robot, 1e-3, backend="python")
+    q, dq = robot.q_ref.copy(), np.zeros(2)
+    ctrl.reset(0.0, q, dq, np.zeros(2))
+    ctrl.step(0.0, q, dq, np.zeros(2))
+    layout = [part for part in kernel().TELEMETRY if part[0] != "T_e"]
+    assert list(ctrl.telemetry) == [name for name, _ in layout]
+    for name, cols in columns(layout, robot.n, ctrl.p).items():
+        assert np.atleast_1d(ctrl.telemetry[name]).size == cols.stop - cols.start, name
+
+
+def test_the_kernels_rows_are_the_schemas() -> None:
+    """WORLD_OUT's parts are log series of the same size; NOISE and WALL_LAWS are Python's."""
+    from clic.native import kernel
+    from clic.sim.recording import LOOP_SERIES
+    from clic.world.environments import WALL_LAWS
+    from clic.world.sensors import NOISE
+
+    K = kernel()
+    schema = dict(LOOP_SERIES)
+    for name, size in K.WORLD_OUT:
+        assert schema.get(name) == size, name
+    assert tuple(map(tuple, K.NOISE)) == NOISE
+    assert tuple(K.WALL_LAWS) == WALL_LAWS
+
+
+def test_kernel_settings_are_built_by_keyword_only() -> None:
+    """A forgotten, unknown or mistyped field is a TypeError naming it, never a silent swap."""
+    from clic.model import closure, state
+    from clic.model.native_robot import tolerances
+    from clic.native import kernel
+
+    K = kernel()
+    tol = tolerances()
+    given = {name: getattr(tol, name) for name in K.Tolerances.FIELDS}
+    for name, value in given.items():  # each the Python constant of its name
+        assert value == getattr(closure, name.upper(), getattr(state, name.upper(), None)), name
+    with pytest.raises(TypeError, match="missing field noise_ulps"):
+        K.Tolerances(**{k: v for k, v in given.items() if k != "noise_ulps"})
+    with pytest.raises(TypeError, match="no field max_jumps"):
+        K.Tolerances(**given, max_jumps=1.0)
+    with pytest.raises(TypeError, match="max_newton: wrong type"):
+        K.Tolerances(**{**given, "max_newton": 3.5})
+    with pytest.raises(TypeError, match="ClicConstants: missing field T"):
+        K.ClicConstants()
+    with pytest.raises(TypeError, match="WorldSettings: missing field K"):
+        K.WorldSettings(D=np.zeros((3, 3)))

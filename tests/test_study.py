@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from clic.errors import InvalidArgumentError
+from clic.studies.engine import Engine
 from clic.studies.study import Study, expand, load_study, read_rows, run_study
 
 distributed = pytest.importorskip("distributed")
@@ -61,25 +62,25 @@ def test_resume_skips_finished_runs_and_a_failure_is_a_row(tmp_path):
     study = _study(grid={"k2": [2.0, 2000.0]}, random={}, samples=0,
                    fixed={"scenario": "paper1", "controller": "clic", "duration": 0.3,
                           "rate_hz": 100})
-    path = run_study(study, tmp_path, workers=0)
+    path = run_study(study, tmp_path, Engine(workers=0))
     rows = read_rows(path)
     assert len(rows) == 2
     failed = [r for r in rows if r["status"] == "failed"]
     assert len(failed) == 1 and "diverged" in failed[0]["error"] and failed[0]["k2"] == "2000.0"
     before = path.read_text()
     seen = []
-    run_study(study, tmp_path, workers=0, progress=lambda s: seen.append((s.done, s.skipped)))
+    run_study(study, tmp_path, Engine(workers=0), progress=lambda s: seen.append((s.done, s.skipped)))
     assert path.read_text() == before and seen[-1] == (0, 2)  # nothing re-run
     # an interrupted write (a truncated last line) is dropped and that run done again
     path.write_text(before[:-5])
-    run_study(study, tmp_path, workers=0)
+    run_study(study, tmp_path, Engine(workers=0))
     assert _table(path).keys() == {r["id"] for r in rows}
 
 
 def test_dask_gives_the_serial_table(tmp_path):
     study = _study()
-    serial = run_study(study, tmp_path / "serial", workers=0)
-    dask = run_study(study, tmp_path / "dask", workers=2)
+    serial = run_study(study, tmp_path / "serial", Engine(workers=0))
+    dask = run_study(study, tmp_path / "dask", Engine(workers=2))
     assert _table(serial) == _table(dask)
 
 
@@ -100,7 +101,7 @@ def test_a_killed_worker_loses_no_run(tmp_path):
                 os.kill(victim, signal.SIGKILL)
 
         start = time.perf_counter()
-        path = run_study(study, tmp_path, client=client, progress=kill_after_first)
+        path = run_study(study, tmp_path, Engine(client=client), progress=kill_after_first)
         assert killed.is_set()
         rows = read_rows(path)
         assert time.perf_counter() - start < 300

@@ -13,7 +13,7 @@ import pytest
 from clic import load_robot
 from clic.control.base import Controller
 from clic.control.trajectory import Desired
-from clic.errors import InvalidGainError, ShapeError, UnknownNameError
+from clic.errors import InvalidArgumentError, InvalidGainError, ShapeError, UnknownNameError
 from clic.native import available
 from clic.scenarios import get
 from clic.scenarios.generic import generic_scenario
@@ -231,7 +231,7 @@ def test_bad_world_input_is_refused_with_the_fix():
     with pytest.raises(UnknownNameError, match="unknown scenario"):
         get("moon_landing")
     sc = get("five_bar_wall")
-    with pytest.raises(InvalidGainError, match="torque_limit is given twice"):
+    with pytest.raises(InvalidArgumentError, match="torque_limit is given twice"):
         ctrl = make_controller("clic", sc, sc.load_robot(), 1e-3, backend="python")
         Simulator(sc.load_robot(), ctrl, sc.impedance, sc.force, "P", torque_limit=1.0,
                   actuators=Actuators(torque_limit=2.0))

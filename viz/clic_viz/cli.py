@@ -14,8 +14,8 @@ With --scenario NAME (clic.scenarios.SCENARIOS: the paper's cases, the five-bar 
 wall, the Panda on a table, the Panda taking a payload) that scenario is run instead of the
 --case / --robot one, for its own duration by default; its walls are drawn as translucent grey
 boards, and the force arrow then ends at the force frame (the wall pushes on it). The realism
-flags (--noise, --delay, --command-delay, --torque-limit, --rate-limit, --seed, --coulomb)
-override the scenario's settings (clic.scenarios.with_realism); when the force sensor's
+flags (--noise, --delay, --command-delay, --torque-limit, --rate-limit, --sensor-seed, --coulomb)
+override the scenario's settings (clic.with_realism); when the force sensor's
 reading differs from the true force, it is drawn as a thinner blue arrow beside the true one.
 """
 

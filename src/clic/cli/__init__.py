@@ -13,12 +13,16 @@ import math
 import sys
 import warnings
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from ..errors import ClicError, ClicWarning
 from ..native import BACKENDS
 from ..util.progress import progress_bar
 
-__all__ = ["add_backend", "positive", "progress_bar", "run_main"]
+if TYPE_CHECKING:
+    from ..studies.engine import Engine
+
+__all__ = ["add_backend", "add_workers", "engine", "positive", "progress_bar", "run_main"]
 
 
 def positive(kind: type, name: str, *, allow_zero: bool = False) -> Callable[[str], object]:
@@ -47,6 +51,44 @@ def add_backend(parser: argparse.ArgumentParser) -> None:
                         help="auto (the compiled kernel when it is installed, else Python with a "
                              "warning), native (compiled or an error) or python (the reference "
                              "implementation); default auto")
+
+
+def add_workers(parser: argparse.ArgumentParser) -> None:
+    """The batch engine's options: ``--workers``, ``--scheduler``, ``--worker-wait``."""
+    from ..studies.engine import WORKER_WAIT
+
+    parser.add_argument("--workers", type=positive(int, "--workers", allow_zero=True), default=2,
+                        help="local Dask worker processes (default 2; 0: run here, one after "
+                             "the other, without Dask)")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="an existing Dask scheduler (tcp://HOST:8786) instead of a local "
+                             "cluster")
+    parser.add_argument("--worker-wait", type=positive(float, "--worker-wait"),
+                        default=WORKER_WAIT, metavar="S",
+                        help="with --scheduler: how long to wait for a first worker [s] "
+                             f"(default {WORKER_WAIT:g})")
+
+
+def engine(args: argparse.Namespace) -> Engine:
+    """The batch engine (:mod:`clic.studies.engine`) of the options of :func:`add_workers`.
+
+    It prints ``Dask: N workers, dashboard URL`` once its client is up, and its waits on stderr.
+
+    Raises:
+        OptionalDependencyError: ``--workers`` > 0 without Dask installed.
+        StudyError: a ``--scheduler`` that is not an address.
+
+    """
+    from ..studies.engine import Engine
+
+    def banner(client) -> None:  # type: ignore[no-untyped-def]
+        link = getattr(client, "dashboard_link", None)
+        local = args.scheduler is None  # a remote scheduler's dashboard is its own
+        print(f"Dask: {len(client.scheduler_info()['workers'])} workers"
+              + (f", dashboard {link}" if link and local else ""), flush=True)
+
+    return Engine(workers=args.workers, scheduler=args.scheduler, worker_wait=args.worker_wait,
+                  on_client=banner, say=lambda text: print(text, file=sys.stderr, flush=True))
 
 
 def run_main(main: Callable[[], int]) -> int:

@@ -80,10 +80,10 @@ def main(argv: list[str] | None = None) -> int:
                         "rate-set k_p after) for these robots (default: " + " ".join(ROBOTS) + ")")
     p.add_argument("--study", action="store_true",
                    help="instead: the throughput of a 200-run study of 2 s Case 1 runs on a "
-                        "local Dask cluster of 1 and 2 workers (clic.studies.study.throughput)")
+                        "local Dask cluster of 1 and 2 workers (clic.studies.benchmark.throughput)")
     args = p.parse_args(argv)
     if args.study:
-        from ..studies.study import throughput
+        from ..studies.benchmark import throughput
 
         res = throughput()
         for w in (1, 2):
@@ -92,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"{res['runs']} runs of {r['run_mean_s']:.3f} s), Dask overhead per run "
                   f"{r['overhead_per_run']:.1%}")
         print(f"2 workers / 1 worker: {res['speedup']:.2f}x (target >= 1.7)")
-        from ..studies.study import client_memory
+        from ..studies.benchmark import client_memory
 
         mem = client_memory()
         res["client_rss_mib"] = mem

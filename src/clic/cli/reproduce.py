@@ -10,7 +10,6 @@ the highest rate run) and report.md (paper claim -> our number -> holds or not).
 from __future__ import annotations
 
 import argparse
-import os
 import signal
 import sys
 from pathlib import Path
@@ -21,7 +20,7 @@ from ..sim.result import Result
 from ..studies.report import run_key
 from ..studies.reproduction import FIGURES, BatchInterrupted, default_specs, run_batch
 from ..util.files import check_output_dir
-from . import add_backend
+from . import add_backend, add_workers, engine
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -42,8 +41,7 @@ def main(argv: list[str] | None = None) -> int:
                    + ", ".join(CONTROLLERS))
     p.add_argument("--duration", type=float, default=None,
                    help="simulated time [s] (default: the paper's 18 s)")
-    p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
-                   help="parallel runs (default: %(default)s)")
+    add_workers(p)
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--log-every", type=int, default=1, metavar="K",
                    help="keep every K-th tick in the .npz files (default 1: every tick); the "
@@ -55,8 +53,6 @@ def main(argv: list[str] | None = None) -> int:
         p.error("--rate must be a positive number of Hz")
     if args.duration is not None and args.duration <= 0:
         p.error("--duration must be > 0 seconds")
-    if args.jobs < 1:
-        p.error("--jobs must be >= 1")
     if args.log_every < 1:
         p.error("--log-every must be >= 1")
     specs = default_specs(rates, args.case, args.controller)
@@ -64,9 +60,12 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
         check_output_dir(args.out, "--out")
+        batch = engine(args)
         runs = f"{len(specs)} run{'s' if len(specs) != 1 else ''}"
-        print(f"{runs} into {args.out} ({min(args.jobs, len(specs))} at a time)", flush=True)
-        metrics = run_batch(specs, args.out, args.duration, args.jobs, log_every=args.log_every,
+        where = ("in this process, one after the other" if batch.here else
+                 f"on {args.scheduler}" if args.scheduler else f"on {args.workers} Dask workers")
+        print(f"{runs} into {args.out} ({where})", flush=True)
+        metrics = run_batch(specs, args.out, args.duration, batch, log_every=args.log_every,
                             log=lambda line: print(line, flush=True), backend=args.backend)
     except BatchInterrupted as exc:
         print(f"\n{exc}", file=sys.stderr)

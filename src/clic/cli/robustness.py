@@ -4,8 +4,8 @@ The paper's gains on paper1 (Case 1) and on five_bar_wall, one factor at a time:
 at three levels, a measurement delay of 1 and 2 ticks, a command delay, a torque limit, a
 torque-rate limit, Coulomb friction, a payload (clic.studies.robustness). Writes into --out:
 robustness.md (the tables, and panda_payload's re-learning table), robustness.json (every row)
-and robustness.png (the figure). 98 runs, about 4 min on 2 cores; --jobs worker processes
-(default 2).
+and robustness.png (the figure). 98 runs, about 4 min on 2 cores; --workers local Dask worker
+processes (default 2; 0: in this process), or --scheduler.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from pathlib import Path
 
 from ..studies.robustness import relearning_rows, render, render_relearning, run_study
 from ..util.files import check_output_dir, write_text
-from . import positive, progress_bar, run_main
+from . import add_workers, engine, progress_bar, run_main
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -25,15 +25,14 @@ def main(argv: list[str] | None = None) -> int:
                                 formatter_class=argparse.RawDescriptionHelpFormatter,
                                 epilog=__doc__.split("\n\n", 1)[1])
     p.add_argument("--out", default="docs", help="output folder (default: docs)")
-    p.add_argument("--jobs", type=positive(int, "--jobs"), default=2,
-                   help="worker processes (default 2)")
+    add_workers(p)
     p.add_argument("--no-figure", action="store_true", help="tables only (no matplotlib needed)")
     args = p.parse_args(argv)
 
     def body() -> int:
         out = check_output_dir(args.out)
         with progress_bar("robustness") as bar:
-            rows = run_study(args.jobs, bar)
+            rows = run_study(engine(args), bar)
         relearn = relearning_rows()
         table = render(rows)
         write_text(Path(out) / "robustness.json",

@@ -16,9 +16,9 @@ import sys
 import time
 from pathlib import Path
 
-from ..studies.study import WORKER_WAIT, StudyLock, load_study, read_rows, run_study, summarise
+from ..studies.study import StudyLock, load_study, read_rows, run_study, summarise
 from ..util.files import check_output_dir, write_text
-from . import positive, run_main
+from . import add_workers, engine, run_main
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -29,20 +29,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--config", required=True, type=Path, help="the study's TOML file")
     p.add_argument("--out", type=Path, default=None,
                    help="output folder (default: out/studies/NAME)")
-    p.add_argument("--workers", type=int, default=2,
-                   help="local Dask worker processes (default 2; 0: run here, serially)")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="an existing Dask scheduler (tcp://HOST:8786) instead of a local cluster")
-    p.add_argument("--worker-wait", type=positive(float, "--worker-wait"), default=WORKER_WAIT,
-                   metavar="S", help="with --scheduler: how long to wait for a first worker "
-                                     f"[s] (default {WORKER_WAIT:g})")
+    add_workers(p)
     p.add_argument("--no-figure", action="store_true", help="no figure (no matplotlib needed)")
     args = p.parse_args(argv)
-    if args.workers < 0:
-        p.error(f"--workers must be >= 0, got {args.workers}")
-
-    def say(text: str) -> None:
-        print(text, file=sys.stderr, flush=True)
 
     def body() -> int:
         study = load_study(args.config)
@@ -58,17 +47,9 @@ def main(argv: list[str] | None = None) -> int:
             bar.set_postfix_str(f"done {state.done}, failed {state.failed}, "
                                 f"skipped {state.skipped}")
 
-        def dashboard(client) -> None:  # type: ignore[no-untyped-def]
-            link = getattr(client, "dashboard_link", None)
-            local = args.scheduler is None  # a remote scheduler's dashboard is its own
-            print(f"Dask: {len(client.scheduler_info()['workers'])} workers"
-                  + (f", dashboard {link}" if link and local else ""), flush=True)
-
         with StudyLock(check_output_dir(out)):  # the table, the summary and the figure: one study's
             try:
-                table = run_study(study, out, workers=args.workers, scheduler=args.scheduler,
-                                  progress=show, on_client=dashboard, say=say,
-                                  worker_wait=args.worker_wait)
+                table = run_study(study, out, engine(args), progress=show)
             finally:
                 bar.close()
             rows = read_rows(table)

@@ -32,9 +32,11 @@ from numpy.typing import NDArray
 from ..errors import InvalidGainError
 from ..util.arguments import check_allocation, positive
 
-__all__ = ["TE_RULES", "Excitation", "SlidingWindow", "window_periods"]
+__all__ = ["LAMBDA_STRIDE", "TE_RULES", "Excitation", "SlidingWindow", "window_periods"]
 
-
+#: ticks between lambda_min evaluations once T_e is found (both CLICs: the compiled one takes it
+#: as ClicConstants.stride)
+LAMBDA_STRIDE = 10
 #: the rules that fix T_e (module docstring)
 TE_RULES = ("first", "max")
 
@@ -152,7 +154,7 @@ class Excitation:
     """
 
     def __init__(self, n: int, p: int, dt: float, tau_d: float, rho: float,
-                 rule: str = "first", stride: int = 10, relearn: float | None = None) -> None:
+                 rule: str = "first", stride: int = LAMBDA_STRIDE, relearn: float | None = None) -> None:
         if rule not in TE_RULES:
             raise InvalidGainError(f"rule={rule!r}: use 'first' or 'max'")
         if stride < 1:

@@ -18,36 +18,16 @@ from ..model.native_robot import NativeRobot
 from ..model.regressor import Parametrisation
 from ..model.state import Robot
 from ..native import kernel
+from ..native.layout import split
 from ..util.arguments import as_vector
 from .base import ImpedanceSetup
 from .clic import CLICGains, CLICLoopGains, clic_gains
-from .excitation import window_periods
+from .excitation import LAMBDA_STRIDE, window_periods
 from .filters import first_order_weights
 from .impedance import ImpedanceModel, reference_matrices
 from .trajectory import Trajectory
 
-__all__ = ["NativeCLIC", "split_telemetry"]
-
-#: ticks between lambda_min evaluations once T_e is found (clic.control.excitation.Excitation's stride)
-LAMBDA_STRIDE = 10
-
-
-def split_telemetry(rows: NDArray, n: int, p: int) -> dict[str, NDArray]:
-    """The kernel's telemetry row(s) as named series, by the kernel's own layout (TELEMETRY)."""
-    sizes = {"n": n, "p": p, "1": 1}
-    out, at = {}, 0
-    for name, size in kernel().TELEMETRY:
-        width = sizes[size]
-        part = rows[..., at:at + width]
-        out[name] = part[..., 0] if size == "1" else part
-        at += width
-    return out
-
-
-def telemetry_width(n: int, p: int) -> int:
-    """Entries of one telemetry row."""
-    sizes = {"n": n, "p": p, "1": 1}
-    return sum(sizes[size] for _, size in kernel().TELEMETRY)
+__all__ = ["NativeCLIC"]
 
 
 class NativeCLIC(CLICLoopGains, ImpedanceSetup):
@@ -71,13 +51,17 @@ class NativeCLIC(CLICLoopGains, ImpedanceSetup):
         self.name = g.name
         self.native_robot = NativeRobot(robot)
         ref = reference_matrices(impedance, dt)
-        self.kernel = kernel().Clic(
-            self.native_robot.state, self.par.T, g.k1, g.k2, g.gamma, g.k_p, g.rate or 0.0,
-            g.relearn or 0.0, g.eps,
-            g.alpha, g.rho,
-            g.encourage, g.te_rule == "max", LAMBDA_STRIDE, window_periods(dt, g.tau_d, robot.n, self.p), dt,
-            ref.Phi, ref.G0, ref.G1, impedance.md, impedance.bd, impedance.kd,
-            np.array(first_order_weights(g.alpha, dt)), self.theta_hat0)
+        w = first_order_weights(g.alpha, dt)
+        K = kernel()
+        constants = K.ClicConstants(
+            T=self.par.T, k1=g.k1, k2=g.k2, gamma=g.gamma, k_p=g.k_p, eps=g.eps, alpha=g.alpha,
+            rho=g.rho, rate=g.rate or 0.0, relearn=g.relearn or 0.0, encourage=g.encourage,
+            rule_max=g.te_rule == "max", stride=LAMBDA_STRIDE,
+            window=window_periods(dt, g.tau_d, robot.n, self.p), dt=dt, Phi=ref.Phi, G0=ref.G0,
+            G1=ref.G1, md=impedance.md, bd=impedance.bd, kd=impedance.kd, decay=w.decay,
+            b_zoh=w.b_zoh, b0=w.b0, b1=w.b1, theta0=self.theta_hat0)
+        self.kernel = K.Clic(self.native_robot.state, constants)
+        self._telemetry = K.TELEMETRY
         self._last: NDArray[np.float64] | None = None  # the last tick's telemetry row
 
     # read from the kernel: a tick only copies the state in and the torque out
@@ -86,7 +70,7 @@ class NativeCLIC(CLICLoopGains, ImpedanceSetup):
         """[s] the excitation instant found so far (None before it)."""
         if self._last is None:
             return None
-        T_e = float(split_telemetry(self._last, self.robot.n, self.p)["T_e"])
+        T_e = float(split(self._telemetry, self._last, self.robot.n, self.p)["T_e"])
         return None if np.isnan(T_e) else T_e
 
     @property
@@ -94,7 +78,7 @@ class NativeCLIC(CLICLoopGains, ImpedanceSetup):
         """The last tick's internals (q_r, dq_r, theta_hat before the update, e2, beta, e_p, ...)."""
         if self._last is None:
             return {}
-        series = split_telemetry(self._last, self.robot.n, self.p)
+        series = split(self._telemetry, self._last, self.robot.n, self.p)
         series.pop("T_e")
         return series
 

@@ -17,37 +17,34 @@ import weakref
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..errors import NativeUnavailableError
 from ..native import kernel
 from ..util.arguments import as_vector, finite_output
-from .closure import (
-    ASSEMBLY_FAIL_TOL,
-    CONTINUATION_STEP,
-    FOLD_PROBE_STEP,
-    KAPPA_CANONICAL,
-    MAX_CONTINUATION_SOLVES,
-    MAX_JUMP,
-    MAX_NEWTON,
-    MIN_CONTINUATION_STEP,
-    NOISE_ULPS,
-    RESIDUAL_FLOOR_ULPS,
-    SINGULAR_RTOL,
-)
+from . import closure, state
 from .description import RobotModel
-from .state import POLARISATION_BALANCE, Robot
+from .state import Robot
 
 __all__ = ["NativeRobot", "kernel_model", "tolerances"]
 
 
-def tolerances() -> dict[str, float]:
-    """The numerical settings of clic.model.closure and clic.model.description, as the kernel takes them."""
-    return {"singular_rtol": SINGULAR_RTOL, "noise_ulps": NOISE_ULPS,
-            "residual_floor_ulps": RESIDUAL_FLOOR_ULPS, "assembly_fail_tol": ASSEMBLY_FAIL_TOL,
-            "continuation_step": CONTINUATION_STEP,
-            "min_continuation_step": MIN_CONTINUATION_STEP, "kappa_canonical": KAPPA_CANONICAL,
-            "fold_probe_step": FOLD_PROBE_STEP,
-            "max_jump": MAX_JUMP,
-            "polarisation_balance": POLARISATION_BALANCE, "max_newton": MAX_NEWTON,
-            "max_continuation_solves": MAX_CONTINUATION_SOLVES}
+def tolerances() -> object:
+    """The kernel's ``Tolerances``, read by the kernel's own list of field names.
+
+    Each of its FIELDS is the constant of the same name in capitals in clic.model.closure or
+    clic.model.state.
+
+    Raises:
+        NativeUnavailableError: if the kernel is not installed here.
+
+    """
+    K = kernel()
+    source = {**vars(closure), **vars(state)}
+    missing = [name for name in K.Tolerances.FIELDS if name.upper() not in source]
+    if missing:  # a kernel built from other sources than this package's
+        raise NativeUnavailableError(
+            f"the kernel's tolerances {missing} have no constant in clic.model.closure or "
+            "clic.model.state: reinstall clic (pip install -e .) so the kernel is rebuilt")
+    return K.Tolerances(**{name: source[name.upper()] for name in K.Tolerances.FIELDS})
 
 
 #: the kernel's model of each description, made once and dropped with the description
@@ -73,11 +70,13 @@ def _make_kernel_model(description: RobotModel) -> object:
     pairs = closures.pairs if closures is not None else []
     revolute = closures.revolute.tolist() if closures is not None else []
     return kernel().Model(
-        description.model.saveToString().encode(), description.n,
-        description.independent.tolist(), description.passive.tolist(), revolute,
-        [(int(a), int(b)) for a, b in pairs], description.damping,
-        description.friction_joints.tolist(), description.inertial_columns.tolist(),
-        description.friction_columns.tolist(), tolerances(), asm.q, asm.x, asm.S)
+        text=description.model.saveToString().encode(), n=description.n,
+        independent=description.independent.tolist(), passive=description.passive.tolist(),
+        revolute=revolute, pairs=[(int(a), int(b)) for a, b in pairs],
+        damping=description.damping, friction_joints=description.friction_joints.tolist(),
+        inertial_columns=description.inertial_columns.tolist(),
+        friction_columns=description.friction_columns.tolist(), tolerances=tolerances(),
+        q0=asm.q, x0=asm.x, S0=asm.S)
 
 
 class NativeRobot:

@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import SingularInertiaError, UrdfError
+from ..errors import InvalidArgumentError, ShapeError, SingularInertiaError
 from ..util.arguments import as_vector, finite_output
 from .closure import Assembly, continuation
 from .regressor import Parametrisation
@@ -381,8 +381,9 @@ class Robot:
         """A parametrisation ``theta = T theta'`` of the base parameters (identity by default).
 
         Raises:
-            ValueError: if the robot's true base parameters are not in the range of T (then
-                the prior knowledge encoded by T is wrong for this robot).
+            ShapeError: if T has not one row per base parameter.
+            InvalidArgumentError: if the robot's true base parameters are not in the range of
+                T (then the prior knowledge encoded by T is wrong for this robot).
 
         """
         r = self.base.rank
@@ -390,10 +391,12 @@ class Robot:
             return Parametrisation.identity(self.base.names, self.theta)
         T = np.asarray(T, dtype=float)
         if T.ndim != 2 or T.shape[0] != r:
-            raise UrdfError(f"T.shape={T.shape} but the robot has {r} base parameters")
+            raise ShapeError(f"T.shape={T.shape} but the robot has {r} base parameters: T has one "
+                             "row per base parameter (robot.base.names)")
         sol, *_ = np.linalg.lstsq(T, self.theta, rcond=None)
         if np.max(np.abs(T @ sol - self.theta)) > 1e-9 * max(1.0, np.max(np.abs(self.theta))):
-            raise UrdfError("the robot's base parameters are not of the form T theta'")
+            raise InvalidArgumentError("the robot's base parameters are not of the form T theta': "
+                                       "T's columns must span them (check T against robot.base.names)")
         labels = tuple(names) if names else tuple(f"theta'_{k + 1}" for k in range(T.shape[1]))
         return Parametrisation(T, labels, sol)
 

@@ -11,6 +11,7 @@
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
+#include <functional>
 #include <optional>
 
 #include "kernel.hpp"
@@ -55,9 +56,64 @@ const double* optional_buffer(std::optional<Array>& a, size_t size, const char* 
   return a ? buffer(*a, size, name) : nullptr;
 }
 
-double tol(const nb::dict& d, const char* key) {
-  if (!d.contains(key)) throw std::invalid_argument(std::string("tolerances: missing ") + key);
-  return nb::cast<double>(d[key]);
+// a settings struct bound with named fields and built by keyword: every field must be given
+// and no other, so a forgotten, misspelt or misplaced number is a TypeError naming it; the
+// class's FIELDS lists the names in declaration order
+template <class T>
+class Settings {
+ public:
+  Settings(nb::module_& m, const char* name, const char* doc)
+      : cls_(m, name, doc), name_(name), fields_(std::make_shared<Table>()) {}
+
+  template <class F>
+  Settings& field(const char* name, F T::*member) {
+    cls_.def_rw(name, member);
+    fields_->emplace_back(name, [member](T& t, nb::handle h) { t.*member = nb::cast<F>(h); });
+    return *this;
+  }
+
+  void done() {
+    auto table = fields_;
+    std::string cls = name_;
+    cls_.def("__init__", [table, cls](T* self, const nb::kwargs& kw) {
+      new (self) T();
+      size_t used = 0;
+      for (const auto& [name, set] : *table) {
+        if (!kw.contains(name.c_str()))
+          throw nb::type_error((cls + ": missing field " + name).c_str());
+        try {
+          set(*self, kw[name.c_str()]);
+        } catch (const nb::cast_error&) {
+          throw nb::type_error((cls + "." + name + ": wrong type " +
+                                nb::cast<std::string>(nb::str(kw[name.c_str()].type())))
+                                   .c_str());
+        }
+        ++used;
+      }
+      if (used != kw.size())
+        for (auto [key, value] : kw) {
+          std::string k = nb::cast<std::string>(key);
+          bool known = false;
+          for (const auto& f : *table) known = known || f.first == k;
+          if (!known) throw nb::type_error((cls + ": no field " + k).c_str());
+        }
+    });
+    nb::list names;
+    for (const auto& f : *fields_) names.append(f.first);
+    cls_.attr("FIELDS") = nb::tuple(names);
+  }
+
+ private:
+  using Table = std::vector<std::pair<std::string, std::function<void(T&, nb::handle)>>>;
+  nb::class_<T> cls_;
+  std::string name_;
+  std::shared_ptr<Table> fields_;
+};
+
+nb::list export_layout(const clic::Layout& layout) {
+  nb::list parts;
+  for (const auto& f : layout) parts.append(nb::make_tuple(f.name, std::string(1, f.size)));
+  return parts;
 }
 
 }  // namespace
@@ -72,22 +128,88 @@ NB_MODULE(_kernel, m) {
   translate<clic::SimulationError>(errors, "SimulationError");
 
   m.attr("PINOCCHIO_VERSION") = CLIC_PINOCCHIO_VERSION;
-  nb::list fields;
-  for (const auto& f : clic::TELEMETRY) fields.append(nb::make_tuple(f.name, std::string(1, f.size)));
-  m.attr("TELEMETRY") = fields;
+  m.attr("TELEMETRY") = export_layout(clic::TELEMETRY);
+  m.attr("WORLD_OUT") = export_layout(clic::WORLD_OUT);
+  m.attr("NOISE") = export_layout(clic::NOISE);
+  m.attr("WALL") = export_layout(clic::WALL);
+  nb::list laws;
+  for (const char* law : clic::WALL_LAWS) laws.append(law);
+  m.attr("WALL_LAWS") = nb::tuple(laws);
+
+  using clic::Tolerances;
+  Settings<Tolerances>(m, "Tolerances", "clic.model.closure's and clic.model.state's numerical settings")
+      .field("singular_rtol", &Tolerances::singular_rtol)
+      .field("noise_ulps", &Tolerances::noise_ulps)
+      .field("residual_floor_ulps", &Tolerances::residual_floor_ulps)
+      .field("assembly_fail_tol", &Tolerances::assembly_fail_tol)
+      .field("continuation_step", &Tolerances::continuation_step)
+      .field("min_continuation_step", &Tolerances::min_continuation_step)
+      .field("fold_probe_step", &Tolerances::fold_probe_step)
+      .field("kappa_canonical", &Tolerances::kappa_canonical)
+      .field("max_jump", &Tolerances::max_jump)
+      .field("polarisation_balance", &Tolerances::polarisation_balance)
+      .field("max_newton", &Tolerances::max_newton)
+      .field("max_continuation_solves", &Tolerances::max_continuation_solves)
+      .done();
+
+  using clic::ClicConstants;
+  Settings<ClicConstants>(m, "ClicConstants", "What the CLIC tick needs, computed once in Python")
+      .field("T", &ClicConstants::T)
+      .field("k1", &ClicConstants::k1)
+      .field("gamma", &ClicConstants::gamma)
+      .field("k_p", &ClicConstants::k_p)
+      .field("eps", &ClicConstants::eps)
+      .field("alpha", &ClicConstants::alpha)
+      .field("rho", &ClicConstants::rho)
+      .field("dt", &ClicConstants::dt)
+      .field("rate", &ClicConstants::rate)
+      .field("relearn", &ClicConstants::relearn)
+      .field("k2", &ClicConstants::k2)
+      .field("md", &ClicConstants::md)
+      .field("bd", &ClicConstants::bd)
+      .field("kd", &ClicConstants::kd)
+      .field("theta0", &ClicConstants::theta0)
+      .field("encourage", &ClicConstants::encourage)
+      .field("rule_max", &ClicConstants::rule_max)
+      .field("stride", &ClicConstants::stride)
+      .field("window", &ClicConstants::window)
+      .field("Phi", &ClicConstants::Phi)
+      .field("G0", &ClicConstants::G0)
+      .field("G1", &ClicConstants::G1)
+      .field("decay", &ClicConstants::decay)
+      .field("b_zoh", &ClicConstants::b_zoh)
+      .field("b0", &ClicConstants::b0)
+      .field("b1", &ClicConstants::b1)
+      .done();
+
+  using clic::WorldSettings;
+  Settings<WorldSettings>(m, "WorldSettings", "The world around the loop: environment, sensors, drives")
+      .field("K", &WorldSettings::K)
+      .field("D", &WorldSettings::D)
+      .field("walls", &WorldSettings::walls)
+      .field("sensors", &WorldSettings::sensors)
+      .field("res", &WorldSettings::res)
+      .field("q_sigma", &WorldSettings::q_sigma)
+      .field("dq_sigma", &WorldSettings::dq_sigma)
+      .field("f_sigma", &WorldSettings::f_sigma)
+      .field("diff_velocity", &WorldSettings::diff_velocity)
+      .field("a_v", &WorldSettings::a_v)
+      .field("a_f", &WorldSettings::a_f)
+      .field("bias", &WorldSettings::bias)
+      .field("delay_m", &WorldSettings::delay_m)
+      .field("delay_u", &WorldSettings::delay_u)
+      .field("limit", &WorldSettings::limit)
+      .field("rate", &WorldSettings::rate)
+      .field("coulomb", &WorldSettings::coulomb)
+      .field("v_c", &WorldSettings::v_c)
+      .done();
 
   nb::class_<clic::Model>(m, "Model", "The immutable description of a robot (clic.model.RobotModel).")
       .def(nb::new_([](const nb::bytes& text, int n, std::vector<int> ind, std::vector<int> pas,
                        std::vector<int> rev, std::vector<std::pair<int, int>> pairs,
                        const Vec& damping, std::vector<int> fric, std::vector<int> ii,
-                       std::vector<int> fi, const nb::dict& t, const Vec& q0, const Vec& x0,
-                       const Mat& S0) {
-             clic::Tolerances tl{tol(t, "singular_rtol"), tol(t, "noise_ulps"),
-                                 tol(t, "residual_floor_ulps"), tol(t, "assembly_fail_tol"),
-                                 tol(t, "continuation_step"), tol(t, "min_continuation_step"),
-                                 tol(t, "fold_probe_step"), tol(t, "kappa_canonical"),
-                                 tol(t, "max_jump"), tol(t, "polarisation_balance"),
-                                 (int)tol(t, "max_newton"), (int)tol(t, "max_continuation_solves")};
+                       std::vector<int> fi, const clic::Tolerances& tl, const Vec& q0,
+                       const Vec& x0, const Mat& S0) {
              return std::make_shared<clic::Model>(
                  std::string(text.c_str(), text.size()), n, std::move(ind), std::move(pas),
                  std::move(rev), std::move(pairs), damping, std::move(fric), std::move(ii),
@@ -147,20 +269,10 @@ NB_MODULE(_kernel, m) {
            "q"_a, "frame"_a, "(J3, p): the frame's linear Jacobian and its world position");
 
   nb::class_<clic::Clic>(m, "Clic", "The CLIC tick (clic.controllers.clic.CLIC), compiled.")
-      .def(nb::new_([](clic::Robot& robot, const Mat& T, double k1, const Vec& k2, double gamma,
-                       double kp, double rate, double relearn, double eps, double alpha, double rho, bool encourage,
-                       bool rule_max, int stride, int window, double dt, const Mat& Phi,
-                       const Mat& G0, const Mat& G1, const Vec& md, const Vec& bd, const Vec& kd,
-                       const Vec& filt, const Vec& theta0) {
-             if (filt.size() != 4) throw std::invalid_argument("filter weights: 4 numbers");
-             clic::ClicConstants c{T, k1, gamma, kp, eps, alpha, rho, dt, rate, relearn, k2, md, bd, kd, theta0,
-                                   encourage, rule_max, stride, window, Phi, G0, G1,
-                                   filt[0], filt[1], filt[2], filt[3]};
-             return new clic::Clic(&robot, std::move(c));
+      .def(nb::new_([](clic::Robot& robot, clic::ClicConstants constants) {
+             return new clic::Clic(&robot, std::move(constants));
            }),
-           "robot"_a, "T"_a, "k1"_a, "k2"_a, "gamma"_a, "k_p"_a, "rate"_a, "relearn"_a, "eps"_a, "alpha"_a, "rho"_a,
-           "encourage"_a, "rule_max"_a, "stride"_a, "window"_a, "dt"_a, "Phi"_a, "G0"_a, "G1"_a,
-           "md"_a, "bd"_a, "kd"_a, "filter"_a, "theta0"_a, nb::keep_alive<1, 2>())
+           "robot"_a, "constants"_a, nb::keep_alive<1, 2>())
       .def("reset",
            [](clic::Clic& c, const Vec& q, const Vec& dq, const Vec& tau_e, const Vec& qd,
               const Vec& dqd, const Vec& ddqd) { c.reset(q, dq, tau_e, qd, dqd, ddqd); },
@@ -184,21 +296,10 @@ NB_MODULE(_kernel, m) {
 
   nb::class_<clic::World>(m, "World",
                           "The world around the loop (loop.cpp): environment, sensors, drives")
-      .def(nb::new_([](std::shared_ptr<clic::Model> model, const Mat& K, const Mat& D,
-                       const Mat& walls, bool sensors, const Vec& res, double q_sigma,
-                       double dq_sigma, double f_sigma, bool diff_velocity, double a_v, double a_f,
-                       const Vec& bias, int delay_m, int delay_u, const Vec& limit,
-                       const Vec& rate, const Vec& coulomb, double v_c) {
-             if (bias.size() != 3) throw std::invalid_argument("kernel world: bias has 3 entries");
-             clic::WorldSettings w{K, D, RowMat(walls), sensors, res, q_sigma, dq_sigma, f_sigma,
-                                   diff_velocity, a_v, a_f, Eigen::Vector3d(bias), delay_m,
-                                   delay_u, limit, rate, coulomb, v_c};
-             return new clic::World(std::move(model), std::move(w));
+      .def(nb::new_([](std::shared_ptr<clic::Model> model, clic::WorldSettings settings) {
+             return new clic::World(std::move(model), std::move(settings));
            }),
-           "model"_a, "K"_a, "D"_a, "walls"_a, "sensors"_a, "res"_a, "q_sigma"_a, "dq_sigma"_a,
-           "f_sigma"_a, "diff_velocity"_a, "a_v"_a, "a_f"_a, "bias"_a, "delay_m"_a, "delay_u"_a,
-           "limit"_a, "rate"_a, "coulomb"_a, "v_c"_a);
-  m.def("world_width", &clic::world_width, "n"_a);
+           "model"_a, "settings"_a);
 
   m.def("simulate",
         [](clic::Robot& plant, clic::Clic& ctrl, clic::World& world, int k0, int count, int ticks,
@@ -217,10 +318,10 @@ NB_MODULE(_kernel, m) {
                            buffer(desired, c * 3 * n, "desired"),
                            optional_buffer(f_tick, c * 3, "f_tick"),
                            optional_buffer(f_stage, c * substeps * 9, "f_stage"),
-                           optional_buffer(noise, c * (2 * n + 3), "noise"),
+                           optional_buffer(noise, c * clic::width(clic::NOISE, plant.n), "noise"),
                            buffer(out, c * 3 * n, "out"), buffer(u_out, c * n, "u_out"),
                            buffer(tau_out, c * n, "tau_out"), buffer(telem, c * tw, "telem"),
-                           buffer(world_out, c * clic::world_width(plant.n), "world_out"),
+                           buffer(world_out, c * clic::width(clic::WORLD_OUT, plant.n), "world_out"),
                            done.data()};
           if ((io.f_tick == nullptr) != (io.f_stage == nullptr))
             throw std::invalid_argument("simulate: f_tick and f_stage go together");

@@ -9,32 +9,43 @@
 
 namespace clic {
 
-const std::vector<Field> TELEMETRY = {
-    {"q_r", 'n', Field::Q_R}, {"dq_r", 'n', Field::DQ_R}, {"theta_hat", 'p', Field::THETA_HAT},
-    {"e2", 'n', Field::E2}, {"beta", 'n', Field::BETA}, {"e_p", 'p', Field::E_P},
-    {"lambda_min", '1', Field::LAMBDA_MIN}, {"T_e", '1', Field::T_E},
-    {"rearms", '1', Field::REARMS}};
+const Layout TELEMETRY = {
+    {"q_r", 'n', Q_R}, {"dq_r", 'n', DQ_R}, {"theta_hat", 'p', THETA_HAT}, {"e2", 'n', E2},
+    {"beta", 'n', BETA}, {"e_p", 'p', E_P}, {"lambda_min", '1', LAMBDA_MIN}, {"T_e", '1', T_E},
+    {"rearms", '1', REARMS}};
 
-static int field_size(const Field& f, int n, int p) {
-  return f.size == 'n' ? n : f.size == 'p' ? p : 1;
+int part_size(char size, int n, int p) {
+  return size == 'n' ? n : size == 'p' ? p : size == '3' ? 3 : 1;
 }
 
-int telemetry_width(int n, int p) {
+int width(const Layout& layout, int n, int p) {
   int w = 0;
-  for (const auto& f : TELEMETRY) w += field_size(f, n, p);
+  for (const auto& f : layout) w += part_size(f.size, n, p);
   return w;
 }
+
+std::vector<int> offsets(const Layout& layout, int n, int p) {
+  std::vector<int> at(layout.size());
+  int o = 0;
+  for (const auto& f : layout) {
+    at.at(f.id) = o;
+    o += part_size(f.size, n, p);
+  }
+  return at;
+}
+
+int telemetry_width(int n, int p) { return width(TELEMETRY, n, p); }
 
 Clic::Clic(Robot* robot, ClicConstants constants)
     : r(robot), n(robot->n), p((int)constants.T.cols()), pb(robot->M.pb), k(std::move(constants)) {
   if (k.T.rows() != pb || k.k2.size() != n || k.md.size() != n || k.bd.size() != n ||
       k.kd.size() != n || k.theta0.size() != p || k.Phi.rows() != 2 * n || k.Phi.cols() != 2 * n ||
       k.G0.rows() != 2 * n || k.G0.cols() != n || k.G1.rows() != 2 * n || k.G1.cols() != n ||
-      k.m < 1 || k.stride < 1)
+      k.window < 1 || k.stride < 1)
     throw std::invalid_argument("kernel CLIC: constants of the wrong size");
   T_identity = pb == p && k.T.isIdentity(0.0);
-  Wbuf.assign(k.m + 1, Mat::Zero(n, p));
-  ybuf.assign(k.m + 1, Vec::Zero(n));
+  Wbuf.assign(k.window + 1, Mat::Zero(n, p));
+  ybuf.assign(k.window + 1, Vec::Zero(n));
   Yb.resize(n, pb); Ypb.resize(n, pb); Yob.resize(n, pb);
   reset_state();
 }
@@ -95,12 +106,12 @@ void Clic::reset(const Vec& q, const Vec& dq, const Vec& tau_e, const Vec& qd, c
 // SlidingWindow.push. Q, SQ, F are symmetric: only their lower triangles are kept (rank-n
 // updates); Q_e is stored whole when it is frozen.
 void Clic::window_push(const Mat& Wk, const Vec& yk) {
-  const int slots = k.m + 1;
+  const int slots = k.window + 1;
   const int slot = (int)(count % slots);
   F_new.setZero();
   F_new.selfadjointView<Eigen::Lower>().rankUpdate(Wk.transpose());
   G_new.noalias() = Wk.transpose() * yk;
-  if (count > k.m) {
+  if (count > k.window) {
     SQ.triangularView<Eigen::Lower>() -= Ffirst;
     SN -= Gfirst;
   }
@@ -124,7 +135,7 @@ void Clic::window_push(const Mat& Wk, const Vec& yk) {
     N.setZero();
     return;
   }
-  if (count > k.m) {
+  if (count > k.window) {
     const int first = (int)(count % slots);
     Ffirst.setZero();
     Ffirst.selfadjointView<Eigen::Lower>().rankUpdate(Wbuf[first].transpose());
@@ -138,7 +149,7 @@ void Clic::window_push(const Mat& Wk, const Vec& yk) {
 void Clic::excitation_push(double t, const Mat& Wk, const Vec& yk) {
   window_push(Wk, yk);
   ticks += 1;
-  const bool full = count > k.m;
+  const bool full = count > k.window;
   const bool searching = !has_Te || k.rule_max;
   if (!(searching && full) && (ticks % k.stride)) return;
   if (ticks % k.stride) {  // a search tick: Excitation._exceeds, a Cholesky instead of eig
@@ -217,11 +228,11 @@ void Clic::step(double t, const Vec& q, const Vec& dq, const Vec& tau_e, const V
   // CLIC._update
   const double stp = k.dt * k.gamma;
   const Vec grad = Y.transpose() * e2;
-  if (!has_Te || k.kp == 0.0) {
+  if (!has_Te || k.k_p == 0.0) {
     theta += stp * grad;
   } else {
     // CLICGains.composite_weight: k_p from the rate asked of the parameter error, if any
-    const double kp = k.rate > 0.0 ? k.rate / (k.gamma * lambda_e) : k.kp;
+    const double kp = k.rate > 0.0 ? k.rate / (k.gamma * lambda_e) : k.k_p;
     if (!lu_valid || lu_key != Te) {
       lu.compute(Mat::Identity(p, p) + stp * kp * Qe);
       lu_valid = true;
@@ -246,17 +257,17 @@ void Clic::set_theta(const Vec& theta_new) {
 void Clic::telemetry(double* out) const {
   for (const auto& f : TELEMETRY) {
     switch (f.id) {
-      case Field::Q_R: Eigen::Map<Vec>(out, n) = state.head(n); break;
-      case Field::DQ_R: Eigen::Map<Vec>(out, n) = state.tail(n); break;
-      case Field::THETA_HAT: Eigen::Map<Vec>(out, p) = theta_logged; break;
-      case Field::E2: Eigen::Map<Vec>(out, n) = e2; break;
-      case Field::BETA: Eigen::Map<Vec>(out, n) = beta; break;
-      case Field::E_P: Eigen::Map<Vec>(out, p) = e_p; break;
-      case Field::LAMBDA_MIN: *out = lambda_min; break;
-      case Field::T_E: *out = has_Te ? Te : std::numeric_limits<double>::quiet_NaN(); break;
-      case Field::REARMS: *out = (double)rearms.size(); break;
+      case Q_R: Eigen::Map<Vec>(out, n) = state.head(n); break;
+      case DQ_R: Eigen::Map<Vec>(out, n) = state.tail(n); break;
+      case THETA_HAT: Eigen::Map<Vec>(out, p) = theta_logged; break;
+      case E2: Eigen::Map<Vec>(out, n) = e2; break;
+      case BETA: Eigen::Map<Vec>(out, n) = beta; break;
+      case E_P: Eigen::Map<Vec>(out, p) = e_p; break;
+      case LAMBDA_MIN: *out = lambda_min; break;
+      case T_E: *out = has_Te ? Te : std::numeric_limits<double>::quiet_NaN(); break;
+      case REARMS: *out = (double)rearms.size(); break;
     }
-    out += field_size(f, n, p);
+    out += part_size(f.size, n, p);
   }
 }
 

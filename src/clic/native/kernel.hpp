@@ -74,7 +74,8 @@ Eigen::Matrix<double, 6, 10> body_regressor(const pinocchio::Motion& v, const pi
 pinocchio::Model model_from_string(const std::string& text);
 }  // namespace pin
 
-// -- the numerical settings of clic.closure and clic.model, handed over at construction ------
+// -- the numerical settings of clic.model.closure and clic.model.state, handed over at
+// construction: bound with named fields, each the Python constant of the same name in capitals
 struct Tolerances {
   double singular_rtol, noise_ulps, residual_floor_ulps, assembly_fail_tol;
   double continuation_step, min_continuation_step, fold_probe_step, kappa_canonical, max_jump;
@@ -166,28 +167,50 @@ struct Robot {
   void frame_jacobian3(const Vec& q, int fid, Mat& J3);
 };
 
-// -- the record a CLIC tick logs: one definition, read by Python as clic.native._kernel.TELEMETRY
-// (name, size: 'n' joints, 'p' parameters or '1'), in this order in every telemetry row
+// -- layouts: every row that crosses the boundary is declared once here, as a list of named
+// parts, and exported to Python as clic.native._kernel.<NAME> [(name, size)], which slices and
+// packs the rows by name (clic.native.columns). size: 'n' joints, 'p' parameters, '3' a
+// 3-vector, '1' a number. id: the part's enumerator in its layout's enum below.
 struct Field {
-  enum Id { Q_R, DQ_R, THETA_HAT, E2, BETA, E_P, LAMBDA_MIN, T_E, REARMS };
   const char* name;
   char size;
-  Id id;
+  int id;
 };
-extern const std::vector<Field> TELEMETRY;
+using Layout = std::vector<Field>;
+int part_size(char size, int n, int p);
+int width(const Layout& layout, int n, int p = 0);
+// the offset of each part in a row, indexed by id (offsets(layout, n, p)[id])
+std::vector<int> offsets(const Layout& layout, int n, int p = 0);
+
+// the record a CLIC tick logs (controller.cpp), in this order in every telemetry row
+enum TelemetryId { Q_R, DQ_R, THETA_HAT, E2, BETA, E_P, LAMBDA_MIN, T_E, REARMS };
+extern const Layout TELEMETRY;
 int telemetry_width(int n, int p);
+// what the loop logs of the world at every tick (loop.cpp): what the controller got, the command,
+// the measured and true force, the frame's position and velocity
+enum WorldOutId { Q_MEAS, DQ_MEAS, U_CMD, F_E_MEAS, F_E, P_FRAME, V_FRAME };
+extern const Layout WORLD_OUT;
+// one tick's standard normal draws of the sensors (clic.world.sensors.NOISE_PARTS)
+enum NoiseId { NOISE_Q, NOISE_DQ, NOISE_F };
+extern const Layout NOISE;
+// one wall (clic.world.environments.Wall): law is the index of its name in WALL_LAWS
+enum WallId { WALL_POINT, WALL_NORMAL, WALL_K, WALL_D, WALL_EXPONENT, WALL_MU, WALL_V_SLIP, WALL_LAW };
+extern const Layout WALL;
+extern const std::vector<const char*> WALL_LAWS;
 
 // -- the CLIC controller (clic.controllers.clic.CLIC) ------------------------------------------
-struct ClicConstants {  // everything the Python side computes once
+// everything the Python side computes once; bound with named fields and built by keyword
+// (bindings.cpp: every field given, no other), so no two numbers can change places
+struct ClicConstants {
   Mat T;                           // (pb, p) parametrisation
-  double k1, gamma, kp, eps, alpha, rho, dt;
+  double k1, gamma, k_p, eps, alpha, rho, dt;  // CLICGains, the period
   double rate;                     // [1/s] CLICGains.rate, 0 for None
   double relearn;                  // CLICGains.relearn, 0 for None
   Vec k2, md, bd, kd, theta0;
   bool encourage, rule_max;
-  int stride, m;                   // lambda_min stride, window length in periods
+  int stride, window;              // lambda_min stride, window length in periods
   Mat Phi, G0, G1;                 // reference generator (8)
-  double decay, b_zoh, b0, b1;     // first-order filter (15)
+  double decay, b_zoh, b0, b1;     // first-order filter (15): clic.control.filters.FilterWeights
 };
 
 struct Clic {
@@ -241,9 +264,9 @@ struct Clic {
 
 // -- the world around the loop (clic.world, clic.sensors, clic.plant): environment, sensors,
 // drives, Coulomb friction; settings from Python, the state carried from chunk to chunk -------
-struct WorldSettings {
+struct WorldSettings {     // bound with named fields and built by keyword, as ClicConstants
   Mat K, D;                 // (3, 3) linear part -K p - D v of the environment
-  RowMat walls;             // (walls, 12): point, normal, k, d, exponent, mu, v_slip, law
+  RowMat walls;             // (walls, width(WALL)): one row per wall
   bool sensors = false;     // measure through the sensors (else exactly)
   Vec res;                  // (n) encoder resolution (0: not quantised)
   double q_sigma = 0, dq_sigma = 0, f_sigma = 0;
@@ -273,6 +296,8 @@ struct World {
   Vec applied;
   bool has_applied = false;
 
+  std::vector<int> wall_at, noise_at;     // offsets of WALL's and NOISE's parts
+
   World(std::shared_ptr<const Model> plant_model, WorldSettings settings);
   Eigen::Vector3d force(const Eigen::Vector3d& c, const Eigen::Vector3d& p,
                         const Eigen::Vector3d& v) const;
@@ -293,8 +318,7 @@ struct ChunkIO {
   double *out, *u_out, *tau_out, *telem, *world_out;   // outputs
   int* done;                                           // [rows written, tick being computed]
 };
-// world_out: (count, 3n + 12) q_m, dq_m (what the controller got), u_cmd, f_m, f_e, p, v
-int world_width(int n);
+// world_out: (count, width(WORLD_OUT, n))
 void simulate(Robot& plant, Clic& ctrl, World& world, const ChunkIO& io);
 
 }  // namespace clic

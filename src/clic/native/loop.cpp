@@ -6,9 +6,9 @@
 //   f_tick:  (count, 3) the environment's time part c(t) at every tick; f_stage: (count,
 //            substeps, 3, 3) at the RK4 stage times t + j h + {0, h/2, h}, exactly as the Python
 //            loop evaluates them; both null: no environment
-//   noise:   (count, 2n + 3) standard normal draws n_q, n_dq, n_f per tick, or null (no sensors)
+//   noise:   (count, width(NOISE, n)) standard normal draws per tick, or null (no sensors)
 //   out:     (count, 3n) q, dq, ddq; u_out, tau_out: (count, n); telem: (count, TELEMETRY);
-//            world_out: (count, world_width(n))
+//            world_out: (count, width(WORLD_OUT, n))
 //   q, dq:   the state at tick k0 in, at tick k0 + count out; u_prev: the torque held before
 //            tick k0 in (ignored at k0 = 0), the last one out. The controller is reset at 0.
 //   done:    [rows written, the tick being computed when an exception stopped the loop (the
@@ -20,19 +20,33 @@
 
 namespace clic {
 
-int world_width(int n) { return 3 * n + 12; }
+const Layout WORLD_OUT = {{"q_meas", 'n', Q_MEAS}, {"dq_meas", 'n', DQ_MEAS}, {"u_cmd", 'n', U_CMD},
+                          {"f_e_meas", '3', F_E_MEAS}, {"f_e", '3', F_E},
+                          {"p_frame", '3', P_FRAME}, {"v_frame", '3', V_FRAME}};
+const Layout NOISE = {{"q", 'n', NOISE_Q}, {"dq", 'n', NOISE_DQ}, {"f", '3', NOISE_F}};
+const Layout WALL = {{"point", '3', WALL_POINT}, {"normal", '3', WALL_NORMAL}, {"k", '1', WALL_K},
+                     {"d", '1', WALL_D}, {"exponent", '1', WALL_EXPONENT}, {"mu", '1', WALL_MU},
+                     {"v_slip", '1', WALL_V_SLIP}, {"law", '1', WALL_LAW}};
+const std::vector<const char*> WALL_LAWS = {"kelvin_voigt", "hunt_crossley"};
 
 // the ring's slot holding what was pushed `slots - 1` pushes ago (a delay of slots - 1 ticks),
 // or the first push while fewer have come
 static int oldest(long pushed, int slots) { return pushed > slots ? (int)(pushed % slots) : 0; }
 
 World::World(std::shared_ptr<const Model> plant_model, WorldSettings settings)
-    : s(std::move(settings)), sensor(std::move(plant_model)) {
+    : s(std::move(settings)), sensor(std::move(plant_model)),
+      wall_at(offsets(WALL, sensor.n)), noise_at(offsets(NOISE, sensor.n)) {
   const int n = sensor.n;
   auto bad = [](const std::string& what) { throw std::invalid_argument("kernel world: " + what); };
   if (s.K.rows() != 3 || s.K.cols() != 3 || s.D.rows() != 3 || s.D.cols() != 3)
     bad("K and D are 3x3");
-  if (s.walls.rows() > 0 && s.walls.cols() != 12) bad("a wall has 12 numbers");
+  if (s.walls.rows() > 0 && s.walls.cols() != width(WALL, n))
+    bad("a wall has " + std::to_string(width(WALL, n)) + " numbers (WALL)");
+  for (Index w = 0; w < s.walls.rows(); ++w) {
+    const double law = s.walls(w, wall_at[WALL_LAW]);
+    if (!(law >= 0 && law < (double)WALL_LAWS.size() && law == std::floor(law)))
+      bad("a wall's law is an index into WALL_LAWS");
+  }
   if (s.res.size() != n) bad("res has n entries");
   if ((s.limit.size() && s.limit.size() != n) || (s.rate.size() && s.rate.size() != n) ||
       (s.coulomb.size() && s.coulomb.size() != n))
@@ -53,12 +67,15 @@ Eigen::Vector3d World::force(const Eigen::Vector3d& c, const Eigen::Vector3d& p,
   if (linear) f -= s.K * p + s.D * v;
   for (Index w = 0; w < s.walls.rows(); ++w) {
     const auto r = s.walls.row(w);
-    const Eigen::Vector3d p0(r[0], r[1], r[2]), nrm(r[3], r[4], r[5]);
+    const auto& at = wall_at;
+    const Eigen::Vector3d p0 = r.segment<3>(at[WALL_POINT]).transpose(),
+                          nrm = r.segment<3>(at[WALL_NORMAL]).transpose();
     const double delta = (p0 - p).dot(nrm);
     if (delta <= 0.0) continue;
-    const double rate = -v.dot(nrm), k = r[6], d = r[7], e = r[8], mu = r[9], vs = r[10];
+    const double rate = -v.dot(nrm), k = r[at[WALL_K]], d = r[at[WALL_D]],
+                 e = r[at[WALL_EXPONENT]], mu = r[at[WALL_MU]], vs = r[at[WALL_V_SLIP]];
     double fn;
-    if (r[11] == 0.0) {
+    if (r[at[WALL_LAW]] == 0.0) {  // WALL_LAWS[0]: kelvin_voigt
       fn = k * delta + d * rate;
     } else {
       const double de = std::pow(delta, e);
@@ -95,7 +112,7 @@ void World::measure(const Vec& q, const Vec& dq, const Eigen::Vector3d& f, const
   qm = q;
   for (int j = 0; j < n; ++j)
     if (s.res[j] > 0) qm[j] = s.res[j] * std::nearbyint(q[j] / s.res[j]);
-  qm += s.q_sigma * Eigen::Map<const Vec>(noise, n);
+  qm += s.q_sigma * Eigen::Map<const Vec>(noise + noise_at[NOISE_Q], n);
   if (s.diff_velocity) {
     if (started)
       v_f = s.a_v * v_f + (1 - s.a_v) * ((qm - q_prev) / dt);
@@ -103,10 +120,10 @@ void World::measure(const Vec& q, const Vec& dq, const Eigen::Vector3d& f, const
       v_f = dq;
     dqm = v_f;
   } else {
-    dqm = dq + s.dq_sigma * Eigen::Map<const Vec>(noise + n, n);
+    dqm = dq + s.dq_sigma * Eigen::Map<const Vec>(noise + noise_at[NOISE_DQ], n);
   }
   q_prev = qm;
-  const Eigen::Vector3d xf = f + s.bias + s.f_sigma * Eigen::Map<const Eigen::Vector3d>(noise + 2 * n);
+  const Eigen::Vector3d xf = f + s.bias + s.f_sigma * Eigen::Map<const Eigen::Vector3d>(noise + noise_at[NOISE_F]);
   f_f = started ? Eigen::Vector3d(s.a_f * f_f + (1 - s.a_f) * xf) : xf;
   started = true;
   if (has_force) {
@@ -151,7 +168,8 @@ void World::coulomb_torque(const Vec& dq, Vec& out) const {
 void simulate(Robot& P, Clic& C, World& W, const ChunkIO& io) {
   using MapVec = Eigen::Map<const Vec>;
   using V3 = Eigen::Vector3d;
-  const int n = P.n, tw = telemetry_width(n, C.p), ww = world_width(n);
+  const int n = P.n, tw = telemetry_width(n, C.p), ww = width(WORLD_OUT, n), nw = width(NOISE, n);
+  const std::vector<int> wat = offsets(WORLD_OUT, n);
   const double h = io.dt / io.substeps;
   const bool env = io.f_tick != nullptr;
   io.done[0] = 0;
@@ -191,7 +209,7 @@ void simulate(Robot& P, Clic& C, World& W, const ChunkIO& io) {
     dqd = MapVec(d + n, n);
     ddqd = MapVec(d + 2 * n, n);
     if (io.noise) {
-      W.measure(q, dq, f, io.noise + (2L * n + 3) * i, io.dt, io.fid, env, qc, dqc, tauc, fc);
+      W.measure(q, dq, f, io.noise + (long)nw * i, io.dt, io.fid, env, qc, dqc, tauc, fc);
     } else {
       qc = q, dqc = dq, tauc = tau_e, fc = f;
     }
@@ -210,13 +228,13 @@ void simulate(Robot& P, Clic& C, World& W, const ChunkIO& io) {
     Eigen::Map<Vec>(io.u_out + (long)n * i, n) = u;
     Eigen::Map<Vec>(io.tau_out + (long)n * i, n) = tau_e;
     double* wo = io.world_out + (long)ww * i;
-    Eigen::Map<Vec>(wo, n) = qc;
-    Eigen::Map<Vec>(wo + n, n) = dqc;
-    Eigen::Map<Vec>(wo + 2 * n, n) = u_cmd;
-    Eigen::Map<V3>(wo + 3 * n) = fc;
-    Eigen::Map<V3>(wo + 3 * n + 3) = f;
-    Eigen::Map<V3>(wo + 3 * n + 6) = p;
-    Eigen::Map<V3>(wo + 3 * n + 9) = v;
+    Eigen::Map<Vec>(wo + wat[Q_MEAS], n) = qc;
+    Eigen::Map<Vec>(wo + wat[DQ_MEAS], n) = dqc;
+    Eigen::Map<Vec>(wo + wat[U_CMD], n) = u_cmd;
+    Eigen::Map<V3>(wo + wat[F_E_MEAS]) = fc;
+    Eigen::Map<V3>(wo + wat[F_E]) = f;
+    Eigen::Map<V3>(wo + wat[P_FRAME]) = p;
+    Eigen::Map<V3>(wo + wat[V_FRAME]) = v;
     C.telemetry(io.telem + (long)tw * i);
     io.done[0] = i + 1;
     if (k == io.ticks - 1) break;

@@ -19,14 +19,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..control.impedance import ImpedanceModel
-from ..control.native_clic import NativeCLIC, split_telemetry, telemetry_width
+from ..control.native_clic import NativeCLIC
 from ..control.trajectory import sample
-from ..errors import ClicError, ShapeError, SimulationError
+from ..errors import ClicError, NativeUnavailableError, ShapeError, SimulationError
 from ..model.native_robot import NativeRobot, kernel_model
 from ..native import kernel
-from ..world.environments import Environment
+from ..native.layout import pack, split, width
+from ..world.environments import Environment, Wall
 from ..world.plant import Plant, PlantTruth
-from ..world.sensors import Noise, Sensors
+from ..world.sensors import NOISE, Noise, Sensors
 from .guard import ran_away
 from .recording import CHUNK_TICKS, NON_FINITE_DESIRED, Recorder
 
@@ -78,23 +79,38 @@ def _forces(sim: LoopHost, t: NDArray, ticks: int) -> tuple[NDArray | None, NDAr
     return np.ascontiguousarray(env.time_part(t), dtype=float), stages
 
 
+def _wall_row(K: object, wall: Wall) -> NDArray[np.float64]:
+    """One wall as the kernel reads it (its WALL layout, its law by the kernel's WALL_LAWS)."""
+    if wall.law not in K.WALL_LAWS:
+        raise NativeUnavailableError(f"the kernel has no wall law {wall.law!r} (it has "
+                                     f"{', '.join(K.WALL_LAWS)}): reinstall clic (pip install -e .)")
+    return pack(K.WALL, {"point": wall.point, "normal": wall.normal, "k": wall.stiffness,
+                         "d": wall.damping, "exponent": wall.exponent, "mu": wall.mu,
+                         "v_slip": wall.v_slip, "law": K.WALL_LAWS.index(wall.law)}, 0)
+
+
 def make_world(sim: LoopHost) -> object:
     """The kernel's World of ``sim``: environment, sensors, drives, Coulomb friction."""
+    K = kernel()
+    if tuple(map(tuple, K.NOISE)) != NOISE:  # the one layout Python declares too (sensors.NOISE)
+        raise NativeUnavailableError(f"the kernel's noise row {K.NOISE} is not clic.world.sensors."
+                                     f"NOISE {NOISE}: reinstall clic (pip install -e .)")
     env, sens, plant = sim.environment, sim.sensors, sim.true_plant
     empty = np.zeros(0)
-    K = env.spring_K if env is not None else np.zeros((3, 3))
-    D = env.spring_D if env is not None else np.zeros((3, 3))
-    walls = env.wall_rows() if env is not None else np.zeros((0, 12))
+    walls = env.walls if env is not None else ()
     s = sens or Sensors()
-    return kernel().World(
-        kernel_model(plant.first.description), np.asarray(K, dtype=float),
-        np.asarray(D, dtype=float), walls, sens is not None, s.resolution(sim.revolute),
-        s.q_noise, s.dq_noise, s.force_noise, s.velocity_cutoff is not None,
-        Sensors.weight(s.velocity_cutoff, sim.dt), Sensors.weight(s.force_cutoff, sim.dt),
-        np.asarray(s.force_bias, dtype=float), s.delay, sim.actuators.delay,
-        empty if sim.torque_limit is None else sim.torque_limit,
-        empty if sim.rate_limit is None else sim.rate_limit,
-        empty if plant.coulomb is None else plant.coulomb, plant.coulomb_velocity)
+    settings = K.WorldSettings(
+        K=np.asarray(env.spring_K if env is not None else np.zeros((3, 3)), dtype=float),
+        D=np.asarray(env.spring_D if env is not None else np.zeros((3, 3)), dtype=float),
+        walls=np.array([_wall_row(K, w) for w in walls]).reshape(len(walls), width(K.WALL, 0)),
+        sensors=sens is not None, res=s.resolution(sim.revolute), q_sigma=s.q_noise,
+        dq_sigma=s.dq_noise, f_sigma=s.force_noise, diff_velocity=s.velocity_cutoff is not None,
+        a_v=Sensors.weight(s.velocity_cutoff, sim.dt), a_f=Sensors.weight(s.force_cutoff, sim.dt),
+        bias=np.asarray(s.force_bias, dtype=float), delay_m=s.delay, delay_u=sim.actuators.delay,
+        limit=empty if sim.torque_limit is None else sim.torque_limit,
+        rate=empty if sim.rate_limit is None else sim.rate_limit,
+        coulomb=empty if plant.coulomb is None else plant.coulomb, v_c=plant.coulomb_velocity)
+    return K.World(kernel_model(plant.first.description), settings)
 
 
 def _chunks(ticks: int, switches: list[tuple[int, int]]) -> Iterator[tuple[int, int, int]]:
@@ -122,10 +138,10 @@ def run_native(sim: LoopHost, q0: NDArray, dq0: NDArray, ticks: int,
     ctrl = sim.controller
     assert isinstance(ctrl, NativeCLIC)
     n, p, dt = ctrl.robot.n, ctrl.p, sim.dt
-    simulate = kernel().simulate
+    K = kernel()
     world = make_world(sim)
     noise = Noise(sim.sensors.seed, n) if sim.sensors is not None else None
-    ww = kernel().world_width(n)
+    ww = width(K.WORLD_OUT, n)
     q = np.array(q0, dtype=float)
     dq = np.array(dq0, dtype=float)
     u_prev = np.zeros(n)
@@ -164,13 +180,15 @@ def run_native(sim: LoopHost, q0: NDArray, dq0: NDArray, ticks: int,
             f_tick, f_stage = np.ascontiguousarray(f_tick[:count]), np.ascontiguousarray(f_stage[:count])
         out = np.zeros((count, 3 * n))
         u, tau_e = np.zeros((count, n)), np.zeros((count, n))
-        tel = np.zeros((count, telemetry_width(n, p)))
+        tel = np.zeros((count, width(K.TELEMETRY, n, p)))
         wout = np.zeros((count, ww))
         draws = None if noise is None else noise.rows(k0, count)
         try:
-            simulate(plant.state, ctrl.kernel, world, k0, count, ticks, dt, sim.substeps,
-                     sim.frame_id, q, dq, u_prev, desired, f_tick, f_stage, draws, out, u, tau_e,
-                     tel, wout, done)
+            K.simulate(plant=plant.state, controller=ctrl.kernel, world=world, k0=k0,
+                       count=count, ticks=ticks, dt=dt, substeps=sim.substeps,
+                       frame=sim.frame_id, q=q, dq=dq, u_prev=u_prev, desired=desired,
+                       f_tick=f_tick, f_stage=f_stage, noise=draws, out=out, u_out=u,
+                       tau_out=tau_e, telem=tel, world_out=wout, done=done)
             failed = None
         except ClicError as exc:
             failed = exc
@@ -179,15 +197,12 @@ def run_native(sim: LoopHost, q0: NDArray, dq0: NDArray, ticks: int,
         if failed is not None:
             raise sim.failure(int(done[1]) * dt, str(failed), diverged=ran_away(failed)) from failed
         series = {"t": t, "q": out[:, :n], "dq": out[:, n:2 * n], "ddq": out[:, 2 * n:], "u": u,
-                  "tau_e": tau_e, "f_e": wout[:, 3 * n + 3:3 * n + 6],
-                  "q_d": desired[:, :n], "dq_d": desired[:, n:2 * n], "ddq_d": desired[:, 2 * n:],
-                  "u_cmd": wout[:, 2 * n:3 * n], "q_meas": wout[:, :n], "dq_meas": wout[:, n:2 * n],
-                  "f_e_meas": wout[:, 3 * n:3 * n + 3], "p_frame": wout[:, 3 * n + 6:3 * n + 9],
-                  "v_frame": wout[:, 3 * n + 9:],
+                  "tau_e": tau_e, "q_d": desired[:, :n], "dq_d": desired[:, n:2 * n],
+                  "ddq_d": desired[:, 2 * n:], **split(K.WORLD_OUT, wout, n),
                   "theta_plant": np.broadcast_to(sim.truth.theta[phase], (count, p))}
         series["e"] = imp.error(series["q"], series["dq"], series["ddq"], series["q_d"],
                                 series["dq_d"], series["ddq_d"], tau_e)
-        telemetry = split_telemetry(tel, n, p)
+        telemetry = split(K.TELEMETRY, tel, n, p)
         telemetry.pop("T_e")
         series.update(telemetry)
         recorder.add(k0, series)

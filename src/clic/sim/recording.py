@@ -14,8 +14,24 @@ from ..errors import InvalidGainError, NonFiniteError, ShapeError, SimulationErr
 from ..util.arguments import check_allocation
 from .metrics import MetricsAccumulator
 
-__all__ = ["CHUNK_TICKS", "MAX_TICKS", "NON_FINITE_DESIRED", "Recorder", "check_force",
-           "check_run_size"]
+__all__ = ["CHUNK_TICKS", "CONTROLLER_SERIES", "LOOP_SERIES", "MAX_TICKS", "NON_FINITE_DESIRED",
+           "PAPER_SERIES", "REQUIRED", "WORLD_SERIES", "Recorder", "check_force", "check_run_size"]
+
+# -- the log schema: what every tick of either loop logs, as (name, size) parts in the form of
+# clic.native.layout ('n' joints, 'p' parameters, '3' a 3-vector, '1' a number). The compiled
+# loop's world columns are the kernel's WORLD_OUT, whose names are among WORLD_SERIES.
+#: the paper's signals: in every result file since its first schema
+PAPER_SERIES = (("t", "1"), ("q", "n"), ("dq", "n"), ("ddq", "n"), ("u", "n"), ("tau_e", "n"),
+                ("f_e", "3"), ("q_d", "n"), ("dq_d", "n"), ("ddq_d", "n"), ("e", "n"))
+#: the world's: what the controller got, what it commanded, where the frame was, the truth
+WORLD_SERIES = (("u_cmd", "n"), ("q_meas", "n"), ("dq_meas", "n"), ("f_e_meas", "3"),
+                ("p_frame", "3"), ("v_frame", "3"), ("theta_plant", "p"))
+#: what the loops log themselves
+LOOP_SERIES = PAPER_SERIES + WORLD_SERIES
+#: what every controller logs beside them (its telemetry; a controller may log more)
+CONTROLLER_SERIES = (("q_r", "n"), ("e2", "n"), ("theta_hat", "p"))
+#: the series every Result holds, the files of schema 1 included
+REQUIRED = tuple(name for name, _ in PAPER_SERIES + CONTROLLER_SERIES)
 
 #: ticks per chunk of the loop (log decimation, metrics, guard, progress, Ctrl-C)
 CHUNK_TICKS = 1000
@@ -67,12 +83,15 @@ class Recorder:
     def add(self, k0: int, rows: dict[str, NDArray]) -> None:
         """Add the consecutive ticks k0, k0 + 1, ... (arrays with one row per tick).
 
-        ``rows`` holds ``theta_plant``, the plant's true parameters at each tick (the truth
-        the parameter error is measured against), beside what the loop and controller log.
+        ``rows`` holds every part of :data:`LOOP_SERIES` and :data:`CONTROLLER_SERIES` (with
+        ``theta_plant`` the plant's true parameters at each tick, the truth the parameter error
+        is measured against), and what else the controller logs.
+
+        Raises:
+            SimulationError: for a missing series or one of the wrong width.
+
         """
-        missing = [k for k in ("t", "e", "u", "theta_hat", "theta_plant") if k not in rows]
-        if missing:
-            raise SimulationError(f"the controller did not log {missing}")
+        check_schema(rows)
         self.metrics.add(rows["t"], rows["e"], rows["u"], rows["theta_hat"], rows["theta_plant"])
         k = k0 + np.arange(rows["t"].shape[0])
         keep = (k % self.every == 0) | (k == self.ticks - 1)
@@ -82,6 +101,25 @@ class Recorder:
     def series(self) -> dict[str, NDArray[np.float64]]:
         """The kept rows of every series."""
         return {k: np.ascontiguousarray(np.concatenate(v), dtype=float) for k, v in self.kept.items()}
+
+
+def check_schema(rows: dict[str, NDArray]) -> None:
+    """Refuse a chunk of ticks without a series of the schema, or with one of the wrong width.
+
+    The joints n are q's width, the parameters p theta_plant's (none for a controller without
+    a parametrisation, whose theta_hat is then whatever it logs).
+    """
+    missing = [k for k, _ in LOOP_SERIES + CONTROLLER_SERIES if k not in rows]
+    if missing:
+        raise SimulationError(f"the loop or its controller did not log {missing}")
+    count = rows["t"].shape[0]
+    n, p = rows["q"].shape[-1], rows["theta_plant"].shape[-1]
+    for name, size in LOOP_SERIES + CONTROLLER_SERIES:
+        if size == "p" and p == 0:
+            continue
+        want = (count,) if size == "1" else (count, {"n": n, "p": p, "3": 3}[size])
+        if rows[name].shape != want:
+            raise SimulationError(f"the series {name!r} has shape {rows[name].shape}, expected {want}")
 
 
 def check_force(f: NDArray[np.float64], shape: tuple[int, ...]) -> None:

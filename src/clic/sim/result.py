@@ -29,12 +29,10 @@ from ..errors import ResultFileError
 from ..util.arguments import available_memory
 from ..util.files import atomic_write, open_regular
 from .metrics import compute_metrics, relative_error
+from .recording import REQUIRED
 
 __all__ = ["REQUIRED", "SCHEMA", "Result"]
 
-#: series every Result holds (one row per logged tick)
-REQUIRED = ("t", "q", "dq", "ddq", "u", "tau_e", "f_e", "q_d", "dq_d", "ddq_d", "q_r", "e",
-            "e2", "theta_hat")
 #: the file format written by :meth:`Result.save` (1: without theta_plant and digest)
 SCHEMA = "clic.sim.result/2"
 # deflate cannot expand data by more than about 1032:1; a member claiming more is forged

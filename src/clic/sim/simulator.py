@@ -35,7 +35,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..control.base import Controller
 from ..control.impedance import ImpedanceModel
-from ..errors import ClicError, InvalidGainError, ShapeError, SimulationError, SingularInertiaError
+from ..errors import (
+    ClicError,
+    InvalidArgumentError,
+    InvalidGainError,
+    SimulationError,
+    SingularInertiaError,
+)
 from ..model.dynamics import Dynamics
 from ..model.state import Robot, singular_inertia_message
 from ..util.arguments import all_finite, as_vector, positive, whole
@@ -107,14 +113,14 @@ class Simulator:
         self.substeps = self._substeps or 1
         self.log_every = whole("log_every", log_every, 1)
         if force is not None and frame is None:
-            raise ShapeError("a force profile needs the frame it acts on: pass frame=...")
+            raise InvalidArgumentError("a force profile needs the frame it acts on: pass frame=...")
         # unknown frame: FrameNotFoundError listing the frames
         self.frame_id = plant.frame_id(frame) if frame is not None else -1
         self.environment: Environment | None = as_environment(force)
         self.force, self.frame = force, frame
         if torque_limit is not None and actuators is not None and \
                 actuators.torque_limit is not None:
-            raise InvalidGainError("torque_limit is given twice (Simulator's and actuators'): "
+            raise InvalidArgumentError("torque_limit is given twice (Simulator's and actuators'): "
                                    "give one")
         self.actuators = actuators or Actuators()
         if torque_limit is not None:

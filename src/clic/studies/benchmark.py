@@ -1,4 +1,4 @@
-"""Timing of the control tick and of whole simulations (used by scripts/benchmark.py).
+"""Timing of the control tick, of whole simulations and of studies (used by scripts/benchmark.py).
 
 Every number is measured in this process, after a warm-up, as the median and 99th percentile
 over many repetitions; compare ratios measured in one run (the machines are shared and noisy).
@@ -27,9 +27,11 @@ from ..sim.controllers import make_controller
 from ..sim.run import run
 from ..sim.scenario import Scenario, with_realism
 from ..sim.simulator import Result
+from .engine import Engine, dask_client
+from .study import Progress, Study, read_rows, run_one, run_study
 
-__all__ = ["LEARNING_TARGETS", "TARGETS", "format_table", "learning_summary", "measure", "replay",
-           "run_benchmarks"]
+__all__ = ["LEARNING_TARGETS", "TARGETS", "client_memory", "format_table", "learning_summary",
+           "measure", "replay", "run_benchmarks", "throughput"]
 
 
 def measure(fn: Callable[[int], Any], reps: int, warmup: int = 200) -> dict[str, float]:
@@ -267,3 +269,63 @@ def format_table(res: dict[str, dict[str, Any]]) -> str:
             goal, verdict = f"{op} {bound:g}", "**met**" if ok else "**missed**"
         lines.append(f"| {label} | {fmt.format(value)} | {py} | {goal} | {verdict} |")
     return "\n".join(lines)
+
+
+def throughput(n_runs: int = 200, duration: float = 2.0, worker_counts: tuple[int, ...] = (1, 2)
+               ) -> dict[str, Any]:
+    """Runs per second of an ``n_runs`` study of ``duration``-second Case 1 runs, per worker count.
+
+    Each count gets a fresh LocalCluster (started before the clock starts) and a fresh table.
+    The Dask overhead per run is (workers x elapsed - the runs' own time) / runs: what the
+    scheduler, the transfers and the table cost beside the simulations, as a fraction of a
+    run's own mean time.
+    """
+    import tempfile
+
+    # distinct gamma values make distinct ids (nothing is skipped); the runs cost the same
+    study = Study(name="throughput", fixed={"scenario": "paper1", "controller": "clic",
+                                             "duration": duration},
+                  grid={"gamma": [2.0 + 1e-9 * k for k in range(n_runs)]},
+                  metrics=("e_max_last2s",))
+    out: dict[str, Any] = {"runs": n_runs, "duration_s": duration}
+    for workers in worker_counts:
+        with tempfile.TemporaryDirectory() as tmp, dask_client(workers, None) as client:
+            client.submit(run_one, {"scenario": "paper1", "duration": 0.01}, ()).result()
+            client.run(lambda: run_one({"scenario": "paper1", "duration": 0.01}, ()))  # warm
+            start = time.perf_counter()
+            table = run_study(study, tmp, Engine(client=client))
+            elapsed = time.perf_counter() - start
+            own = sum(float(r["wall_s"]) for r in read_rows(table))
+        out[f"workers_{workers}"] = {
+            "elapsed_s": elapsed, "runs_per_s": n_runs / elapsed,
+            "run_mean_s": own / n_runs,
+            "overhead_per_run": (workers * elapsed - own) / own}
+    first, last = worker_counts[0], worker_counts[-1]
+    out["speedup"] = out[f"workers_{last}"]["runs_per_s"] / out[f"workers_{first}"]["runs_per_s"]
+    return out
+
+
+def client_memory(n_runs: int = 1000, every: int = 100, workers: int = 2) -> list[tuple[int, float]]:
+    """[(runs done, MiB)]: the client process's resident memory during a study.
+
+    The study has ``n_runs`` very short runs (0.01 s of Case 1); the curve is flat if nothing
+    accumulates per run.
+    """
+    import tempfile
+
+    import psutil  # a dependency of distributed
+
+    me = psutil.Process()
+    samples: list[tuple[int, float]] = []
+    study = Study(name="memory", fixed={"scenario": "paper1", "controller": "clic",
+                                         "duration": 0.01},
+                  grid={"gamma": [2.0 + 1e-9 * k for k in range(n_runs)]},
+                  metrics=("e_max_last2s",))
+
+    def sample(state: Progress) -> None:
+        if state.done % every == 0:
+            samples.append((state.done, me.memory_info().rss / 2**20))
+
+    with tempfile.TemporaryDirectory() as tmp:
+        run_study(study, tmp, Engine(workers=workers), progress=sample)
+    return samples

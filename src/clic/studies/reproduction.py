@@ -7,9 +7,7 @@ runs, saves and reports.
 from __future__ import annotations
 
 import json
-import multiprocessing
 import os
-import signal
 import sys
 import time
 from collections.abc import Callable, Iterable
@@ -20,8 +18,8 @@ from ..model.paper import PAPER_THETA
 from ..scenarios.paper import paper_case
 from ..sim.run import run
 from ..util.files import check_output_dir, remove_stale_temporaries, write_text
-from ..util.process import die_with_parent
 from ..util.progress import progress_bar
+from .engine import Engine
 from .report import evaluate_claims, render_report, run_key
 
 __all__ = ["DEFAULT_RUNS", "FIGURES", "BatchInterrupted", "RunSpec", "default_specs", "run_batch"]
@@ -52,11 +50,6 @@ METRICS_SCHEMA = {
 }
 #: files of a batch in its output folder besides the .npz (replaced by every batch)
 BATCH_FILES = ("metrics.json", "report.md", *(f"fig{n}.png" for n in FIGURES))
-
-
-# fork where there is one: its pools keep no semaphores for a resource tracker to report as
-# leaked when a pool is killed on Ctrl-C (the batch's main process runs no threads)
-_START = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
 
 
 class BatchInterrupted(KeyboardInterrupt):
@@ -104,19 +97,8 @@ def _one(spec: RunSpec, out: str, duration: float | None, show: bool, batch: str
     return key, metrics
 
 
-def _one_star(args: tuple) -> tuple[str, dict[str, Any]]:
-    return _one(*args)
-
-
-def _worker_init(parent: int) -> None:
-    """Prepare a batch worker: Ctrl-C is the parent's, SIGTERM ends it, it dies with the parent.
-
-    SIGTERM is the pool's way to stop a worker: it must end it at once, whatever handler a
-    forked worker inherited from the program.
-    """
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    die_with_parent(parent)
+def _run_task(task: tuple) -> tuple[str, dict[str, Any]]:
+    return _one(*task)
 
 
 class _BatchFile:
@@ -139,20 +121,24 @@ class _BatchFile:
 
 
 def run_batch(specs: list[RunSpec], out: str | os.PathLike[str], duration: float | None = None,
-              jobs: int = 1, log: Callable[[str], None] = print,
+              engine: Engine | None = None, log: Callable[[str], None] = print,
               log_every: int = 1, backend: str = "auto") -> dict[str, dict[str, Any]]:
     """Run ``specs``, write one ``.npz`` each, ``metrics.json`` and ``report.md`` in ``out``.
 
-    Every file is written atomically. ``metrics.json`` is written before the first run
-    (``complete: false``) and after each one, so it always describes this batch; the files of
-    an earlier batch (``report.md``, the figures) are removed first. Ctrl-C cancels the
-    runs not started, stops the workers and raises :class:`BatchInterrupted`.
+    The runs go to ``engine`` (:class:`~clic.studies.engine.Engine`; default: a local Dask
+    cluster of two workers; with a remote scheduler the workers write into ``out``, which must
+    be their folder too; ``Engine(workers=0)`` runs them here, with a progress bar on a
+    terminal). Every file is written atomically. ``metrics.json`` is written before the first
+    run (``complete: false``) and after each one, so it always describes this batch; the files
+    of an earlier batch (``report.md``, the figures) are removed first. Ctrl-C cancels the runs
+    not started, stops the workers and raises :class:`BatchInterrupted`.
 
     Raises:
         OutputPathError: if ``out`` cannot be written (checked before anything runs).
         BatchInterrupted: on Ctrl-C or SIGTERM.
 
     """
+    engine = engine or Engine()
     out = check_output_dir(out, "--out")
     remove_stale_temporaries(out)
     for name in BATCH_FILES[1:]:
@@ -160,36 +146,19 @@ def run_batch(specs: list[RunSpec], out: str | os.PathLike[str], duration: float
     keys = [run_key(*s) for s in specs]
     book = _BatchFile(out, keys, duration)
 
-    def done(key: str, m: dict[str, Any]) -> None:
+    def done(result: tuple[str, dict[str, Any]]) -> None:
+        key, m = result
         book.runs[key] = m
         book.write(complete=False, claims=[])
         log(f"{key:<26} {m['wall_time_s']:7.1f} s   max|e| last 2 s {m['e_max_last2s']:.4f}   "
             f"T_e {m['T_e'] if m['T_e'] is not None else '-'}")
 
-    tasks = [(s, str(out), duration, False, book.batch, log_every, backend) for s in specs]
+    tasks = ((s, str(out), duration, engine.here and sys.stderr.isatty(), book.batch, log_every,
+              backend) for s in specs)
     try:
-        if jobs <= 1 or len(specs) == 1:
-            for spec in specs:
-                done(*_one(spec, str(out), duration, sys.stderr.isatty(), book.batch, log_every,
-                           backend))
-        else:
-            # workers are born ignoring SIGINT (an ignored signal stays ignored across exec):
-            # the terminal's Ctrl-C reaches the whole process group, and only we handle it
-            previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-            try:
-                pool = multiprocessing.get_context(_START).Pool(
-                    jobs, initializer=_worker_init, initargs=(os.getpid(),))
-            finally:
-                signal.signal(signal.SIGINT, previous)
-            try:
-                for key, m in pool.imap_unordered(_one_star, tasks):
-                    done(key, m)
-                pool.close()
-            finally:
-                pool.terminate()  # on Ctrl-C: the queued runs are dropped, the workers killed
-                pool.join()
+        engine.run(_run_task, tasks, done, key=lambda task: f"clic-{book.batch}-{run_key(*task[0])}")
     except KeyboardInterrupt:
-        remove_stale_temporaries(out)  # what a killed worker was writing
+        remove_stale_temporaries(out)  # what a stopped worker was writing
         raise BatchInterrupted(len(book.runs), len(specs), out) from None
     rates = sorted({s[2] for s in specs})
     flat = {k: {kk: vv for kk, vv in v.items() if kk != "params"} for k, v in book.runs.items()}

@@ -12,15 +12,14 @@ Two tables (docs/robustness.md, written by ``scripts/robustness.py``):
   :mod:`clic.sim.contact` (steady-state force error against the force the target impedance
   implies, overshoot, losses, peak penetration) and max |e| over the last 2 s.
 
-Every run is independent; they are spread over worker processes (``jobs``) that end with the
-parent. Nothing is tuned: each factor is a named physical value (module constants below).
+Every run is independent; they go to the batch engine (:mod:`clic.studies.engine`: local Dask
+workers, an existing scheduler, or this process). Nothing is tuned: each factor is a named
+physical value (module constants below).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import multiprocessing
-import signal
 from collections.abc import Callable
 from typing import Any
 
@@ -31,9 +30,9 @@ from ..scenarios import get
 from ..sim.contact import contact_metrics, relearning_metrics
 from ..sim.run import run
 from ..sim.scenario import Scenario, with_realism
-from ..util.process import die_with_parent
 from ..world.plant import Payload, PlantChanges
 from ..world.realism import typical_sensors
+from .engine import Engine
 
 __all__ = ["CONTACT_FACTORS", "CONTROLLERS", "FACTORS", "RELEARN_RULES", "relearning_rows",
            "render", "render_relearning", "run_study"]
@@ -97,46 +96,32 @@ def _one(job: Job) -> dict[str, Any]:
     return row
 
 
-def _worker_init() -> None:
-    die_with_parent()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
-
-
 def jobs() -> list[Job]:
     """Every run of the study."""
     return ([("tracking", f, c) for f in FACTORS for c in CONTROLLERS]
             + [("contact", f, c) for f in CONTACT_FACTORS for c in CONTROLLERS])
 
 
-def run_study(n_jobs: int = 2, progress: Callable[[float], None] | None = None,
+def run_study(engine: Engine | None = None, progress: Callable[[float], None] | None = None,
               only: list[Job] | None = None) -> list[dict[str, Any]]:
-    """Run the study (or the ``only`` jobs) on ``n_jobs`` processes; rows in job order.
+    """Run the study (or the ``only`` jobs); its rows, in job order.
 
-    Ctrl-C stops the workers and raises KeyboardInterrupt.
+    The runs go to ``engine`` (:class:`~clic.studies.engine.Engine`; default: a local Dask
+    cluster of two workers; ``Engine(workers=0)``: this process). Ctrl-C stops the workers and
+    raises KeyboardInterrupt.
     """
+    engine = engine or Engine()
     todo = only if only is not None else jobs()
-    if n_jobs <= 1:
-        rows = []
-        for i, job in enumerate(todo):
-            rows.append(_one(job))
-            if progress is not None:
-                progress((i + 1) / len(todo))
-        return rows
-    ctx = multiprocessing.get_context("spawn")
-    pool = ctx.Pool(n_jobs, initializer=_worker_init)
-    try:
-        out: list[dict[str, Any]] = []
-        for i, row in enumerate(pool.imap(_one, todo)):
-            out.append(row)
-            if progress is not None:
-                progress((i + 1) / len(todo))
-        pool.close()
-        return out
-    except BaseException:
-        pool.terminate()
-        raise
-    finally:
-        pool.join()
+    order = {job: i for i, job in enumerate(todo)}
+    rows: list[dict[str, Any]] = []
+
+    def record(row: dict[str, Any]) -> None:
+        rows.append(row)
+        if progress is not None:
+            progress(len(rows) / len(todo))
+
+    engine.run(_one, todo, record, key=lambda job: "clic-robustness-" + "-".join(job))
+    return sorted(rows, key=lambda r: order[(r["table"], r["factor"], r["controller"])])
 
 
 def _cell(row: dict[str, Any], key: str, fmt: str) -> str:

@@ -3,11 +3,11 @@
 A study is a base scenario and controller, fixed settings, axes (grid values and random
 distributions drawn with the study's seed) and the metrics to keep (docs/design.md section 8).
 :func:`expand` turns it into runs, each a dict of fully resolved settings with a stable id (a
-hash of those settings), deterministic from them alone. :func:`run_study` submits the runs
-that the output table does not hold yet to a Dask client (a ``LocalCluster`` of worker
-processes by default, or an existing scheduler), at most a few per worker in flight, and
-appends one row per finished run (settings, metrics, wall time, status, error) to
-``runs.csv`` as the results arrive:
+hash of those settings), deterministic from them alone. :func:`run_study` gives the runs that
+the output table does not hold yet to the batch engine (:mod:`clic.studies.engine`: a local
+Dask cluster by default, an existing scheduler, or this process) and appends one row per
+finished run (settings, metrics, wall time, status, error) to ``runs.csv`` as the results
+arrive:
 
 * the table is CSV (readable with pandas or the csv module, no extra dependency such as
   pyarrow, append-only). Each row is written with one ``write`` of a complete line, flushed and
@@ -16,16 +16,17 @@ appends one row per finished run (settings, metrics, wall time, status, error) t
 * re-running the same study skips the ids already in the table; a run that raises (a
   divergence, a posture outside the workspace) is a row with status ``failed`` and its error;
   a worker that dies is survived (Dask reschedules its tasks on the others);
-* the client holds only the runs in flight: memory does not grow with the study.
+* the runs are generated lazily and only those in flight are held: memory does not grow with
+  the study.
 """
 
 from __future__ import annotations
 
 import contextlib
 import csv
+import functools
 import hashlib
 import io
-import itertools
 import json
 import math
 import os
@@ -45,7 +46,6 @@ from ..errors import (
     ClicError,
     ClicWarning,
     InvalidGainError,
-    OptionalDependencyError,
     SimulationError,
     StudyError,
     UnknownNameError,
@@ -55,6 +55,7 @@ from ..sim.metrics import METRICS
 from ..util.arguments import number
 from ..util.files import check_output_dir, read_regular, write_text
 from ..world.realism import REALISM
+from .engine import Engine
 
 __all__ = ["GAINS", "MAX_RUNS", "Study", "StudyLock", "StudyWarning", "TableScan",
            "count_runs", "expand", "load_study", "read_rows", "run_one", "run_study",
@@ -74,14 +75,10 @@ STUDY_KEYS = ("name", "metrics", "samples", "seed")
 STATUS_COLUMNS = ("id", "status", "error", "wall_s")
 #: a run keeps one tick in LOG_EVERY (its metrics use every tick): a worker's memory per run
 LOG_EVERY = 100
-#: runs in flight per worker (enough to keep each busy, few enough to bound memory)
-IN_FLIGHT_PER_WORKER = 2
 #: the most runs a study may have (the table of resumed ids is held in memory)
 MAX_RUNS = 10_000_000
 #: [bytes] the largest study file read
 MAX_STUDY_BYTES = 1 << 20
-#: [s] how long a scheduler has to answer, and to show a first worker
-CONNECT_TIMEOUT, WORKER_WAIT = 10.0, 60.0
 #: the lock file of an output folder (held by the study writing into it)
 LOCK_NAME = ".clic-study.lock"
 _ID = re.compile(r"[0-9a-f]{16}")
@@ -580,134 +577,6 @@ class _Table:
         self.fh.close()
 
 
-_ADDRESS = re.compile(r"(?:(tcp|tls|ws|wss|ucx)://)?(\[[0-9a-fA-F:]+\]|[A-Za-z0-9.\-_]+):(\d{1,5})")
-
-
-def check_scheduler_address(address: str) -> tuple[str, str, int]:
-    """(scheme, host, port) of a Dask scheduler address, or a StudyError saying what to give."""
-    how = ("give the scheduler's address, tcp://HOST:PORT (`dask scheduler` prints it; its "
-           "default port is 8786)")
-    if not isinstance(address, str):
-        raise StudyError(f"--scheduler {address!r} is not an address: {how}")
-    if address.startswith(("http://", "https://")):
-        raise StudyError(f"--scheduler {address!r} is a web address (the dashboard's, port 8787 "
-                         f"by default), not the scheduler's: {how}")
-    match = _ADDRESS.fullmatch(address.strip())
-    if match is None or not 0 < int(match.group(3)) < 65536:
-        raise StudyError(f"--scheduler {address!r} is not a Dask scheduler address: {how}")
-    return match.group(1) or "tcp", match.group(2).strip("[]"), int(match.group(3))
-
-
-def probe_scheduler(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
-    """Check that a Dask scheduler answers at ``address`` within ``timeout`` seconds.
-
-    A Dask scheduler greets a new TCP connection with its handshake; a port where nothing
-    listens, a host that does not answer, or a server that is not Dask's (an HTTP server says
-    nothing, or something else) is reported before Dask's client is started (which would wait
-    for ever on a server that accepts the connection and never answers).
-
-    Raises:
-        StudyError: what was found there and how to start a scheduler.
-
-    """
-    scheme, host, port = check_scheduler_address(address)
-    start = ("start a scheduler with `dask scheduler` (it prints its address, tcp://HOST:8786) "
-             "and workers with `dask worker ADDRESS`")
-    if scheme != "tcp":  # TLS and the others are left to Dask's own timeout
-        return
-    try:
-        with socket.create_connection((host, port), timeout=timeout) as sock:
-            sock.settimeout(timeout)
-            try:
-                greeting = sock.recv(4096)
-            except TimeoutError:
-                greeting = None
-    except TimeoutError:
-        raise StudyError(f"no answer from {host}:{port} within {timeout:g} s: {start}") from None
-    except OSError as exc:
-        raise StudyError(f"no Dask scheduler at {address} ({exc.strerror or exc}): {start}"
-                         ) from None
-    if greeting is None:
-        raise StudyError(f"{host}:{port} accepts connections but says nothing within "
-                         f"{timeout:g} s: it is not a Dask scheduler (a scheduler greets its "
-                         f"clients at once); {start}")
-    if b"pickle-protocol" not in greeting:
-        shown = greeting[:40].decode("ascii", "replace").splitlines()[0] if greeting else ""
-        raise StudyError(f"{host}:{port} is not a Dask scheduler (it answered {shown!r}); {start}")
-
-
-@contextlib.contextmanager
-def dask_client(workers: int, scheduler: str | None, dashboard: bool = False,
-                worker_wait: float = WORKER_WAIT,
-                say: Callable[[str], None] | None = None) -> Iterator[Any]:
-    """A Dask client to ``scheduler``, or to a LocalCluster of ``workers`` processes.
-
-    The local cluster's workers are single-threaded processes (clic's runs hold the GIL in
-    Python between chunks), started ignoring SIGINT (a Ctrl-C at the terminal reaches the
-    whole process group: the client cancels the runs and stops the cluster, the workers do
-    not print tracebacks of their own), its dashboard on a free port of 127.0.0.1 if
-    ``dashboard`` (it needs bokeh); it is shut down on exit. A ``scheduler`` is probed first
-    (:func:`probe_scheduler`), then given ``worker_wait`` seconds to show a worker (``say``
-    is told it waits).
-
-    Raises:
-        StudyError: a scheduler that cannot be reached, is not Dask's, or has no worker.
-
-    """
-    try:
-        from distributed import Client, LocalCluster
-    except ImportError:
-        raise OptionalDependencyError("studies need Dask: pip install -e \".[study]\" "
-                                      "(dask[distributed])") from None
-    if scheduler is not None:
-        probe_scheduler(scheduler)
-        try:
-            client = Client(scheduler, timeout=CONNECT_TIMEOUT)
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise StudyError(f"cannot connect to the Dask scheduler at {scheduler} ({exc})"
-                             ) from None
-        try:
-            if not client.scheduler_info().get("workers"):
-                if say is not None:
-                    say(f"Dask: the scheduler at {scheduler} has no worker yet; waiting up to "
-                        f"{worker_wait:g} s for one")
-                try:
-                    client.wait_for_workers(1, timeout=worker_wait)
-                except TimeoutError:
-                    raise StudyError(f"the Dask scheduler at {scheduler} has no worker after "
-                                     f"{worker_wait:g} s: start some with `dask worker "
-                                     f"{scheduler}`") from None
-            yield client
-        finally:
-            client.close()
-        return
-    import signal
-    import threading
-
-    # the worker processes inherit SIGINT ignored (signals are set from the main thread only;
-    # from another thread the workers keep their default, as before)
-    main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # the port and memory chatter of a local cluster
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   host="127.0.0.1",
-                                   dashboard_address="127.0.0.1:0" if dashboard else None,
-                                   silence_logs=50)
-    finally:
-        if main:
-            signal.signal(signal.SIGINT, previous)
-    client = Client(cluster)
-    try:
-        yield client
-    finally:
-        with contextlib.suppress(Exception):
-            client.close()
-        with contextlib.suppress(Exception):
-            cluster.close()
-
-
 @dataclass
 class Progress:
     """What a study has done so far (for the progress bar)."""
@@ -722,27 +591,26 @@ def _warn(text: str) -> None:
     warnings.warn(text, StudyWarning, stacklevel=3)
 
 
-def run_study(study: Study, out: str | os.PathLike[str], *, workers: int = 2,
-              scheduler: str | None = None, client: Any = None,
-              progress: Callable[[Progress], None] | None = None,
-              on_client: Callable[[Any], None] | None = None,
-              say: Callable[[str], None] | None = None, worker_wait: float = WORKER_WAIT) -> Path:
+def run_study(study: Study, out: str | os.PathLike[str], engine: Engine | None = None, *,
+              progress: Callable[[Progress], None] | None = None) -> Path:
     """Run the runs of ``study`` that ``out/runs.csv`` does not hold yet; return the table.
 
     The output folder is locked for the whole study (:class:`StudyLock`): a second study on it
-    is refused. ``workers = 0`` runs them in this process, one after the other (the reference
-    the Dask runs are compared with); otherwise a Dask ``client`` (given, or made by
-    :func:`dask_client` from ``workers`` / ``scheduler``; ``on_client`` sees it first, e.g.
-    to print its dashboard). The runs are generated lazily (:func:`expand`): the client holds
-    the ones in flight only. ``say`` gets one line per thing worth telling (a damaged table
-    line dropped, a wait for workers; default: a :class:`StudyWarning`). Ctrl-C cancels the
-    runs in flight and raises KeyboardInterrupt; the rows written so far stay.
+    is refused. The runs go to ``engine`` (default: a local Dask cluster of two workers;
+    ``Engine(workers=0)`` runs them in this process, the reference the Dask runs are compared
+    with), generated lazily (:func:`expand`): only those in flight are held. The engine's
+    ``say`` gets one line per thing worth telling (a damaged table line dropped, a wait for
+    workers; default: a :class:`StudyWarning`). Ctrl-C cancels the runs in flight and raises
+    KeyboardInterrupt; the rows written so far stay.
 
     Raises:
         StudyError: the folder is in use, the table is not a file, the scheduler is unusable.
 
     """
-    say = say or _warn
+    engine = engine or Engine()
+    if engine.say is None:
+        engine = replace(engine, say=_warn)
+    say = engine.say
     folder = check_output_dir(out)
     with StudyLock(folder):
         table = _Table(folder / "runs.csv", columns(study), study.metrics, say)
@@ -768,46 +636,13 @@ def run_study(study: Study, out: str | os.PathLike[str], *, workers: int = 2,
         try:
             if progress is not None:
                 progress(state)
-            if workers == 0 and client is None and scheduler is None:
-                for settings in todo():
-                    record(run_one(settings, study.metrics))
-            elif client is not None:
-                _submit_all(client, todo(), study.metrics, record)
-            else:
-                with dask_client(workers, scheduler, dashboard=on_client is not None,
-                                 worker_wait=worker_wait, say=say) as c:
-                    if on_client is not None:
-                        on_client(c)
-                    _submit_all(c, todo(), study.metrics, record)
+            engine.run(functools.partial(run_one, metrics=study.metrics), todo(), record,
+                       key=lambda s: f"clic-run-{s['id']}")
             if progress is not None:
                 progress(state)
         finally:
             table.close()
     return table.path
-
-
-def _submit_all(client: Any, todo: Iterator[dict[str, Any]], metrics: tuple[str, ...],
-                record: Callable[[dict[str, Any]], None]) -> None:
-    """Submit ``todo`` with a bounded number in flight; record rows as they complete."""
-    from distributed import as_completed
-
-    n_workers = max(1, len(client.scheduler_info().get("workers", {})))
-    limit = IN_FLIGHT_PER_WORKER * n_workers
-    first = [client.submit(run_one, s, metrics, key=f"clic-run-{s['id']}", pure=False)
-             for s in itertools.islice(todo, limit)]
-    done = as_completed(first)
-    try:
-        for future in done:
-            record(future.result())
-            future.release()
-            nxt = next(todo, None)
-            if nxt is not None:
-                done.add(client.submit(run_one, nxt, metrics, key=f"clic-run-{nxt['id']}",
-                                       pure=False))
-    except BaseException:
-        with contextlib.suppress(Exception):
-            client.cancel(list(done.futures))
-        raise
 
 
 def summarise(study: Study, rows: list[dict[str, str]]) -> str:
@@ -845,63 +680,3 @@ def summarise(study: Study, rows: list[dict[str, str]]) -> str:
                          + " | ".join(meds) + " |")
         lines.append("")
     return "\n".join(lines)
-
-
-def throughput(n_runs: int = 200, duration: float = 2.0, worker_counts: tuple[int, ...] = (1, 2)
-               ) -> dict[str, Any]:
-    """Runs per second of an ``n_runs`` study of ``duration``-second Case 1 runs, per worker count.
-
-    Each count gets a fresh LocalCluster (started before the clock starts) and a fresh table.
-    The Dask overhead per run is (workers x elapsed - the runs' own time) / runs: what the
-    scheduler, the transfers and the table cost beside the simulations, as a fraction of a
-    run's own mean time.
-    """
-    import tempfile
-
-    # distinct gamma values make distinct ids (nothing is skipped); the runs cost the same
-    study = Study(name="throughput", fixed={"scenario": "paper1", "controller": "clic",
-                                             "duration": duration},
-                  grid={"gamma": [2.0 + 1e-9 * k for k in range(n_runs)]},
-                  metrics=("e_max_last2s",))
-    out: dict[str, Any] = {"runs": n_runs, "duration_s": duration}
-    for workers in worker_counts:
-        with tempfile.TemporaryDirectory() as tmp, dask_client(workers, None) as client:
-            client.submit(run_one, {"scenario": "paper1", "duration": 0.01}, ()).result()
-            client.run(lambda: run_one({"scenario": "paper1", "duration": 0.01}, ()))  # warm
-            start = time.perf_counter()
-            table = run_study(study, tmp, client=client)
-            elapsed = time.perf_counter() - start
-            own = sum(float(r["wall_s"]) for r in read_rows(table))
-        out[f"workers_{workers}"] = {
-            "elapsed_s": elapsed, "runs_per_s": n_runs / elapsed,
-            "run_mean_s": own / n_runs,
-            "overhead_per_run": (workers * elapsed - own) / own}
-    first, last = worker_counts[0], worker_counts[-1]
-    out["speedup"] = out[f"workers_{last}"]["runs_per_s"] / out[f"workers_{first}"]["runs_per_s"]
-    return out
-
-
-def client_memory(n_runs: int = 1000, every: int = 100, workers: int = 2) -> list[tuple[int, float]]:
-    """[(runs done, MiB)]: the client process's resident memory during a study.
-
-    The study has ``n_runs`` very short runs (0.01 s of Case 1); the curve is flat if nothing
-    accumulates per run.
-    """
-    import tempfile
-
-    import psutil  # a dependency of distributed
-
-    me = psutil.Process()
-    samples: list[tuple[int, float]] = []
-    study = Study(name="memory", fixed={"scenario": "paper1", "controller": "clic",
-                                         "duration": 0.01},
-                  grid={"gamma": [2.0 + 1e-9 * k for k in range(n_runs)]},
-                  metrics=("e_max_last2s",))
-
-    def sample(state: Progress) -> None:
-        if state.done % every == 0:
-            samples.append((state.done, me.memory_info().rss / 2**20))
-
-    with tempfile.TemporaryDirectory() as tmp:
-        run_study(study, tmp, workers=workers, progress=sample)
-    return samples

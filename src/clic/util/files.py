@@ -83,9 +83,15 @@ def read_regular(path: str | os.PathLike[str], what: str, max_bytes: int,
     return b"".join(chunks)
 
 
-def _temp_name(path: Path) -> Path:
-    """A hidden temporary name next to ``path`` that keeps its suffix (savefig reads it)."""
-    return path.with_name(f"{TEMP_PREFIX}{path.stem}.{os.getpid()}.tmp{path.suffix}")
+def _temp_name(path: Path, keep_suffix: bool) -> Path:
+    """A hidden temporary name next to ``path``, ending in ``.tmp``.
+
+    ``keep_suffix``: ``.tmp`` then the final suffix, for writers that read it (savefig); a file
+    a SIGKILL leaves behind then still matches ``*.png``, so only those writers keep it.
+    """
+    if keep_suffix:
+        return path.with_name(f"{TEMP_PREFIX}{path.stem}.{os.getpid()}.tmp{path.suffix}")
+    return path.with_name(f"{TEMP_PREFIX}{path.name}.{os.getpid()}.tmp")
 
 
 def _make_parent(path: Path) -> None:
@@ -106,10 +112,10 @@ def _commit(tmp: Path, path: Path) -> None:
 
 
 @contextlib.contextmanager
-def _replacing(path: Path) -> Iterator[Path]:
+def _replacing(path: Path, keep_suffix: bool = False) -> Iterator[Path]:
     """A temporary path next to ``path``, renamed over it when the block succeeds."""
     _make_parent(path)
-    tmp = _temp_name(path)
+    tmp = _temp_name(path, keep_suffix)
     try:
         yield tmp
         _commit(tmp, path)
@@ -150,7 +156,7 @@ def write_with(path: str | os.PathLike[str], writer: Callable[[Path], object]) -
     temporary path keeps the final suffix.
     """
     path = Path(path)
-    with _replacing(path) as tmp:
+    with _replacing(path, keep_suffix=True) as tmp:
         writer(tmp)
     return path
 

@@ -13,12 +13,17 @@ __all__ = ["progress_bar"]
 def progress_bar(label: str, enabled: bool | None = None) -> Iterator[Callable[[float], None]]:
     """A tqdm bar on stderr fed with fractions of the work done (``run(..., progress=...)``).
 
-    Shown only on a terminal (``enabled=None``), so logs and pipes stay clean.
+    Shown only on a terminal (``enabled=None``), so logs and pipes stay clean. A bar not shown
+    makes no tqdm object at all (tqdm's lock is a semaphore, which a worker killed mid-run
+    would leave to the resource tracker to report as leaked).
     """
+    show = sys.stderr.isatty() if enabled is None else enabled
+    if not show:
+        yield lambda fraction: None
+        return
     from tqdm import tqdm
 
-    show = sys.stderr.isatty() if enabled is None else enabled
-    bar = tqdm(total=1000, desc=label, disable=not show, leave=False, file=sys.stderr,
+    bar = tqdm(total=1000, desc=label, leave=False, file=sys.stderr,
                bar_format="{desc} {bar} {percentage:3.0f}% [{elapsed}<{remaining}]")
 
     def update(fraction: float) -> None:

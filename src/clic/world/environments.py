@@ -29,13 +29,11 @@ from ..errors import ClicError, InvalidGainError, NonFiniteError, ShapeError, Un
 from ..util.arguments import number, positive, real_array, unit_vector, vector3
 from .profiles import ForceProfile, sample_forces
 
-__all__ = ["KERNEL_ENVIRONMENTS", "WALL_LAWS", "WALL_ROW", "Combined", "Environment",
+__all__ = ["KERNEL_ENVIRONMENTS", "WALL_LAWS", "Combined", "Environment",
            "LinearAnchor", "PrescribedForce", "Spring", "Wall", "as_environment"]
 
-#: the normal laws of a :class:`Wall`
+#: the normal laws of a :class:`Wall` (the kernel names the laws it has as ``WALL_LAWS`` too)
 WALL_LAWS = ("kelvin_voigt", "hunt_crossley")
-#: numbers per wall handed to the kernel: point (3), normal (3), k, d, exponent, mu, v_slip, law
-WALL_ROW = 12
 
 
 def _gain3(name: str, value: ArrayLike) -> NDArray[np.float64]:
@@ -102,10 +100,6 @@ class Environment:
         if not isinstance(other, Environment):
             return NotImplemented
         return Combined((*self.parts, *other.parts))
-
-    def wall_rows(self) -> NDArray[np.float64]:
-        """(walls, WALL_ROW) the walls' numbers, as the kernel reads them."""
-        return np.array([w.row() for w in self.walls], dtype=float).reshape(-1, WALL_ROW)
 
 
 @dataclass(frozen=True)
@@ -217,11 +211,6 @@ class Wall(Environment):
     def walls(self) -> tuple[Wall, ...]:
         """The wall itself, as a one-element tuple."""
         return (self,)
-
-    def row(self) -> list[float]:
-        """The wall's numbers in the kernel's order (:data:`WALL_ROW`)."""
-        return [*self.point, *self.normal, self.stiffness, self.damping, self.exponent,
-                self.mu, self.v_slip, float(WALL_LAWS.index(self.law))]
 
 
 @dataclass(frozen=True)

@@ -30,13 +30,17 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..native.layout import split, width
 from ..util.arguments import positive, vector3, whole
 
-__all__ = ["MAX_DELAY", "NOISE_BLOCK", "MeasurementChain", "Noise", "Sensors", "noise_block",
+__all__ = ["MAX_DELAY", "NOISE", "NOISE_BLOCK", "MeasurementChain", "Noise", "Sensors", "noise_block",
            "ticks"]
 
 #: ticks of noise drawn from one seed (the draws of tick k do not depend on how a loop chunks)
 NOISE_BLOCK = 1000
+#: one tick's draws, as the kernel reads them too (its ``NOISE``, checked equal when it is used):
+#: the encoders' (n), the velocity's (n), the force sensor's (3)
+NOISE = (("q", "n"), ("dq", "n"), ("f", "3"))
 
 
 
@@ -106,8 +110,8 @@ class Sensors:
 
 
 def noise_block(seed: int, block: int, n: int) -> NDArray[np.float64]:
-    """(NOISE_BLOCK, 2n + 3) standard normal draws [n_q, n_dq, n_f] of block ``block``."""
-    return np.random.default_rng((seed, block)).standard_normal((NOISE_BLOCK, 2 * n + 3))
+    """(NOISE_BLOCK, width(NOISE)) standard normal draws of block ``block``."""
+    return np.random.default_rng((seed, block)).standard_normal((NOISE_BLOCK, width(NOISE, n)))
 
 
 @dataclass
@@ -119,8 +123,8 @@ class Noise:
     _cache: dict[int, NDArray[np.float64]] = field(default_factory=dict)
 
     def rows(self, k0: int, count: int) -> NDArray[np.float64]:
-        """(count, 2n + 3) the draws of ticks k0 .. k0 + count - 1."""
-        out = np.empty((count, 2 * self.n + 3))
+        """(count, width(NOISE)) the draws of ticks k0 .. k0 + count - 1."""
+        out = np.empty((count, width(NOISE, self.n)))
         k = k0
         while k < k0 + count:
             block, offset = divmod(k, NOISE_BLOCK)
@@ -156,19 +160,19 @@ class MeasurementChain:
                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """(q_m, dq_m, f_m) of tick k, before the delay."""
         s, n = self.s, q.size
-        draw = self.noise.rows(k, 1)[0]
+        draw = split(NOISE, self.noise.rows(k, 1)[0], n)
         q_m = q.copy()
         quantised = self.res > 0
         q_m[quantised] = self.res[quantised] * np.round(q[quantised] / self.res[quantised])
-        q_m = q_m + s.q_noise * draw[:n]
+        q_m = q_m + s.q_noise * draw["q"]
         if s.velocity_cutoff is not None:
             x = dq.copy() if self._q_prev is None else (q_m - self._q_prev) / self.dt
             self._v = x if self._v is None else self.a_v * self._v + (1 - self.a_v) * x
             dq_m = self._v.copy()
         else:
-            dq_m = dq + s.dq_noise * draw[n:2 * n]
+            dq_m = dq + s.dq_noise * draw["dq"]
         self._q_prev = q_m
-        x_f = f + s.force_bias + s.force_noise * draw[2 * n:]
+        x_f = f + s.force_bias + s.force_noise * draw["f"]
         self._f = x_f if self._f is None else self.a_f * self._f + (1 - self.a_f) * x_f
         return q_m, dq_m, self._f.copy()
 

@@ -1,0 +1,65 @@
+"""Rows that cross the Python/C++ boundary, sliced and packed by name.
+
+A layout is a sequence of ``(name, size)`` parts, size ``"n"`` (one entry per joint), ``"p"``
+(per parameter), ``"3"`` (a 3-vector) or ``"1"`` (a number). The kernel declares each of its
+rows once in ``kernel.hpp`` and exports it (``TELEMETRY``, ``WORLD_OUT``, ``NOISE``, ``WALL``);
+Python reads them by name with these functions, so no offset is written on this side.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import ShapeError
+
+__all__ = ["Layout", "columns", "pack", "split", "width"]
+
+Layout = Iterable[tuple[str, str]]
+
+
+def _size(size: str, n: int, p: int) -> int:
+    return {"n": n, "p": p, "3": 3, "1": 1}[size]
+
+
+def width(layout: Layout, n: int, p: int = 0) -> int:
+    """Entries of one row."""
+    return sum(_size(size, n, p) for _, size in layout)
+
+
+def columns(layout: Layout, n: int, p: int = 0) -> dict[str, slice]:
+    """Name -> the columns of that part in a row."""
+    out, at = {}, 0
+    for name, size in layout:
+        w = _size(size, n, p)
+        out[name] = slice(at, at + w)
+        at += w
+    return out
+
+
+def split(layout: Layout, rows: NDArray, n: int, p: int = 0) -> dict[str, NDArray]:
+    """Row(s) ``(..., width)`` as named parts; a ``"1"`` part loses its last axis."""
+    sizes = dict(layout)
+    return {name: rows[..., cols.start] if sizes[name] == "1" else rows[..., cols]
+            for name, cols in columns(layout, n, p).items()}
+
+
+def pack(layout: Layout, parts: Mapping[str, ArrayLike], n: int, p: int = 0) -> NDArray[np.float64]:
+    """One row from named parts (every part of the layout, no other).
+
+    Raises:
+        ShapeError: for a missing or unknown part, or a part of the wrong size.
+
+    """
+    cols = columns(layout, n, p)
+    if set(parts) != set(cols):
+        raise ShapeError(f"a row needs exactly the parts {sorted(cols)}, got {sorted(parts)}")
+    row = np.empty(width(layout, n, p))
+    for name, c in cols.items():
+        value = np.asarray(parts[name], dtype=float).reshape(-1)
+        if value.size != c.stop - c.start:
+            raise ShapeError(f"part {name!r} has {value.size} entries, expected {c.stop - c.start}")
+        row[c] = value
+    return row
