@@ -572,3 +572,14 @@ def test_a_hunt_crossley_walls_stiffness_is_taken_at_its_exponent():
     k15 = rates[1.5]["the wall's stiffness 1e+05 N/m^1.5"]
     # d f_n / d delta = k e delta^(e - 1) at the least depth (1 mm): 1.5 x 0.001^0.5 of k
     np.testing.assert_allclose(k15 / k1, np.sqrt(1.5 * 1e-3**0.5), rtol=EXACT)
+
+
+def test_result_files_keep_their_format_name(tmp_path: Path) -> None:
+    """The files' schema is a format name, not a module path: files written before the house
+    (``clic.result/2``) load, and new ones are written under the same name."""
+    r = run(get("paper1"), "ct", duration=0.05)
+    path = r.save(tmp_path / "r.npz")
+    with zipfile.ZipFile(path) as archive:
+        schema = np.load(archive.open("schema.npy"))
+    assert str(schema) == "clic.result/2"
+    assert Result.load(path).series["q"].shape == r.series["q"].shape

@@ -155,7 +155,8 @@ def test_the_python_clic_logs_the_kernels_telemetry() -> None:
 
 
 def test_the_kernels_rows_are_the_schemas() -> None:
-    """WORLD_OUT's parts are log series of the same size; NOISE and WALL_LAWS are Python's."""
+    """OUT's, DESIRED's and WORLD_OUT's parts are log series of the same size; NOISE and
+    WALL_LAWS are Python's."""
     from clic.native import kernel
     from clic.sim.recording import LOOP_SERIES
     from clic.world.environments import WALL_LAWS
@@ -163,7 +164,7 @@ def test_the_kernels_rows_are_the_schemas() -> None:
 
     K = kernel()
     schema = dict(LOOP_SERIES)
-    for name, size in K.WORLD_OUT:
+    for name, size in [*K.OUT, *K.DESIRED, *K.WORLD_OUT]:
         assert schema.get(name) == size, name
     assert tuple(map(tuple, K.NOISE)) == NOISE
     assert tuple(K.WALL_LAWS) == WALL_LAWS
@@ -190,3 +191,26 @@ def test_kernel_settings_are_built_by_keyword_only() -> None:
         K.ClicConstants()
     with pytest.raises(TypeError, match="WorldSettings: missing field K"):
         K.WorldSettings(D=np.zeros((3, 3)))
+
+
+def test_both_backends_meet_the_dynamics_protocol() -> None:
+    """Robot and NativeRobot have every Dynamics member, with the protocol's parameters."""
+    import inspect
+
+    from clic.model.dynamics import Dynamics
+    from clic.model.state import Robot
+
+    members = [name for name in vars(Dynamics) if not name.startswith("_")]
+    assert "momentum_remaining" in members and "frame_jacobian3" in members
+    for cls in (Robot, NativeRobot):
+        for name in members:
+            if name == "n":
+                continue
+            want = list(inspect.signature(getattr(Dynamics, name)).parameters)
+            got = list(inspect.signature(getattr(cls, name)).parameters)
+            assert got == want, (cls.__name__, name, got, want)
+    robot = load_robot("five_bar")
+    q, dq = np.array([0.3, 1.1]), np.array([0.2, -0.4])
+    for a, b in zip(robot.momentum_remaining(q, dq), NativeRobot(robot).momentum_remaining(q, dq),
+                    strict=True):
+        assert _rel(b, a) < EXACT_TOL

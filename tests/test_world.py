@@ -32,7 +32,7 @@ needs_native = pytest.mark.skipif(not available(), reason="CLIC_DISABLE_NATIVE=1
 #: the closed loops of the two backends agree to this (the model to EXACT; a loop integrates)
 LOOP = 1e-8
 
-#: every sensor and drive effect on, at the levels of clic.scenarios.realism(1) and beyond
+#: every sensor and drive effect on, at the levels of clic.world.realism.typical_sensors(1) and beyond
 EVERYTHING = dict(
     sensors=Sensors(encoder_counts=2**18, q_noise=1e-5, velocity_cutoff=100.0,
                     force_noise=0.1, force_bias=(0.05, -0.02, 0.0), force_cutoff=200.0,

@@ -162,10 +162,9 @@ def filtered_regressor(robot: Robot, trajectory: SumOfSines | object, period: fl
     t = np.arange(samples) * (period / samples)
     des = sample(trajectory, t)  # type: ignore[arg-type]
     Yp, Z = [], []
-    zero = np.zeros(robot.n)
     dyn = dynamics or robot
     for q, dq in zip(des.q, des.dq, strict=True):
-        _, yp, yo = dyn.regressors(q, dq, zero, zero)
+        yp, yo = dyn.momentum_remaining(q, dq)
         Yp.append(yp)
         Z.append(yo - alpha * yp)
     lp = FirstOrder(alpha, period / samples, Yp[0].shape)
@@ -252,7 +251,8 @@ def design_excitation(
                                f"4 harmonics and evaluations={evaluations} >= 1")
     c = robot.q_ref.copy() if center is None else np.asarray(center, dtype=float).copy()
     limits = limits or ExcitationLimits.for_robot(robot, c)
-    closed = dynamics or robot.create_state()
+    # a state of its own: the search walks the closure far from where the caller left it
+    closed = robot.create_state() if dynamics is None or dynamics is robot else dynamics
     t = np.arange(samples) * (period / samples)
     dense = np.arange(16 * samples) * (period / (16 * samples))  # for the limits, between samples
     rng = np.random.default_rng(seed)

@@ -110,14 +110,15 @@ class NativeCLIC(CLICLoopGains, ImpedanceSetup):
         """Start at t with q_r = q, dq_r = dq and all filters at rest."""
         q, dq, tau_e = self.measured(q, dq, tau_e)
         self.desired = d = self.trajectory(t)
-        self.kernel.reset(q, dq, tau_e, d.q, d.dq, d.ddq)
+        self.kernel.reset(q=q, dq=dq, tau_e=tau_e, q_d=d.q, dq_d=d.dq, ddq_d=d.ddq)
         self._last = None
 
     def step(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> NDArray[np.float64]:
         """Torque for the period starting at t, then the parameter update (compiled)."""
         q, dq, tau_e = self.measured(q, dq, tau_e)
         self.desired = d = self.trajectory(t)
-        u, self._last = self.kernel.step(t, q, dq, tau_e, d.q, d.dq, d.ddq)
+        u, self._last = self.kernel.step(t=t, q=q, dq=dq, tau_e=tau_e, q_d=d.q, dq_d=d.dq,
+                                         ddq_d=d.ddq)
         return u
 
     def finish_run(self, t_last: float, telemetry_row: NDArray[np.float64]) -> None:

@@ -35,6 +35,11 @@ class Dynamics(Protocol):
         """(Slotine-Li Y, momentum Y_p, remaining Y_o) on the base parameters."""
         ...
 
+    def momentum_remaining(self, q: ArrayLike, dq: ArrayLike
+                           ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(momentum Y_p, remaining Y_o) on the base parameters: what the filtered regressor needs."""
+        ...
+
     def full_configuration(self, q: ArrayLike) -> NDArray[np.float64]:
         """The tree configuration x at q (passive joints solved)."""
         ...

@@ -1,9 +1,9 @@
-"""The compiled twin of a :class:`clic.model.description.Robot`: the same model, evaluated in C++.
+"""The compiled twin of a :class:`clic.model.state.Robot`: the same model, evaluated in C++.
 
 The kernel's model is made once per :class:`~clic.model.description.RobotModel` (its Pinocchio model
 serialised, its closure point frames, base columns, tolerances and reference assembly, all read
 from the description's public fields) and shared; each :class:`NativeRobot` is a state of it,
-as a :class:`~clic.model.description.Robot` is of the description. Only the per-tick quantities are
+as a :class:`~clic.model.state.Robot` is of the description. Only the per-tick quantities are
 compiled: the regressors (Slotine-Li, momentum, remaining) on the base columns, the full
 configuration, the frame Jacobian and the forward dynamics. Everything else (base parameters,
 parametrisations, checks) stays in Python; ``tests/test_native.py`` checks both against each
@@ -103,16 +103,22 @@ class NativeRobot:
                    ) -> tuple[NDArray, NDArray, NDArray]:
         """Slotine-Li Y, momentum Y_p and remaining Y_o on the base parameters."""
         q, dq = self._vec("q", q), self._vec("dq", dq)
-        Y, Yp, Yo = self.state.regressors(q, dq, self._vec("phi1", phi1), self._vec("phi2", phi2),
-                                          True)
+        Y, Yp, Yo = self.state.regressors(q=q, dq=dq, phi1=self._vec("phi1", phi1),
+                                          phi2=self._vec("phi2", phi2), with_W=True)
         return (finite_output("regressor", Y, q, dq), finite_output("momentum_regressor", Yp, q, dq),
                 finite_output("remaining_regressor", Yo, q, dq))
 
     def regressor(self, q: ArrayLike, dq: ArrayLike, phi1: ArrayLike, phi2: ArrayLike) -> NDArray:
         """Slotine-Li regressor on the base parameters, as :meth:`Robot.regressor`."""
         q, dq = self._vec("q", q), self._vec("dq", dq)
-        Y = self.state.regressors(q, dq, self._vec("phi1", phi1), self._vec("phi2", phi2), False)[0]
+        Y = self.state.regressors(q=q, dq=dq, phi1=self._vec("phi1", phi1),
+                                  phi2=self._vec("phi2", phi2), with_W=False)[0]
         return finite_output("regressor", Y, q, dq)
+
+    def momentum_remaining(self, q: ArrayLike, dq: ArrayLike) -> tuple[NDArray, NDArray]:
+        """(momentum Y_p, remaining Y_o) on the base parameters (one kinematic pass)."""
+        zero = np.zeros(self.n)
+        return self.regressors(q, dq, zero, zero)[1:]
 
     def full_configuration(self, q: ArrayLike) -> NDArray[np.float64]:
         """Tree configuration x at q, as :meth:`Robot.full_configuration`."""
@@ -141,8 +147,8 @@ class NativeRobot:
 
     def forward_dynamics(self, q: ArrayLike, dq: ArrayLike, tau: ArrayLike) -> NDArray[np.float64]:
         """Acceleration ddq of M ddq + C dq + g + F = tau, as :meth:`Robot.forward_dynamics`."""
-        return self.state.forward_dynamics(self._vec("q", q), self._vec("dq", dq),
-                                           self._vec("tau", tau))
+        return self.state.forward_dynamics(q=self._vec("q", q), dq=self._vec("dq", dq),
+                                           tau=self._vec("tau", tau))
 
     def __repr__(self) -> str:
         return f"NativeRobot({self.description.name!r}, n={self.n})"

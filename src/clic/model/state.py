@@ -351,6 +351,11 @@ class Robot:
         return (self.regressor(q, dq, phi1, phi2), self.momentum_regressor(q, dq),
                 self.remaining_regressor(q, dq))
 
+    def momentum_remaining(self, q: ArrayLike, dq: ArrayLike
+                           ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(momentum Y_p, remaining Y_o) on the base parameters: what the filtered regressor needs."""
+        return self.momentum_regressor(q, dq), self.remaining_regressor(q, dq)
+
     def momentum_regressor(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         """Y_p with ``Y_p @ theta == M(q) dq`` (the momentum; no friction part)."""
         q, dq = self._check("q", q), self._check("dq", dq)

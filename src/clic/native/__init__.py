@@ -124,7 +124,7 @@ def use_native(backend: str) -> bool:
     """Resolve a ``backend`` argument to compiled (True) or Python (False).
 
     Raises:
-        InvalidGainError: for an unknown backend name.
+        UnknownNameError: for an unknown backend name.
         NativeUnavailableError: for ``"native"`` when the kernel is not usable here.
 
     """

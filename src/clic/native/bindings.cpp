@@ -130,6 +130,9 @@ NB_MODULE(_kernel, m) {
   m.attr("PINOCCHIO_VERSION") = CLIC_PINOCCHIO_VERSION;
   m.attr("TELEMETRY") = export_layout(clic::TELEMETRY);
   m.attr("WORLD_OUT") = export_layout(clic::WORLD_OUT);
+  m.attr("OUT") = export_layout(clic::OUT);
+  m.attr("DESIRED") = export_layout(clic::DESIRED);
+  m.attr("STAGE") = export_layout(clic::STAGE);
   m.attr("NOISE") = export_layout(clic::NOISE);
   m.attr("WALL") = export_layout(clic::WALL);
   nb::list laws;
@@ -204,7 +207,7 @@ NB_MODULE(_kernel, m) {
       .field("v_c", &WorldSettings::v_c)
       .done();
 
-  nb::class_<clic::Model>(m, "Model", "The immutable description of a robot (clic.model.RobotModel).")
+  nb::class_<clic::Model>(m, "Model", "The immutable description of a robot (clic.model.description.RobotModel).")
       .def(nb::new_([](const nb::bytes& text, int n, std::vector<int> ind, std::vector<int> pas,
                        std::vector<int> rev, std::vector<std::pair<int, int>> pairs,
                        const Vec& damping, std::vector<int> fric, std::vector<int> ii,
@@ -268,7 +271,7 @@ NB_MODULE(_kernel, m) {
            },
            "q"_a, "frame"_a, "(J3, p): the frame's linear Jacobian and its world position");
 
-  nb::class_<clic::Clic>(m, "Clic", "The CLIC tick (clic.controllers.clic.CLIC), compiled.")
+  nb::class_<clic::Clic>(m, "Clic", "The CLIC tick (clic.control.clic.CLIC), compiled.")
       .def(nb::new_([](clic::Robot& robot, clic::ClicConstants constants) {
              return new clic::Clic(&robot, std::move(constants));
            }),
@@ -315,11 +318,12 @@ NB_MODULE(_kernel, m) {
           const size_t tw = clic::telemetry_width(plant.n, ctrl.p);
           clic::ChunkIO io{k0, count, ticks, substeps, frame, dt,
                            buffer(q, n, "q"), buffer(dq, n, "dq"), buffer(u_prev, n, "u_prev"),
-                           buffer(desired, c * 3 * n, "desired"),
+                           buffer(desired, c * clic::width(clic::DESIRED, plant.n), "desired"),
                            optional_buffer(f_tick, c * 3, "f_tick"),
-                           optional_buffer(f_stage, c * substeps * 9, "f_stage"),
+                           optional_buffer(f_stage, c * substeps * clic::width(clic::STAGE, 0), "f_stage"),
                            optional_buffer(noise, c * clic::width(clic::NOISE, plant.n), "noise"),
-                           buffer(out, c * 3 * n, "out"), buffer(u_out, c * n, "u_out"),
+                           buffer(out, c * clic::width(clic::OUT, plant.n), "out"),
+                           buffer(u_out, c * n, "u_out"),
                            buffer(tau_out, c * n, "tau_out"), buffer(telem, c * tw, "telem"),
                            buffer(world_out, c * clic::width(clic::WORLD_OUT, plant.n), "world_out"),
                            done.data()};

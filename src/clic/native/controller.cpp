@@ -1,5 +1,5 @@
-// The CLIC controller: clic.controllers.clic.CLIC with clic.impedance.ReferenceGenerator,
-// clic.filters.FirstOrder and clic.excitation.{SlidingWindow, Excitation}.
+// The CLIC controller: clic.control.clic.CLIC with clic.control.impedance.ReferenceGenerator,
+// clic.control.filters.FirstOrder and clic.control.excitation.{SlidingWindow, Excitation}.
 #include <Eigen/Eigenvalues>
 
 #include <cmath>

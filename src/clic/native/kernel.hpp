@@ -1,14 +1,14 @@
 // clic's compiled kernel: the robot model, the CLIC tick and the sampled-data loop in C++.
 //
 // The same mathematics as the Python reference implementation, line for line:
-//   Model      <-> clic.model.RobotModel (the immutable description: Pinocchio model, index
+//   Model      <-> clic.model.description.RobotModel (the immutable description: Pinocchio model, index
 //                  sets, closure point frames, base columns, tolerances, reference assembly)
-//   Robot      <-> clic.model.Robot (one user's state: Pinocchio data and the assembly; the
+//   Robot      <-> clic.model.state.Robot (one user's state: Pinocchio data and the assembly; the
 //                  tangent map, acceleration bias, polarised Slotine-Li / momentum / remaining
 //                  regressors and forward dynamics computed with it)
-//   Clic       <-> clic.controllers.clic.CLIC with clic.impedance.ReferenceGenerator,
-//                  clic.filters.FirstOrder and clic.excitation.{SlidingWindow, Excitation}
-//   simulate   <-> clic.sim.Simulator.run (RK4, torque held, f_e at every stage), by chunks
+//   Clic       <-> clic.control.clic.CLIC with clic.control.impedance.ReferenceGenerator,
+//                  clic.control.filters.FirstOrder and clic.control.excitation.{SlidingWindow, Excitation}
+//   simulate   <-> clic.sim.simulator.Simulator.run (RK4, torque held, f_e at every stage), by chunks
 // Every constant (tolerances, matrix exponentials, filter weights, base columns, ...) is
 // computed in Python and handed over; this code only does the per-tick arithmetic.
 // tests/test_native.py checks it against the Python implementation to 1e-10.
@@ -83,7 +83,7 @@ struct Tolerances {
   int max_newton, max_continuation_solves;
 };
 
-// -- a solved configuration of the tree (clic.closure.Assembly) ------------------------------
+// -- a solved configuration of the tree (clic.model.closure.Assembly) ------------------------------
 struct Asm {
   Vec q, x;          // independent coordinates, tree configuration
   Mat S;             // tangent map
@@ -92,7 +92,7 @@ struct Asm {
 };
 double kappa(const Asm& s);
 
-// -- the immutable description (clic.model.RobotModel) ------------------------------------
+// -- the immutable description (clic.model.description.RobotModel) ------------------------------------
 struct Model {
   pinocchio::Model model;
   int n = 0, nv = 0, pb = 0;
@@ -115,7 +115,7 @@ struct Model {
   void check_frame(int fid) const;
 };
 
-// -- one user's state and the per-tick model quantities (clic.model.Robot) ------------------
+// -- one user's state and the per-tick model quantities (clic.model.state.Robot) ------------------
 struct Robot {
   std::shared_ptr<const Model> mp;
   const Model& M;
@@ -169,7 +169,7 @@ struct Robot {
 
 // -- layouts: every row that crosses the boundary is declared once here, as a list of named
 // parts, and exported to Python as clic.native._kernel.<NAME> [(name, size)], which slices and
-// packs the rows by name (clic.native.columns). size: 'n' joints, 'p' parameters, '3' a
+// packs the rows by name (clic.native.layout). size: 'n' joints, 'p' parameters, '3' a
 // 3-vector, '1' a number. id: the part's enumerator in its layout's enum below.
 struct Field {
   const char* name;
@@ -186,19 +186,31 @@ std::vector<int> offsets(const Layout& layout, int n, int p = 0);
 enum TelemetryId { Q_R, DQ_R, THETA_HAT, E2, BETA, E_P, LAMBDA_MIN, T_E, REARMS };
 extern const Layout TELEMETRY;
 int telemetry_width(int n, int p);
+// the plant's state the loop logs at every tick, and the desired motion it reads per tick
+enum OutId { OUT_Q, OUT_DQ, OUT_DDQ };
+extern const Layout OUT;
+enum DesiredId { Q_D, DQ_D, DDQ_D };
+extern const Layout DESIRED;
+// the environment's time part c(t) at one RK4 step's stage times t, t + h/2, t + h (per
+// substep of a tick; f_tick holds c at the tick itself, one 3-vector)
+enum StageId { STAGE_START, STAGE_MIDDLE, STAGE_END };
+extern const Layout STAGE;
 // what the loop logs of the world at every tick (loop.cpp): what the controller got, the command,
 // the measured and true force, the frame's position and velocity
 enum WorldOutId { Q_MEAS, DQ_MEAS, U_CMD, F_E_MEAS, F_E, P_FRAME, V_FRAME };
 extern const Layout WORLD_OUT;
-// one tick's standard normal draws of the sensors (clic.world.sensors.NOISE_PARTS)
+// one tick's standard normal draws of the sensors (clic.world.sensors.NOISE, which the Python
+// reference needs without the kernel: compared with this one before a compiled run)
 enum NoiseId { NOISE_Q, NOISE_DQ, NOISE_F };
 extern const Layout NOISE;
-// one wall (clic.world.environments.Wall): law is the index of its name in WALL_LAWS
+// one wall (clic.world.environments.Wall): law is the index of its name in WALL_LAWS (which
+// clic.world.environments.WALL_LAWS names too, for the Python reference: read from here when a
+// wall crosses into the kernel)
 enum WallId { WALL_POINT, WALL_NORMAL, WALL_K, WALL_D, WALL_EXPONENT, WALL_MU, WALL_V_SLIP, WALL_LAW };
 extern const Layout WALL;
 extern const std::vector<const char*> WALL_LAWS;
 
-// -- the CLIC controller (clic.controllers.clic.CLIC) ------------------------------------------
+// -- the CLIC controller (clic.control.clic.CLIC) ------------------------------------------
 // everything the Python side computes once; bound with named fields and built by keyword
 // (bindings.cpp: every field given, no other), so no two numbers can change places
 struct ClicConstants {
@@ -262,7 +274,7 @@ struct Clic {
   void telemetry(double* out) const;
 };
 
-// -- the world around the loop (clic.world, clic.sensors, clic.plant): environment, sensors,
+// -- the world around the loop (clic.world.environments, sensors, drives, plant): environment, sensors,
 // drives, Coulomb friction; settings from Python, the state carried from chunk to chunk -------
 struct WorldSettings {     // bound with named fields and built by keyword, as ClicConstants
   Mat K, D;                 // (3, 3) linear part -K p - D v of the environment

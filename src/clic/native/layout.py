@@ -15,25 +15,26 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ShapeError
 
-__all__ = ["Layout", "columns", "pack", "split", "width"]
+__all__ = ["Layout", "columns", "pack", "pack_rows", "part_size", "split", "width"]
 
 Layout = Iterable[tuple[str, str]]
 
 
-def _size(size: str, n: int, p: int) -> int:
+def part_size(size: str, n: int, p: int = 0) -> int:
+    """Entries of a part of size ``size`` ("n", "p", "3" or "1")."""
     return {"n": n, "p": p, "3": 3, "1": 1}[size]
 
 
 def width(layout: Layout, n: int, p: int = 0) -> int:
     """Entries of one row."""
-    return sum(_size(size, n, p) for _, size in layout)
+    return sum(part_size(size, n, p) for _, size in layout)
 
 
 def columns(layout: Layout, n: int, p: int = 0) -> dict[str, slice]:
     """Name -> the columns of that part in a row."""
     out, at = {}, 0
     for name, size in layout:
-        w = _size(size, n, p)
+        w = part_size(size, n, p)
         out[name] = slice(at, at + w)
         at += w
     return out
@@ -63,3 +64,24 @@ def pack(layout: Layout, parts: Mapping[str, ArrayLike], n: int, p: int = 0) -> 
             raise ShapeError(f"part {name!r} has {value.size} entries, expected {c.stop - c.start}")
         row[c] = value
     return row
+
+
+def pack_rows(layout: Layout, parts: Mapping[str, ArrayLike], count: int, n: int,
+              p: int = 0, what: str = "a row") -> NDArray[np.float64]:
+    """``(count, width)`` C-contiguous rows from named parts of ``count`` rows each.
+
+    Raises:
+        ShapeError: for a missing or unknown part, or a part of the wrong shape (naming ``what``).
+
+    """
+    cols = columns(layout, n, p)
+    if set(parts) != set(cols):
+        raise ShapeError(f"{what} needs exactly the parts {sorted(cols)}, got {sorted(parts)}")
+    rows = np.empty((count, width(layout, n, p)))
+    for name, c in cols.items():
+        value = np.asarray(parts[name], dtype=float)
+        if value.shape != (count, c.stop - c.start):
+            raise ShapeError(f"{what}: {name} has shape {value.shape}, expected "
+                             f"{(count, c.stop - c.start)}")
+        rows[:, c] = value
+    return rows

@@ -1,7 +1,8 @@
-// The sampled-data loop of clic.sim.Simulator.run for a CLIC controller, by chunks of ticks
-// (clic.native.loop drives it: progress, Ctrl-C, bounded memory and the plant's changes
-// between chunks), and the world around it (World: clic.world's walls and springs,
-// clic.sensors' MeasurementChain and ActuatorChain, clic.plant's Coulomb friction).
+// The sampled-data loop of clic.sim.simulator.Simulator.run for a CLIC controller, by chunks of ticks
+// (clic.sim.native_loop drives it: progress, Ctrl-C, bounded memory and the plant's changes
+// between chunks), and the world around it (World: clic.world.environments' walls and springs,
+// clic.world.sensors' MeasurementChain, clic.world.drives' ActuatorChain, clic.world.plant's Coulomb
+// friction).
 //   desired: (count, 3n) q_d, dq_d, ddq_d
 //   f_tick:  (count, 3) the environment's time part c(t) at every tick; f_stage: (count,
 //            substeps, 3, 3) at the RK4 stage times t + j h + {0, h/2, h}, exactly as the Python
@@ -23,6 +24,10 @@ namespace clic {
 const Layout WORLD_OUT = {{"q_meas", 'n', Q_MEAS}, {"dq_meas", 'n', DQ_MEAS}, {"u_cmd", 'n', U_CMD},
                           {"f_e_meas", '3', F_E_MEAS}, {"f_e", '3', F_E},
                           {"p_frame", '3', P_FRAME}, {"v_frame", '3', V_FRAME}};
+const Layout OUT = {{"q", 'n', OUT_Q}, {"dq", 'n', OUT_DQ}, {"ddq", 'n', OUT_DDQ}};
+const Layout DESIRED = {{"q_d", 'n', Q_D}, {"dq_d", 'n', DQ_D}, {"ddq_d", 'n', DDQ_D}};
+const Layout STAGE = {{"start", '3', STAGE_START}, {"middle", '3', STAGE_MIDDLE},
+                      {"end", '3', STAGE_END}};
 const Layout NOISE = {{"q", 'n', NOISE_Q}, {"dq", 'n', NOISE_DQ}, {"f", '3', NOISE_F}};
 const Layout WALL = {{"point", '3', WALL_POINT}, {"normal", '3', WALL_NORMAL}, {"k", '1', WALL_K},
                      {"d", '1', WALL_D}, {"exponent", '1', WALL_EXPONENT}, {"mu", '1', WALL_MU},
@@ -60,7 +65,7 @@ World::World(std::shared_ptr<const Model> plant_model, WorldSettings settings)
   ring_u.setZero(n, s.delay_u + 1);
 }
 
-// clic.world: f = c(t) - K p - D v + the walls' forces (Wall.contact_force)
+// clic.world.environments: f = c(t) - K p - D v + the walls' forces (Wall.contact_force)
 Eigen::Vector3d World::force(const Eigen::Vector3d& c, const Eigen::Vector3d& p,
                              const Eigen::Vector3d& v) const {
   Eigen::Vector3d f = c;
@@ -100,7 +105,7 @@ Eigen::Vector3d World::force(const Eigen::Vector3d& c, const Eigen::Vector3d& p,
   return f;
 }
 
-// clic.sensors.MeasurementChain.measure, then .delayed
+// clic.world.sensors.MeasurementChain.measure, then .delayed
 void World::measure(const Vec& q, const Vec& dq, const Eigen::Vector3d& f, const double* noise,
                     double dt, int fid, bool has_force, Vec& qc, Vec& dqc, Vec& tauc,
                     Eigen::Vector3d& fc) {
@@ -141,7 +146,7 @@ void World::measure(const Vec& q, const Vec& dq, const Eigen::Vector3d& f, const
   fc = ring_f.col(old);
 }
 
-// clic.sensors.ActuatorChain.apply
+// clic.world.drives.ActuatorChain.apply
 void World::apply(const Vec& u_cmd, double dt, Vec& u) {
   const int slots = s.delay_u + 1;
   ring_u.col((int)(commanded % slots)) = u_cmd;
@@ -156,7 +161,7 @@ void World::apply(const Vec& u_cmd, double dt, Vec& u) {
   has_applied = true;
 }
 
-// clic.plant.Plant.coulomb_torque
+// clic.world.plant.Plant.coulomb_torque
 void World::coulomb_torque(const Vec& dq, Vec& out) const {
   if (!s.coulomb.size()) {
     out.setZero(dq.size());
@@ -169,7 +174,9 @@ void simulate(Robot& P, Clic& C, World& W, const ChunkIO& io) {
   using MapVec = Eigen::Map<const Vec>;
   using V3 = Eigen::Vector3d;
   const int n = P.n, tw = telemetry_width(n, C.p), ww = width(WORLD_OUT, n), nw = width(NOISE, n);
-  const std::vector<int> wat = offsets(WORLD_OUT, n);
+  const std::vector<int> wat = offsets(WORLD_OUT, n), oat = offsets(OUT, n),
+                         dat = offsets(DESIRED, n), sat = offsets(STAGE, n);
+  const int ow = width(OUT, n), dw = width(DESIRED, n), sw = width(STAGE, n);
   const double h = io.dt / io.substeps;
   const bool env = io.f_tick != nullptr;
   io.done[0] = 0;
@@ -204,10 +211,10 @@ void simulate(Robot& P, Clic& C, World& W, const ChunkIO& io) {
     io.done[1] = k;
     tau_at(q, dq, env ? io.f_tick + 3L * i : nullptr, tau_e);
     if (!env) p.setZero(), v.setZero(), f.setZero();
-    const double* d = io.desired + 3L * n * i;
-    qd = MapVec(d, n);
-    dqd = MapVec(d + n, n);
-    ddqd = MapVec(d + 2 * n, n);
+    const double* d = io.desired + (long)dw * i;
+    qd = MapVec(d + dat[Q_D], n);
+    dqd = MapVec(d + dat[DQ_D], n);
+    ddqd = MapVec(d + dat[DDQ_D], n);
     if (io.noise) {
       W.measure(q, dq, f, io.noise + (long)nw * i, io.dt, io.fid, env, qc, dqc, tauc, fc);
     } else {
@@ -222,9 +229,10 @@ void simulate(Robot& P, Clic& C, World& W, const ChunkIO& io) {
     tau_c = tau_e + coul;
     P.forward_dynamics2(q, dq, (k == 0 ? u : u_prev) + tau_c, u + tau_c, ddq, a1);
     u_prev = u;
-    Eigen::Map<Vec>(io.out + 3L * n * i, n) = q;
-    Eigen::Map<Vec>(io.out + 3L * n * i + n, n) = dq;
-    Eigen::Map<Vec>(io.out + 3L * n * i + 2 * n, n) = ddq;
+    double* o = io.out + (long)ow * i;
+    Eigen::Map<Vec>(o + oat[OUT_Q], n) = q;
+    Eigen::Map<Vec>(o + oat[OUT_DQ], n) = dq;
+    Eigen::Map<Vec>(o + oat[OUT_DDQ], n) = ddq;
     Eigen::Map<Vec>(io.u_out + (long)n * i, n) = u;
     Eigen::Map<Vec>(io.tau_out + (long)n * i, n) = tau_e;
     double* wo = io.world_out + (long)ww * i;
@@ -239,24 +247,24 @@ void simulate(Robot& P, Clic& C, World& W, const ChunkIO& io) {
     io.done[0] = i + 1;
     if (k == io.ticks - 1) break;
     for (int j = 0; j < io.substeps; ++j) {  // Simulator._rk4
-      const double* fs = env ? io.f_stage + 9L * (io.substeps * (long)i + j) : nullptr;
+      const double* fs = env ? io.f_stage + (long)sw * (io.substeps * (long)i + j) : nullptr;
       if (j == 0) {
         k1a = a1;
       } else {
-        stage(q, dq, fs, tau_s);
+        stage(q, dq, fs ? fs + sat[STAGE_START] : nullptr, tau_s);
         P.forward_dynamics(q, dq, u + tau_s, k1a);
       }
       q2 = q + 0.5 * h * dq;
       v2 = dq + 0.5 * h * k1a;
-      stage(q2, v2, fs ? fs + 3 : nullptr, tau_s);
+      stage(q2, v2, fs ? fs + sat[STAGE_MIDDLE] : nullptr, tau_s);
       P.forward_dynamics(q2, v2, u + tau_s, k2a);
       q3 = q + 0.5 * h * v2;
       v3 = dq + 0.5 * h * k2a;
-      stage(q3, v3, fs ? fs + 3 : nullptr, tau_s);
+      stage(q3, v3, fs ? fs + sat[STAGE_MIDDLE] : nullptr, tau_s);
       P.forward_dynamics(q3, v3, u + tau_s, k3a);
       q4 = q + h * v3;
       v4 = dq + h * k3a;
-      stage(q4, v4, fs ? fs + 6 : nullptr, tau_s);
+      stage(q4, v4, fs ? fs + sat[STAGE_END] : nullptr, tau_s);
       P.forward_dynamics(q4, v4, u + tau_s, k4a);
       q += h / 6 * (dq + 2 * v2 + 2 * v3 + v4);
       dq += h / 6 * (k1a + 2 * k2a + 2 * k3a + k4a);

@@ -1,5 +1,5 @@
-// The robot model in independent coordinates: clic.model.RobotModel (Model) and clic.model.Robot
-// with clic.closure.ClosureSet (Robot: one state).
+// The robot model in independent coordinates: clic.model.description.RobotModel (Model) and clic.model.state.Robot
+// with clic.model.closure.ClosureSet (Robot: one state).
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -185,7 +185,7 @@ bool Robot::solve(const Vec& q, const Vec& x_guess, const Mat* S_prev) {
   return true;
 }
 
-// clic.closure._walk: predictor-corrector continuation from `from` to q; the result in w
+// clic.model.closure._walk: predictor-corrector continuation from `from` to q; the result in w
 bool Robot::walk(const Asm& from, const Vec& q) {
   w = from;
   as_delta = q - from.q;
@@ -231,7 +231,7 @@ bool Robot::walk(const Asm& from, const Vec& q) {
   return true;
 }
 
-// clic.closure.continuation: from the current assembly, else from the reference one
+// clic.model.closure.continuation: from the current assembly, else from the reference one
 void Robot::assemble(const Vec& q) {
   const double jump = (q - a.q).cwiseAbs().maxCoeff();
   std::ostringstream msg;

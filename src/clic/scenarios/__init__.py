@@ -40,7 +40,7 @@ def get(name: str) -> Scenario:
     The names: ``paper1``, ``paper2``, ``five_bar_wall``, ``panda_surface``, ``panda_payload``.
 
     Raises:
-        InvalidGainError: for an unknown name (lists the known ones).
+        UnknownNameError: for an unknown name (lists the known ones).
 
     """
     if not isinstance(name, str) or name not in SCENARIOS:

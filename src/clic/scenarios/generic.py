@@ -137,7 +137,8 @@ def generic_scenario(robot_name: str, frame: str | None = None, duration: float 
       ``"ignore"``: the guard does not bound the torque (the limits are not the drives').
 
     Raises:
-        InvalidGainError: for an unknown ``excitation`` or ``effort_limits``.
+        UnknownNameError: for an unknown ``excitation`` or ``effort_limits``.
+        InvalidGainError: for a ``home`` with an excitation other than ``"none"``.
         UrdfError: for effort limits below the gravity torque at the start (placeholders),
             naming the joint, both torques and the way out.
 

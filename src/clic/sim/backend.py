@@ -89,7 +89,7 @@ def resolve(backend: str | Backend) -> Backend:
     """``backend`` as a :class:`Backend`, resolved once.
 
     Raises:
-        InvalidGainError: for an unknown name.
+        UnknownNameError: for an unknown name.
         NativeUnavailableError: for ``"native"`` when the kernel is not usable here.
 
     """

@@ -24,7 +24,7 @@ from ..control.trajectory import sample
 from ..errors import ClicError, NativeUnavailableError, ShapeError, SimulationError
 from ..model.native_robot import NativeRobot, kernel_model
 from ..native import kernel
-from ..native.layout import pack, split, width
+from ..native.layout import pack, pack_rows, split, width
 from ..world.environments import Environment, Wall
 from ..world.plant import Plant, PlantTruth
 from ..world.sensors import NOISE, Noise, Sensors
@@ -61,11 +61,12 @@ class LoopHost(Protocol):
         """The error of a run that failed at time t (with the likely cause if it diverged)."""
 
 
-def _forces(sim: LoopHost, t: NDArray, ticks: int) -> tuple[NDArray | None, NDArray | None]:
+def _forces(sim: LoopHost, K: object, t: NDArray, ticks: int
+            ) -> tuple[NDArray | None, NDArray | None]:
     """The environment's time part c(t) at the ticks ``t`` and their RK4 stage times.
 
-    The stage times are t + j h + {0, h/2, h}. The run's last tick has no RK4 period: its
-    stage rows stay zero (not evaluated).
+    The stage times are t + j h + {0, h/2, h} (the kernel's STAGE layout, one row per substep
+    j). The run's last tick has no RK4 period: its stage rows stay zero (not evaluated).
     """
     env = sim.environment
     if env is None:
@@ -73,10 +74,13 @@ def _forces(sim: LoopHost, t: NDArray, ticks: int) -> tuple[NDArray | None, NDAr
     dt, sub = sim.dt, sim.substeps
     h = dt / sub
     periods = t[t < (ticks - 1.5) * dt]  # every tick but the run's last
-    tj = periods[:, None] + np.arange(sub) * h  # (periods, substeps)
-    stages = np.zeros((t.size, sub, 3, 3))
-    stages[:periods.size] = env.time_part(np.stack([tj, tj + 0.5 * h, tj + h], axis=-1))
-    return np.ascontiguousarray(env.time_part(t), dtype=float), stages
+    tj = (periods[:, None] + np.arange(sub) * h).reshape(-1)  # (periods x substeps)
+    times = {"start": tj, "middle": tj + 0.5 * h, "end": tj + h}
+    stages = np.zeros((t.size * sub, width(K.STAGE, 0)))
+    stages[:tj.size] = pack_rows(K.STAGE, {name: env.time_part(times[name]) for name in times},
+                                 tj.size, 0, what="the force profile at the RK4 stages")
+    return (np.ascontiguousarray(env.time_part(t), dtype=float),
+            stages.reshape(t.size, sub, width(K.STAGE, 0)))
 
 
 def _wall_row(K: object, wall: Wall) -> NDArray[np.float64]:
@@ -154,11 +158,10 @@ def run_native(sim: LoopHost, q0: NDArray, dq0: NDArray, ticks: int,
         # what the user supplies is checked before it crosses into the kernel: the chunk stops
         # before the first tick with a non-finite input, which then fails as in the Python loop
         try:
-            desired = np.ascontiguousarray(np.hstack(sample(ctrl.trajectory, t)), dtype=float)
-            if desired.shape != (count, 3 * n):
-                raise ShapeError(f"the desired trajectory has shape {desired.shape}, expected "
-                                 f"{(count, 3 * n)}")
-            f_tick, f_stage = _forces(sim, t, ticks)
+            d = sample(ctrl.trajectory, t)
+            desired = pack_rows(K.DESIRED, {"q_d": d.q, "dq_d": d.dq, "ddq_d": d.ddq}, count, n,
+                                what="the desired trajectory")
+            f_tick, f_stage = _forces(sim, K, t, ticks)
             if f_tick is not None and f_tick.shape != (count, 3):
                 raise ShapeError(f"the force profile returned shape {f_tick.shape[1:]} per "
                                  "instant, expected (3,) [N]")
@@ -178,7 +181,7 @@ def run_native(sim: LoopHost, q0: NDArray, dq0: NDArray, ticks: int,
         t, desired = t[:count], desired[:count]
         if f_tick is not None and f_stage is not None:
             f_tick, f_stage = np.ascontiguousarray(f_tick[:count]), np.ascontiguousarray(f_stage[:count])
-        out = np.zeros((count, 3 * n))
+        out = np.zeros((count, width(K.OUT, n)))
         u, tau_e = np.zeros((count, n)), np.zeros((count, n))
         tel = np.zeros((count, width(K.TELEMETRY, n, p)))
         wout = np.zeros((count, ww))
@@ -193,12 +196,12 @@ def run_native(sim: LoopHost, q0: NDArray, dq0: NDArray, ticks: int,
         except ClicError as exc:
             failed = exc
         rows = int(done[0])
-        sim.check_guard(k0, out[:rows, :n], out[:rows, n:2 * n], u[:rows])  # the first violation wins
+        state = split(K.OUT, out, n)
+        sim.check_guard(k0, state["q"][:rows], state["dq"][:rows], u[:rows])  # the first violation wins
         if failed is not None:
             raise sim.failure(int(done[1]) * dt, str(failed), diverged=ran_away(failed)) from failed
-        series = {"t": t, "q": out[:, :n], "dq": out[:, n:2 * n], "ddq": out[:, 2 * n:], "u": u,
-                  "tau_e": tau_e, "q_d": desired[:, :n], "dq_d": desired[:, n:2 * n],
-                  "ddq_d": desired[:, 2 * n:], **split(K.WORLD_OUT, wout, n),
+        series = {"t": t, **state, "u": u, "tau_e": tau_e, **split(K.DESIRED, desired, n),
+                  **split(K.WORLD_OUT, wout, n),
                   "theta_plant": np.broadcast_to(sim.truth.theta[phase], (count, p))}
         series["e"] = imp.error(series["q"], series["dq"], series["ddq"], series["q_d"],
                                 series["dq_d"], series["ddq_d"], tau_e)

@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InvalidGainError, NonFiniteError, ShapeError, SimulationError
+from ..native.layout import part_size
 from ..util.arguments import check_allocation
 from .metrics import MetricsAccumulator
 
@@ -117,7 +118,7 @@ def check_schema(rows: dict[str, NDArray]) -> None:
     for name, size in LOOP_SERIES + CONTROLLER_SERIES:
         if size == "p" and p == 0:
             continue
-        want = (count,) if size == "1" else (count, {"n": n, "p": p, "3": 3}[size])
+        want = (count,) if size == "1" else (count, part_size(size, n, p))
         if rows[name].shape != want:
             raise SimulationError(f"the series {name!r} has shape {rows[name].shape}, expected {want}")
 

@@ -34,7 +34,7 @@ from .recording import REQUIRED
 __all__ = ["REQUIRED", "SCHEMA", "Result"]
 
 #: the file format written by :meth:`Result.save` (1: without theta_plant and digest)
-SCHEMA = "clic.sim.result/2"
+SCHEMA = "clic.result/2"  # the files' format name: not a module path, never renamed
 # deflate cannot expand data by more than about 1032:1; a member claiming more is forged
 _DEFLATE_MAX_RATIO = 1100
 _READ_CHUNK = 1 << 22  # [bytes]

@@ -51,7 +51,7 @@ class Scenario:
         robot_kwargs: extra arguments of :func:`clic.load_robot` (locked joints).
         task: the task part of ``trajectory`` when an excitation is mixed in (None: the
             trajectory is the task), to measure what the excitation costs the task.
-        sensors, actuators: :class:`~clic.world.sensors.Sensors`, :class:`~clic.world.sensors.Actuators`
+        sensors, actuators: :class:`~clic.world.sensors.Sensors`, :class:`~clic.world.drives.Actuators`
             (None: ideal); changes: what the plant has that the model has not
             (:class:`~clic.world.plant.PlantChanges`, None: the plant is the URDF).
         guard: the divergence guard of its runs (:class:`~clic.sim.guard.DivergenceGuard`, None:
@@ -100,7 +100,7 @@ def with_realism(scenario: Scenario, **settings: object) -> Scenario:
     friction on every joint of the plant. None keeps the scenario's.
 
     Raises:
-        InvalidGainError: for a setting that is not one (the message lists them).
+        UnknownNameError: for a setting that is not one (the message lists them).
 
     """
     unknown = sorted(set(settings) - set(REALISM))

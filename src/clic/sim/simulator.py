@@ -71,7 +71,7 @@ class Simulator:
     """Sampled-data closed loop of ``plant`` and ``controller``.
 
     Args:
-        plant: the true robot: a :class:`~clic.model.description.Robot` (a separate instance from the
+        plant: the true robot: a :class:`~clic.model.state.Robot` (a separate instance from the
             controller's model) or a :class:`~clic.world.plant.Plant` (payload, friction, ...).
         controller: the controller; its impedance defines the logged impedance error.
         impedance: target impedance (for the error (5)).
@@ -84,7 +84,7 @@ class Simulator:
         torque_limit: [N m] optional symmetric limit on u (scalar or per joint, > 0); the
             same as ``actuators=Actuators(torque_limit=...)``.
         sensors: :class:`~clic.world.sensors.Sensors` (None: exact measurements).
-        actuators: :class:`~clic.world.sensors.Actuators` (None: u applied as commanded).
+        actuators: :class:`~clic.world.drives.Actuators` (None: u applied as commanded).
         backend: a name (``"auto"``, ``"native"``, ``"python"``) or a resolved
             :class:`~clic.sim.backend.Backend`: the plant's model per tick compiled or not, and
             the whole loop compiled when the controller is a

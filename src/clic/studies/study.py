@@ -150,8 +150,9 @@ class Study:
         metrics: the metrics of ``Result.params["metrics"]`` to keep (plus ``T_e``).
 
     Raises:
-        InvalidGainError: for an unknown setting or metric, a malformed axis, a study of more
-            than MAX_RUNS runs (counted, not expanded), ...
+        UnknownNameError: for an unknown setting or metric.
+        InvalidGainError: for a malformed axis, a study of more than MAX_RUNS runs (counted,
+            not expanded), ...
 
     """
 

@@ -166,7 +166,7 @@ class Plant:
     """The true robot of a simulation: one description, or two around a payload's change.
 
     Args:
-        robot: the URDF's robot (a :class:`~clic.model.description.Robot`); it is not modified.
+        robot: the URDF's robot (a :class:`~clic.model.state.Robot`); it is not modified.
         changes: a :class:`PlantChanges` (None: the plant is the URDF).
 
     Attributes:
@@ -221,7 +221,7 @@ class Plant:
 
     @classmethod
     def of(cls, plant: Robot | Plant) -> Plant:
-        """``plant`` itself, or an unchanged plant of a :class:`~clic.model.description.Robot`."""
+        """``plant`` itself, or an unchanged plant of a :class:`~clic.model.state.Robot`."""
         return plant if isinstance(plant, Plant) else cls(plant)
 
     @property
