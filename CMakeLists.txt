@@ -27,7 +27,7 @@ find_package(pinocchio 4.1.0 EXACT CONFIG REQUIRED)
 
 set(KERNEL src/clic/native)
 # one heavy Pinocchio template family per file: no compiler process needs more than ~2 GB
-nanobind_add_module(_kernel NB_STATIC
+nanobind_add_module(_kernel NB_STATIC NOMINSIZE
   ${KERNEL}/bindings.cpp ${KERNEL}/robot.cpp ${KERNEL}/controller.cpp ${KERNEL}/loop.cpp
   ${KERNEL}/pin_kinematics.cpp ${KERNEL}/pin_regressor.cpp ${KERNEL}/pin_frames.cpp
   ${KERNEL}/pin_serialization.cpp)

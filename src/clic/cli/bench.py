@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 from ..errors import ClicError
-from ..studies.benchmark import format_table, run_benchmarks
+from ..studies.benchmark import format_budget, format_table, run_benchmarks
 from ..util.files import check_output_file, write_text
 
 #: the robots of the README's robot table: every robot the project knows (the registered
@@ -135,6 +135,8 @@ def main(argv: list[str] | None = None) -> int:
     res = run_benchmarks(args.reps, args.sim_duration, python=not args.no_python,
                          log=lambda s: print(s, file=sys.stderr))
     print("\n" + format_table(res))
+    print("\nwhere a tick's time goes (the kernel's own timers; the floor is one "
+          "computeJointTorqueRegressor call of the robot):\n\n" + format_budget(res))
     if args.json:
         write_text(args.json, json.dumps(res, indent=2))
         print(f"\nwrote {args.json}")

@@ -304,6 +304,25 @@ NB_MODULE(_kernel, m) {
            }),
            "model"_a, "settings"_a);
 
+  m.def("profile_start", [] {
+    clic::Profile& p = clic::profile();
+    p = clic::Profile();
+    p.on = true;
+  }, "Time the kernel's parts on this thread from now on (exclusive nanoseconds per part)");
+  m.def("profile_stop", [] {
+    clic::Profile& p = clic::profile();
+    p.on = false;
+    nb::dict out;
+    for (int k = 0; k < clic::Profile::COUNT; ++k) out[clic::Profile::NAMES[k]] = p.ns[k] * 1e-9;
+    out["ticks"] = p.ticks;
+    out["assemblies"] = p.assemblies;
+    out["reference_walks"] = p.reference_walks;
+    out["solves"] = p.solves;
+    out["iterations"] = p.iterations;
+    p = clic::Profile();
+    return out;
+  }, "Stop timing; {part: seconds, 'ticks': ticks simulated} since profile_start");
+
   m.def("simulate",
         [](clic::Robot& plant, clic::Clic& ctrl, clic::World& world, int k0, int count, int ticks,
            double dt, int substeps, int frame, Array q, Array dq, Array u_prev, Array desired,

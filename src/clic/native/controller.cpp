@@ -186,6 +186,7 @@ void Clic::excitation_push(double t, const Mat& Wk, const Vec& yk) {
 
 void Clic::step(double t, const Vec& q, const Vec& dq, const Vec& tau_e, const Vec& qd,
                 const Vec& dqd, const Vec& ddqd, Vec& u) {
+  Section whole(Profile::CONTROLLER);
   theta_logged = theta;  // the log holds the estimate before this tick's update
   if (has_u) {  // ReferenceGenerator.advance
     Vec xi_next = xi_of(qd, dqd, ddqd, tau_e);
@@ -197,7 +198,10 @@ void Clic::step(double t, const Vec& q, const Vec& dq, const Vec& tau_e, const V
   const Vec e1 = q_r - q, de1 = dq_r - dq;
   e2 = de1 + k.k1 * e1;
   r->at(q);
-  r->regressor(dq, ddq_r + k.k1 * de1, dq + e2, Yb);
+  {
+    Section s(Profile::REGRESSOR);
+    r->regressor(dq, ddq_r + k.k1 * de1, dq + e2, Yb);
+  }
   if (T_identity) Y = Yb; else Y.noalias() = Yb * k.T;
   if (k.encourage) {
     const double s = e2.dot(tau_e);
@@ -207,6 +211,7 @@ void Clic::step(double t, const Vec& q, const Vec& dq, const Vec& tau_e, const V
   }
   u = k.k2.cwiseProduct(e2) + Y * theta - beta;
   // CLIC._filters
+  Section filtered(Profile::FILTERED);
   regressors_for_W(dq);
   if (has_u) {
     lpZ *= k.decay;
@@ -219,13 +224,17 @@ void Clic::step(double t, const Vec& q, const Vec& dq, const Vec& tau_e, const V
   tau_prev = tau_e;
   W = k.alpha * Yp + lpZ;
   const size_t armed = rearms.size();
-  excitation_push(t, W, lpy);
+  {
+    Section s(Profile::WINDOW);
+    excitation_push(t, W, lpy);
+  }
   if (rearms.size() != armed) {  // re-armed: the filters restart at rest too (CLIC._filters)
     lpZ = -k.alpha * Yp;
     lpy.setZero();
   }
   if (has_Te) e_p = Ne - Qe * theta; else e_p.setZero();
   // CLIC._update
+  Section update(Profile::UPDATE);
   const double stp = k.dt * k.gamma;
   const Vec grad = Y.transpose() * e2;
   if (!has_Te || k.k_p == 0.0) {

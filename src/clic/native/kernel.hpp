@@ -26,6 +26,7 @@
 #include <Eigen/LU>
 #include <Eigen/SVD>
 
+#include <chrono>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -48,6 +49,47 @@ struct FrameNotFoundError : std::runtime_error { using std::runtime_error::runti
 struct SimulationError : std::runtime_error { using std::runtime_error::runtime_error; };
 
 std::string vec_str(const Vec& v);
+
+// -- where the loop's time goes (clic-bench's budget): exclusive nanoseconds per part on this
+// thread, while enabled (clic.native._kernel.profile_start / profile_stop). A Section charges
+// the time until it ends to its part and pauses the enclosing one, so the parts add up to the
+// time inside the kernel. Off, a section costs one branch.
+struct Profile {
+  enum Part { ASSEMBLY, REGRESSOR, FILTERED, WINDOW, UPDATE, CONTROLLER, WORLD, PLANT, LOOP, COUNT };
+  static const char* const NAMES[COUNT];
+  bool on = false;
+  int current = -1;  // the part being charged, -1 outside every section
+  std::chrono::steady_clock::time_point since;
+  double ns[COUNT] = {};
+  long ticks = 0;
+  // what the assemblies cost: closure assemblies, walks from the reference posture (near a
+  // fold), Newton solves, Newton iterations
+  long assemblies = 0, reference_walks = 0, solves = 0, iterations = 0;
+  void charge(std::chrono::steady_clock::time_point now) {
+    if (current >= 0) ns[current] += std::chrono::duration<double, std::nano>(now - since).count();
+    since = now;
+  }
+};
+Profile& profile();
+class Section {
+ public:
+  explicit Section(int part) : p_(profile()), outer_(p_.current) {
+    if (!p_.on) return;
+    p_.charge(std::chrono::steady_clock::now());
+    p_.current = part;
+  }
+  ~Section() {
+    if (!p_.on) return;
+    p_.charge(std::chrono::steady_clock::now());
+    p_.current = outer_;
+  }
+  Section(const Section&) = delete;
+  Section& operator=(const Section&) = delete;
+
+ private:
+  Profile& p_;
+  int outer_;
+};
 
 // -- the Pinocchio algorithms used, compiled apart (pin_*.cpp) --------------------------------
 namespace pin {

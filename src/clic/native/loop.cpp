@@ -171,6 +171,7 @@ void World::coulomb_torque(const Vec& dq, Vec& out) const {
 }
 
 void simulate(Robot& P, Clic& C, World& W, const ChunkIO& io) {
+  Section whole(Profile::LOOP);
   using MapVec = Eigen::Map<const Vec>;
   using V3 = Eigen::Vector3d;
   const int n = P.n, tw = telemetry_width(n, C.p), ww = width(WORLD_OUT, n), nw = width(NOISE, n);
@@ -189,6 +190,7 @@ void simulate(Robot& P, Clic& C, World& W, const ChunkIO& io) {
   Mat J3;
   // tau = J(qq)^T f_e(c, p, v) at the state (qq, vv), the world's time part c; zero without one
   auto tau_at = [&](const Vec& qq, const Vec& vv, const double* c, Vec& out_tau) {
+    Section s(Profile::WORLD);
     if (!env) {
       out_tau.setZero(n);
       return;
@@ -202,6 +204,7 @@ void simulate(Robot& P, Clic& C, World& W, const ChunkIO& io) {
   // the plant's input besides u: tau_e and the Coulomb friction at the stage's state
   auto stage = [&](const Vec& qq, const Vec& vv, const double* c, Vec& extra) {
     tau_at(qq, vv, c, extra);
+    Section s(Profile::WORLD);
     W.coulomb_torque(vv, coul);
     extra += coul;
   };
@@ -216,6 +219,7 @@ void simulate(Robot& P, Clic& C, World& W, const ChunkIO& io) {
     dqd = MapVec(d + dat[DQ_D], n);
     ddqd = MapVec(d + dat[DDQ_D], n);
     if (io.noise) {
+      Section s(Profile::WORLD);
       W.measure(q, dq, f, io.noise + (long)nw * i, io.dt, io.fid, env, qc, dqc, tauc, fc);
     } else {
       qc = q, dqc = dq, tauc = tau_e, fc = f;
@@ -223,11 +227,17 @@ void simulate(Robot& P, Clic& C, World& W, const ChunkIO& io) {
     if (k == 0) C.reset(qc, dqc, tauc, qd, dqd, ddqd);
     C.step(t, qc, dqc, tauc, qd, dqd, ddqd, u_cmd);
     if (!u_cmd.allFinite()) throw SimulationError("non-finite or misshaped torque " + vec_str(u_cmd));
-    W.apply(u_cmd, io.dt, u);
+    {
+      Section s(Profile::WORLD);
+      W.apply(u_cmd, io.dt, u);
+      W.coulomb_torque(dq, coul);
+    }
     // the logged acceleration (previous torque still held) and RK4's first stage share M, h
-    W.coulomb_torque(dq, coul);
     tau_c = tau_e + coul;
-    P.forward_dynamics2(q, dq, (k == 0 ? u : u_prev) + tau_c, u + tau_c, ddq, a1);
+    {
+      Section s(Profile::PLANT);
+      P.forward_dynamics2(q, dq, (k == 0 ? u : u_prev) + tau_c, u + tau_c, ddq, a1);
+    }
     u_prev = u;
     double* o = io.out + (long)ow * i;
     Eigen::Map<Vec>(o + oat[OUT_Q], n) = q;
@@ -245,7 +255,9 @@ void simulate(Robot& P, Clic& C, World& W, const ChunkIO& io) {
     Eigen::Map<V3>(wo + wat[V_FRAME]) = v;
     C.telemetry(io.telem + (long)tw * i);
     io.done[0] = i + 1;
+    ++profile().ticks;
     if (k == io.ticks - 1) break;
+    Section plant(Profile::PLANT);
     for (int j = 0; j < io.substeps; ++j) {  // Simulator._rk4
       const double* fs = env ? io.f_stage + (long)sw * (io.substeps * (long)i + j) : nullptr;
       if (j == 0) {

@@ -9,6 +9,15 @@
 
 namespace clic {
 
+const char* const Profile::NAMES[Profile::COUNT] = {
+    "assembly", "regressor", "filtered_regressor", "window", "update", "controller", "world",
+    "plant", "loop"};
+
+Profile& profile() {
+  thread_local Profile p;
+  return p;
+}
+
 std::string vec_str(const Vec& v) {
   std::ostringstream s;
   s.precision(4);
@@ -163,7 +172,10 @@ bool Robot::solve(const Vec& q, const Vec& x_guess, const Mat* S_prev) {
   double best = std::numeric_limits<double>::infinity();
   bool have = false;
   const double eps = std::numeric_limits<double>::epsilon();
+  Profile& prof = profile();
+  ++prof.solves;
   for (int it = 0; it < M.tol.max_newton; ++it) {
+    ++prof.iterations;
     pin::joint_jacobians(model, data, x);  // forward kinematics included
     pin::update_frame_placements(model, data);
     residual();
@@ -234,9 +246,9 @@ bool Robot::walk(const Asm& from, const Vec& q) {
 // clic.model.closure.continuation: from the current assembly, else from the reference one
 void Robot::assemble(const Vec& q) {
   const double jump = (q - a.q).cwiseAbs().maxCoeff();
-  std::ostringstream msg;
-  msg.precision(3);
   if (!(jump <= M.tol.max_jump)) {
+    std::ostringstream msg;  // made only on failure: a stream costs a locale per construction
+    msg.precision(3);
     msg << "the closure cannot be assembled at q=" << vec_str(q) << ": it is " << jump
         << " rad from the last assembled posture (more than " << M.tol.max_jump
         << "); the state has diverged";
@@ -251,6 +263,7 @@ void Robot::assemble(const Vec& q) {
     return;
   }
   if (found) std::swap(keep, w);
+  ++profile().reference_walks;
   if (!from_reference && walk(ref, q)) {
     std::swap(a, w);
     return;
@@ -259,6 +272,8 @@ void Robot::assemble(const Vec& q) {
     std::swap(a, keep);
     return;
   }
+  std::ostringstream msg;
+  msg.precision(3);
   msg << "the closure cannot be assembled at q=" << vec_str(q) << " on its assembly branch: the "
       << "continuation stopped at q=" << vec_str(w.q) << " (at, or outside, the edge of the "
       << "mechanism's workspace)";
@@ -274,6 +289,8 @@ void Robot::at(const Vec& q) {
     a.q = q;
     return;
   }
+  Section s(Profile::ASSEMBLY);
+  ++profile().assemblies;
   assemble(q);
 }
 

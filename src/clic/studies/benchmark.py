@@ -30,8 +30,23 @@ from ..sim.simulator import Result
 from .engine import Engine, dask_client
 from .study import Progress, Study, read_rows, run_one, run_study
 
-__all__ = ["LEARNING_TARGETS", "TARGETS", "client_memory", "format_table", "learning_summary",
-           "measure", "replay", "run_benchmarks", "throughput"]
+__all__ = ["BUDGET_PARTS", "LEARNING_TARGETS", "TARGETS", "budget", "client_memory",
+           "format_budget", "format_table", "learning_summary", "measure", "replay",
+           "run_benchmarks", "throughput"]
+
+#: the parts of a tick's budget (the kernel's Profile parts, then what Python costs), with labels
+BUDGET_PARTS = (
+    ("assembly", "closure assembly (Newton, tangent map), every caller"),
+    ("regressor", "Slotine-Li regressor Y"),
+    ("filtered_regressor", "filtered regressor W (Y_p, Y_o, S', filters)"),
+    ("window", "window Q, N and the T_e test"),
+    ("update", "parameter update"),
+    ("controller", "the rest of the CLIC tick (reference, torque)"),
+    ("world", "world: force and J at the tick and RK4 stages, sensors, drives"),
+    ("plant", "plant: forward dynamics at the RK4 stages"),
+    ("loop", "the loop's own copies"),
+    ("python", "Python: desired motion, forces, noise, log, metrics, guard"),
+)
 
 
 def measure(fn: Callable[[int], Any], reps: int, warmup: int = 200) -> dict[str, float]:
@@ -97,6 +112,33 @@ def _sim(scenario: Scenario, rate: int, duration: float, backend: str) -> tuple[
                  "backend": backend}
 
 
+def budget(scenario: Scenario, rate: int = 1000) -> dict[str, Any]:
+    """Where a compiled run's time goes: [us] per tick for each part of :data:`BUDGET_PARTS`.
+
+    The kernel times its parts (exclusive, so they add up to the time spent in the kernel)
+    while the run goes; Python is the rest of ``Simulator.run``'s wall time. Timing costs a
+    few percent: the figure is a budget, the speed itself is measured without it. The counts
+    (per tick) say what the assembly does: closure assemblies, walks from the reference
+    posture, Newton solves and iterations.
+    """
+    from ..native import kernel
+
+    K = kernel()
+    K.profile_start()
+    try:
+        res = run(scenario, "clic", rate, backend="native")
+    finally:
+        parts = K.profile_stop()
+    ticks = int(parts.pop("ticks"))
+    counts = {name: parts.pop(name) / ticks
+              for name in ("assemblies", "reference_walks", "solves", "iterations")}
+    wall = float(res.params["wall_time_s"])
+    us = {name: seconds / ticks * 1e6 for name, seconds in parts.items()}
+    us["python"] = max(0.0, wall / ticks * 1e6 - sum(us.values()))
+    return {"us_per_tick": us, "total_us_per_tick": wall / ticks * 1e6, "per_tick": counts,
+            "ticks": ticks}
+
+
 def run_benchmarks(reps: int = 3000, sim_duration: float = 18.0, python: bool = True,
                    log: Callable[[str], None] = print) -> dict[str, dict[str, Any]]:
     """Run every benchmark; returns the nested JSON-ready dict.
@@ -159,6 +201,10 @@ def run_benchmarks(reps: int = 3000, sim_duration: float = 18.0, python: bool = 
     surface = get("panda_surface")
     _, out["panda_surface"] = _sim(surface, 1000, surface.duration, "native")
     log(f"panda_surface done: {out['panda_surface']['realtime_factor']:.1f}x")
+    # where the time goes: the paper's loop and Panda's, against their floors
+    out["budget_case1"] = {**budget(case1), "floor_us": floor}
+    out["budget_panda_surface"] = {**budget(surface), "floor_us": pfloor}
+    log("budget done")
     if python:
         _, py1 = _sim(case1, 1000, sim_duration, "python")
         out["case1_1khz"].update(python_wall_s=py1["wall_s"], python_realtime_factor=py1["realtime_factor"])
@@ -269,6 +315,31 @@ def format_table(res: dict[str, dict[str, Any]]) -> str:
             goal, verdict = f"{op} {bound:g}", "**met**" if ok else "**missed**"
         lines.append(f"| {label} | {fmt.format(value)} | {py} | {goal} | {verdict} |")
     return "\n".join(lines)
+
+
+def format_budget(res: dict[str, dict[str, Any]]) -> str:
+    """Where a tick's time goes, per part [us] and as a multiple of the run's floor."""
+    groups = [(key, label) for key, label in (("budget_case1", "Case 1, 1 kHz"),
+                                              ("budget_panda_surface", "panda_surface, 1 kHz"))
+              if key in res]
+    if not groups:
+        return ""
+    head = " | ".join(f"{label} [us] | x floor" for _, label in groups)
+    lines = [f"| part of a tick | {head} |", "|---|" + "---|---|" * len(groups)]
+    for name, label in BUDGET_PARTS:
+        cells = []
+        for key, _ in groups:
+            b = res[key]
+            value = b["us_per_tick"].get(name, 0.0)
+            cells.append(f"{value:.2f} | {value / b['floor_us']:.2f}")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    total = " | ".join(f"**{res[k]['total_us_per_tick']:.2f}** | "
+                       f"**{res[k]['total_us_per_tick'] / res[k]['floor_us']:.2f}**" for k, _ in groups)
+    lines.append(f"| whole tick (controller, world, plant, Python) | {total} |")
+    counts = "; ".join(f"{label}: " + ", ".join(f"{v:.2f} {n.replace('_', ' ')}"
+                                                  for n, v in res[k]["per_tick"].items())
+                       for k, label in groups)
+    return "\n".join(lines) + f"\n\nper tick: {counts}"
 
 
 def throughput(n_runs: int = 200, duration: float = 2.0, worker_counts: tuple[int, ...] = (1, 2)
