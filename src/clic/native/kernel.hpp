@@ -97,6 +97,7 @@ void forward_kinematics(const pinocchio::Model& m, pinocchio::Data& d, const Vec
 void forward_kinematics(const pinocchio::Model& m, pinocchio::Data& d, const Vec& q, const Vec& v,
                         const Vec& a);
 void update_frame_placements(const pinocchio::Model& m, pinocchio::Data& d);
+void update_frame_placement(const pinocchio::Model& m, pinocchio::Data& d, int frame);
 void joint_jacobians(const pinocchio::Model& m, pinocchio::Data& d, const Vec& q);
 void joint_jacobians_time_variation(const pinocchio::Model& m, pinocchio::Data& d, const Vec& q,
                                     const Vec& v);

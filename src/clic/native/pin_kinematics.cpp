@@ -26,6 +26,10 @@ void update_frame_placements(const pinocchio::Model& m, pinocchio::Data& d) {
   pinocchio::updateFramePlacements(m, d);
 }
 
+void update_frame_placement(const pinocchio::Model& m, pinocchio::Data& d, int frame) {
+  pinocchio::updateFramePlacement(m, d, (pinocchio::FrameIndex)frame);
+}
+
 void joint_jacobians(const pinocchio::Model& m, pinocchio::Data& d, const Vec& q) {
   pinocchio::computeJointJacobians(m, d, CRef(q));
 }

@@ -177,7 +177,10 @@ bool Robot::solve(const Vec& q, const Vec& x_guess, const Mat* S_prev) {
   for (int it = 0; it < M.tol.max_newton; ++it) {
     ++prof.iterations;
     pin::joint_jacobians(model, data, x);  // forward kinematics included
-    pin::update_frame_placements(model, data);
+    for (auto [p, c] : M.pairs) {  // only the closure points' frames: all the pass reads
+      pin::update_frame_placement(model, data, p);
+      pin::update_frame_placement(model, data, c);
+    }
     residual();
     const double res = c.cwiseAbs().maxCoeff();
     if (!std::isfinite(res) || (have && res >= best)) break;
