@@ -6,7 +6,8 @@ every tick of a recorded closed-loop run (window filling, T_e search and composi
 included, after an untimed warm-up replay) on the five-bar through the generic Pinocchio path
 (compiled, and the Python reference) and through the paper's closed form, the same on Panda,
 and the wall time / real-time factor of the paper's Case 1 (18 s simulated) at 1 kHz and
-10 kHz (compiled loop; Python loop at 1 kHz for comparison). JSON schema in the README.
+10 kHz (compiled loop; Python loop at 1 kHz for comparison), the world's two runs, and where
+a tick's time goes (the kernel's own timers against the floor). JSON schema in docs/speed.md.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from ..errors import ClicError
 from ..studies.benchmark import format_budget, format_table, run_benchmarks
 from ..util.files import check_output_file, write_text
 
-#: the robots of the README's robot table: every robot the project knows (the registered
+#: the robots of the robot table (docs/robots.md): every robot the project knows (the registered
 #: example-robot-data arms and clic's own mechanisms, two of them designed so that nobody
 #: tuned clic for them)
 ROBOTS = ("panda", "ur3", "ur5", "ur10", "z1", "xarm7", "kinova", "so100", "so101", "finger_edu",
@@ -75,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sim-duration", type=float, default=18.0,
                    help="simulated seconds of the Case 1 runs (default: the paper's 18)")
     p.add_argument("--robots", nargs="*", metavar="NAME",
-                   help="instead: the README's robot table (generic scenario, CLIC, 1 kHz, 10 s, "
+                   help="instead: the robot table of docs/robots.md (generic scenario, CLIC, 1 kHz, 10 s, "
                         "the task alone with the paper's k_p before, the designed excitation with "
                         "rate-set k_p after) for these robots (default: " + " ".join(ROBOTS) + ")")
     p.add_argument("--study", action="store_true",

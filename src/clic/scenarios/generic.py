@@ -126,7 +126,7 @@ def generic_scenario(robot_name: str, frame: str | None = None, duration: float 
       loop of natural frequency sqrt(gamma lambda_max(M^-1 Y Y^T)) along the desired motion
       (with the force's reference acceleration, :func:`clic.sim.diagnosis.adaptation_load`),
       kept sampled at least SAMPLES_PER_PERIOD = 10 times per period
-      (:func:`clic.sim.diagnosis.largest_learning_rate`; the README lists what each robot gets);
+      (:func:`clic.sim.diagnosis.largest_learning_rate`; docs/robots.md lists what each robot gets);
       the composite term's rate is set by ``rate`` at T_e whatever gamma;
     * theta_hat(0) = the true base parameters scaled by 1.3 and 0.7 alternately;
     * ``home``: the posture all this is set around (default :func:`home_posture`; a posture of

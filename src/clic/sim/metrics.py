@@ -1,4 +1,4 @@
-"""Figures of merit of a closed-loop run (used by reports, tests and the README tables).
+"""Figures of merit of a closed-loop run (used by reports, tests and the docs' tables).
 
 Definitions (all on the samples of every tick; e is the impedance error (5), |.| the max norm
 over joints unless stated):

@@ -220,7 +220,7 @@ LEARNING_TARGETS = {"theta_rel_error_10s": 0.05, "e_over_peak_u": 0.02}
 def learning_summary(name: str, excitation: str = "designed", rate: float | None = 1.0,
                      duration: float = 10.0, backend: str = "auto", tick: bool = False
                      ) -> dict[str, Any]:
-    """One row of the README's robot table: CLIC at 1 kHz on the generic scenario.
+    """One row of the robot table (docs/robots.md): CLIC at 1 kHz on the generic scenario.
 
     T_e, lambda_min(Q_e), the relative parameter error at 5 s and at the end, max |e| over the
     last 2 s, the peak |u| and their ratio, the design's lambda_min and run time, and with
@@ -300,7 +300,7 @@ TARGETS: tuple[tuple[str, str, str, str | None, str, tuple[str, float] | None], 
 
 
 def format_table(res: dict[str, dict[str, Any]]) -> str:
-    """The README's speed table: compiled and Python values, the target and the verdict."""
+    """The speed table (docs/speed.md): compiled and Python values, the target and the verdict."""
     lines = ["| quantity | compiled | Python reference | target | verdict |", "|---|---|---|---|---|"]
     for label, group, key, py_key, fmt, target in TARGETS:
         vals = res.get(group, {})
