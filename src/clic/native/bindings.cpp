@@ -285,7 +285,7 @@ NB_MODULE(_kernel, m) {
               const Vec& qd, const Vec& dqd, const Vec& ddqd) {
              Vec u;
              c.step(t, q, dq, tau_e, qd, dqd, ddqd, u);
-             Vec row(clic::telemetry_width(c.n, c.p));
+             Vec row(clic::width(clic::TELEMETRY, c.n, c.p));
              c.telemetry(row.data());
              return std::make_pair(u, row);
            },
@@ -334,7 +334,7 @@ NB_MODULE(_kernel, m) {
           if (done.size() != 2) throw std::invalid_argument("simulate: done has 2 entries");
           if (ctrl.r->n != plant.n || world.sensor.n != plant.n)
             throw std::invalid_argument("simulate: plant, controller and world sizes");
-          const size_t tw = clic::telemetry_width(plant.n, ctrl.p);
+          const size_t tw = clic::width(clic::TELEMETRY, plant.n, ctrl.p);
           clic::ChunkIO io{k0, count, ticks, substeps, frame, dt,
                            buffer(q, n, "q"), buffer(dq, n, "dq"), buffer(u_prev, n, "u_prev"),
                            buffer(desired, c * clic::width(clic::DESIRED, plant.n), "desired"),

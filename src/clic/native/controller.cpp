@@ -34,8 +34,6 @@ std::vector<int> offsets(const Layout& layout, int n, int p) {
   return at;
 }
 
-int telemetry_width(int n, int p) { return width(TELEMETRY, n, p); }
-
 Clic::Clic(Robot* robot, ClicConstants constants)
     : r(robot), n(robot->n), p((int)constants.T.cols()), pb(robot->M.pb), k(std::move(constants)) {
   if (k.T.rows() != pb || k.k2.size() != n || k.md.size() != n || k.bd.size() != n ||

@@ -228,7 +228,6 @@ std::vector<int> offsets(const Layout& layout, int n, int p = 0);
 // the record a CLIC tick logs (controller.cpp), in this order in every telemetry row
 enum TelemetryId { Q_R, DQ_R, THETA_HAT, E2, BETA, E_P, LAMBDA_MIN, T_E, REARMS };
 extern const Layout TELEMETRY;
-int telemetry_width(int n, int p);
 // the plant's state the loop logs at every tick, and the desired motion it reads per tick
 enum OutId { OUT_Q, OUT_DQ, OUT_DDQ };
 extern const Layout OUT;

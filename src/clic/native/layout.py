@@ -47,23 +47,16 @@ def split(layout: Layout, rows: NDArray, n: int, p: int = 0) -> dict[str, NDArra
             for name, cols in columns(layout, n, p).items()}
 
 
-def pack(layout: Layout, parts: Mapping[str, ArrayLike], n: int, p: int = 0) -> NDArray[np.float64]:
-    """One row from named parts (every part of the layout, no other).
+def pack(layout: Layout, parts: Mapping[str, ArrayLike], n: int, p: int = 0,
+         what: str = "a row") -> NDArray[np.float64]:
+    """One row from named parts (every part of the layout, no other): :func:`pack_rows` of one.
 
     Raises:
         ShapeError: for a missing or unknown part, or a part of the wrong size.
 
     """
-    cols = columns(layout, n, p)
-    if set(parts) != set(cols):
-        raise ShapeError(f"a row needs exactly the parts {sorted(cols)}, got {sorted(parts)}")
-    row = np.empty(width(layout, n, p))
-    for name, c in cols.items():
-        value = np.asarray(parts[name], dtype=float).reshape(-1)
-        if value.size != c.stop - c.start:
-            raise ShapeError(f"part {name!r} has {value.size} entries, expected {c.stop - c.start}")
-        row[c] = value
-    return row
+    return pack_rows(layout, {name: np.reshape(np.asarray(value, dtype=float), (1, -1))
+                              for name, value in parts.items()}, 1, n, p, what)[0]
 
 
 def pack_rows(layout: Layout, parts: Mapping[str, ArrayLike], count: int, n: int,

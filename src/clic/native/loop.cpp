@@ -174,7 +174,7 @@ void simulate(Robot& P, Clic& C, World& W, const ChunkIO& io) {
   Section whole(Profile::LOOP);
   using MapVec = Eigen::Map<const Vec>;
   using V3 = Eigen::Vector3d;
-  const int n = P.n, tw = telemetry_width(n, C.p), ww = width(WORLD_OUT, n), nw = width(NOISE, n);
+  const int n = P.n, tw = width(TELEMETRY, n, C.p), ww = width(WORLD_OUT, n), nw = width(NOISE, n);
   const std::vector<int> wat = offsets(WORLD_OUT, n), oat = offsets(OUT, n),
                          dat = offsets(DESIRED, n), sat = offsets(STAGE, n);
   const int ow = width(OUT, n), dw = width(DESIRED, n), sw = width(STAGE, n);

@@ -90,7 +90,8 @@ def _wall_row(K: object, wall: Wall) -> NDArray[np.float64]:
                                      f"{', '.join(K.WALL_LAWS)}): reinstall clic (pip install -e .)")
     return pack(K.WALL, {"point": wall.point, "normal": wall.normal, "k": wall.stiffness,
                          "d": wall.damping, "exponent": wall.exponent, "mu": wall.mu,
-                         "v_slip": wall.v_slip, "law": K.WALL_LAWS.index(wall.law)}, 0)
+                         "v_slip": wall.v_slip, "law": K.WALL_LAWS.index(wall.law)}, 0,
+                what="a wall")
 
 
 def make_world(sim: LoopHost) -> object:
