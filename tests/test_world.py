@@ -176,13 +176,21 @@ def test_measurements_follow_their_definitions():
         np.clip(r.u_cmd[0], -3, 3) - r.u[0], -0.5, 0.5))
 
 
+#: relative spread of the paper's metrics between machines, all else equal. From about 6.5 s
+#: Case 1's encouragement term switches at the sample rate (e2^T tau_e hovers in [0, eps]), so
+#: the last bit of a BLAS result (OpenBLAS picks its kernels by CPU) changes the switching
+#: pattern: on an AMD EPYC the files' runs give e_max_last2s 3.2 % (Case 1) and 1.4 % (Case 2)
+#: off, e_rms 8.6e-7, theta 1.8e-7, u_peak 2.4e-14; on the machine that wrote the file, 1e-9
+CROSS_MACHINE = {"e_max_last2s": 0.05, "e_rms": 1e-5, "theta_rel_error": 1e-5, "u_peak": 1e-9}
+
+
 def test_paper_numbers_are_unchanged_by_the_world():
     book = json.loads((ROOT / "docs" / "paper" / "metrics.json").read_text())["runs"]
     for case in (1, 2):
         r = run(get(f"paper{case}"), "clic", duration=18.0, backend="auto")
         ref = book[f"case{case}_clic_1000"]
-        for key in ("e_max_last2s", "e_rms", "theta_rel_error", "u_peak"):
-            assert r.params["metrics"][key] == pytest.approx(ref[key], rel=1e-9, abs=1e-12), key
+        for key, rel in CROSS_MACHINE.items():
+            assert r.params["metrics"][key] == pytest.approx(ref[key], rel=rel, abs=1e-12), key
 
 
 def test_payload_changes_the_plant_not_the_model():

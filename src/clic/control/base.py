@@ -56,6 +56,14 @@ class Controller(ABC):
     def step(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> NDArray[np.float64]:
         """Control torque u [N m] for the period starting at t."""
 
+    def torque_applied(self, u: ArrayLike) -> None:  # noqa: B027 (an observer: optional)
+        """[N m] the torque that acts over the period just commanded, after the drives.
+
+        The simulator reports it after every :meth:`step` (on a robot: the measured or reported
+        joint torque). A controller that learns from the torque that acted keeps it (CLIC with
+        ``learn_from="applied"``); the others need not know it.
+        """
+
 
 class ImpedanceSetup(Controller):
     """What every impedance controller holds, Python or compiled: the problem it solves.

@@ -17,7 +17,10 @@ integrated once per period, the stiff composite part implicitly (see ``CLIC._upd
 The filtered regressor W = phi * Y(ddq, dq, q, dq) of Eq. (17) is built without accelerations
 for any robot: W = alpha s/(s+alpha)[Y_p] + alpha/(s+alpha)[Y_o] = alpha Y_p + LP[Y_o - alpha Y_p],
 with Y_p the momentum regressor and Y_o the remaining one (docs/design.md section 3). y = LP[u + tau_e]
-uses the held torque exactly (ZOH) and the sampled tau_e with a first-order hold.
+uses the held torque exactly (ZOH) and the sampled tau_e with a first-order hold. The held torque
+is the command u (the paper's), or with ``learn_from="applied"`` the torque that acted: what the
+drives applied of u after their torque and rate limits (reported by :meth:`CLIC.torque_applied`;
+on a robot, its measured joint torque), so that y = W theta holds when the drives saturate.
 """
 
 from __future__ import annotations
@@ -31,14 +34,17 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import UnknownNameError
 from ..model.regressor import Parametrisation
 from ..model.state import Robot
-from ..util.arguments import positive, positive_gain
+from ..util.arguments import as_vector, positive, positive_gain
 from .base import ImpedanceController
 from .excitation import TE_RULES, Excitation
 from .filters import FirstOrder
 from .impedance import ImpedanceModel
 from .trajectory import Trajectory
 
-__all__ = ["CLIC", "CLICGains", "CLICLoopGains", "beta", "clic_gains"]
+__all__ = ["CLIC", "CLICGains", "CLICLoopGains", "LEARN_FROM", "beta", "clic_gains"]
+
+#: what the filtered torque y = LP[tau + tau_e] is built from (CLICGains.learn_from)
+LEARN_FROM = ("command", "applied")
 
 
 def beta(e2: NDArray[np.float64], tau_e: NDArray[np.float64], eps: float) -> NDArray[np.float64]:
@@ -76,6 +82,9 @@ class CLICGains:
             frozen estimate theta_e = Q_e^-1 N_e against the current window: above it the
             plant has changed, and the window is re-armed (T_e searched anew on data after
             the detection), :class:`~clic.control.excitation.Excitation`, docs/design.md section 7.
+        learn_from: ``"command"`` (the paper: y = LP[u + tau_e] with the commanded u) or
+            ``"applied"`` (the torque that acted, as the drives report it through
+            :meth:`CLIC.torque_applied`; the command where none is reported).
 
     """
 
@@ -91,6 +100,7 @@ class CLICGains:
     te_rule: str = "first"
     rate: float | None = None
     relearn: float | None = None
+    learn_from: str = "command"
 
     def composite_weight(self, lambda_e: float) -> float:
         """k_p in force once T_e is found with lambda_min(Q_e) = ``lambda_e``.
@@ -115,6 +125,9 @@ class CLICGains:
         """
         if self.te_rule not in TE_RULES:
             raise UnknownNameError(f"te_rule={self.te_rule!r}: use one of {', '.join(TE_RULES)}")
+        if self.learn_from not in LEARN_FROM:
+            raise UnknownNameError(f"learn_from={self.learn_from!r}: use one of "
+                                   f"{', '.join(LEARN_FROM)}")
         k2 = positive_gain("k2", self.k2, n)
         k2.setflags(write=False)
         return replace(self, k1=positive("k1", self.k1), k2=k2, gamma=positive("gamma", self.gamma),
@@ -241,6 +254,19 @@ class CLIC(CLICLoopGains, ImpedanceController):
             # plant from now on (their memory of the old one decays only at rate alpha)
             self._lp_Z.x = -self.gains.alpha * Yp
             self._lp_y.x = np.zeros(self.robot.n)
+
+    def torque_applied(self, u: ArrayLike) -> None:
+        """The torque that acts over the period just commanded (the drives' output).
+
+        With ``learn_from="applied"`` the filtered torque y integrates it instead of the
+        command (module docstring); call it after each :meth:`step`. Otherwise it is ignored.
+
+        Raises:
+            ShapeError, NonFiniteError: for a torque not of n finite values.
+
+        """
+        if self.gains.learn_from == "applied" and self._u is not None:
+            self._u = as_vector("u", u, self.robot.n).copy()
 
     def step(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> NDArray[np.float64]:
         """Torque for the period starting at t, then the parameter update, Eqs. (12), (21)."""

@@ -59,7 +59,8 @@ class NativeCLIC(CLICLoopGains, ImpedanceSetup):
             rule_max=g.te_rule == "max", stride=LAMBDA_STRIDE,
             window=window_periods(dt, g.tau_d, robot.n, self.p), dt=dt, Phi=ref.Phi, G0=ref.G0,
             G1=ref.G1, md=impedance.md, bd=impedance.bd, kd=impedance.kd, decay=w.decay,
-            b_zoh=w.b_zoh, b0=w.b0, b1=w.b1, theta0=self.theta_hat0)
+            b_zoh=w.b_zoh, b0=w.b0, b1=w.b1, theta0=self.theta_hat0,
+            learn_applied=g.learn_from == "applied")
         self.kernel = K.Clic(self.native_robot.state, constants)
         self._telemetry = K.TELEMETRY
         self._last: NDArray[np.float64] | None = None  # the last tick's telemetry row
@@ -120,6 +121,10 @@ class NativeCLIC(CLICLoopGains, ImpedanceSetup):
         u, self._last = self.kernel.step(t=t, q=q, dq=dq, tau_e=tau_e, q_d=d.q, dq_d=d.dq,
                                          ddq_d=d.ddq)
         return u
+
+    def torque_applied(self, u: ArrayLike) -> None:
+        """The torque that acts over the period just commanded, as :meth:`CLIC.torque_applied`."""
+        self.kernel.applied(u=as_vector("u", u, self.robot.n))
 
     def finish_run(self, t_last: float, telemetry_row: NDArray[np.float64]) -> None:
         """After the compiled loop ran the kernel: the state the last tick left (for T_e, ...)."""

@@ -12,8 +12,10 @@ joint-torque regressor (docs/design.md section 3)::
 
     M phi1 + C(q, dq) phi2 + g = 1/4 [Y_t(dq + phi2, 2 phi1) - Y_t(dq - phi2, -2 phi1)] + Y_t(0, 0)
 
-Friction is viscous, ``F = S^T D S dq`` with D the URDF ``<dynamics damping>``; Pinocchio's RNEA
-and regressor ignore it, so clic adds it (and its regressor columns) itself.
+Friction is viscous by default, ``F = S^T D S dq`` with D the URDF ``<dynamics damping>``;
+Coulomb friction, an offset and armature are parameters on request (:mod:`.joint_terms`).
+Pinocchio's RNEA and regressor ignore friction and its regressor ignores armature, so clic
+adds them (and their regressor columns) itself.
 """
 
 from __future__ import annotations
@@ -25,9 +27,10 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from ..errors import AssemblyError, FloatingBaseWarning, FrameNotFoundError, UrdfError
+from ..errors import AssemblyError, FloatingBaseWarning, FrameNotFoundError, InvalidArgumentError, UrdfError
 from .closure import Assembly, ClosureSet, continuation
 from .consistency import check_massless, check_physical, check_readers, read_reference
+from .joint_terms import COULOMB_VELOCITY, PREFIX, JointTerms
 from .regressor import BaseParameters, compute_base_parameters
 from .state import Robot
 from .urdf import RobotSource, UrdfDocument, parse_urdf, resolve_robot
@@ -51,6 +54,9 @@ def load_robot(
     *,
     locked_joints: list[str] | None = None,
     check_inertia: bool = True,
+    friction: str = "viscous",
+    armature: bool = False,
+    coulomb_velocity: float = COULOMB_VELOCITY,
 ) -> Robot:
     """Load a robot by name (``"five_bar"``, ``"panda"``, ``"ur5"``, ...) or URDF path.
 
@@ -60,13 +66,22 @@ def load_robot(
             fingers).
         check_inertia: refuse physically impossible inertias and massless joints
             (:mod:`clic.model.consistency`); False loads them anyway.
+        friction: the friction terms that are parameters: ``"viscous"`` (the paper's),
+            ``"viscous+coulomb"``, ``"viscous+coulomb+offset"``, ``"none"``, ...
+            (:class:`~clic.model.joint_terms.JointTerms`). The model's dynamics have exactly
+            these terms: ``"none"`` ignores the URDF's damping, and Coulomb friction is the
+            URDF's ``<dynamics friction>`` only when ``coulomb`` is a term.
+        armature: whether armature (rotor inertia) is a parameter, one per friction joint.
+        coulomb_velocity: [rad/s] v_c of the Coulomb term's tanh(v / v_c).
 
     Raises:
         UrdfNotFoundError, UrdfError, ClosureError: see :class:`Robot`.
+        UnknownNameError, InvalidArgumentError: for a friction or armature not understood.
 
     """
     return RobotModel(resolve_robot(name_or_path), locked_joints=locked_joints,
-                      check_inertia=check_inertia).create_state()
+                      check_inertia=check_inertia,
+                      terms=JointTerms(friction, armature, coulomb_velocity)).create_state()
 
 
 class RobotModel:
@@ -84,6 +99,8 @@ class RobotModel:
         check_inertia: refuse physically impossible inertias and massless joints.
         model: the URDF's Pinocchio model with other inertias or armature (a plant's, see
             :meth:`with_model`); None: the URDF's, armature zeroed.
+        terms: the friction and armature parameters (:class:`~clic.model.joint_terms.JointTerms`;
+            None: viscous friction only, the paper's).
 
     Raises:
         UrdfError: a malformed or unsafe URDF, one that Pinocchio reads differently from the
@@ -97,13 +114,20 @@ class RobotModel:
         identity: whether the tangent map S is the identity (a tree listed in tree order).
         model: the Pinocchio tree (closure point frames added, locked joints removed).
         closures: the :class:`~clic.model.closure.ClosureSet`, or None for a tree.
-        damping: [N m s/rad] viscous friction per tree velocity (URDF ``<dynamics damping>``).
+        terms: the :class:`~clic.model.joint_terms.JointTerms` (friction terms, armature, v_c).
+        damping: [N m s/rad] viscous friction per tree velocity (URDF ``<dynamics damping>``;
+            zero unless ``viscous`` is a term).
+        coulomb: [N m] Coulomb friction per tree velocity (URDF ``<dynamics friction>``; zero
+            unless ``coulomb`` is a term); offset: [N m] per tree velocity (zero for a URDF).
+        armature: [kg m^2] per tree velocity (zero for a URDF; a changed model's otherwise).
         lower, upper, velocity_limit, effort_limit: URDF limits of the independent joints.
-        friction_joints: tree velocities with a friction parameter.
+        friction_joints: tree velocities with friction (and armature) parameters.
         reference_assembly: the :class:`~clic.model.closure.Assembly` every state starts from, at q_ref.
-        pi, full_parameter_names: the 10 inertial parameters per body, then friction.
+        pi, full_parameter_names: the 10 inertial parameters per body, then per friction term
+            one per friction joint (``kv_``, ``fc_``, ``fo_``), then armature (``Ia_``).
         base: the :class:`~clic.model.regressor.BaseParameters` (``theta = base.B @ pi``).
-        inertial_columns, friction_columns: the base columns, split (tree regressor, friction).
+        inertial_columns, friction_columns, armature_columns: the base columns, split (tree
+            regressor; friction block, term-major; armature block).
         theta: the true base-parameter vector.
 
     """
@@ -115,7 +139,11 @@ class RobotModel:
         locked_joints: list[str] | None = None,
         check_inertia: bool = True,
         model: pin.Model | None = None,
+        terms: JointTerms | None = None,
     ) -> None:
+        self.terms = terms if terms is not None else JointTerms()
+        if not isinstance(self.terms, JointTerms):
+            raise InvalidArgumentError(f"terms={terms!r} must be a JointTerms (or None)")
         if not isinstance(source, RobotSource):
             source = resolve_robot(source)
         self.source = source
@@ -158,9 +186,13 @@ class RobotModel:
         # S is the identity only for a tree whose actuated joints are listed in tree order;
         # transmissions in another order make it a permutation, which must be applied
         self.identity = self.closures is None and np.array_equal(self.independent, np.arange(self.nv))
-        self.damping = np.array(model.damping, dtype=float)
-        if not changed:  # the regressor has no armature term (docs/design.md section 3)
+        terms = self.terms
+        self.damping = np.array(model.damping, dtype=float) * terms.has("viscous")
+        self.coulomb = np.array(model.friction, dtype=float) * terms.has("coulomb")
+        self.offset = np.zeros(self.nv)
+        if not changed:  # a URDF has no armature (Pinocchio's CRBA and RNEA would add it)
             self.model.armature[:] = 0.0
+        self.armature = np.array(model.armature, dtype=float)
         ind = self.independent
         self.lower = np.array(model.lowerPositionLimit[ind], dtype=float)
         self.upper = np.array(model.upperPositionLimit[ind], dtype=float)
@@ -169,7 +201,8 @@ class RobotModel:
         self.effort_limit = np.array(model.effortLimit[ind], dtype=float)
         actuated_v = set(ind.tolist())
         self.friction_joints = np.array(
-            [j for j in range(self.nv) if j in actuated_v or self.damping[j] != 0], dtype=np.intp)
+            [j for j in range(self.nv) if j in actuated_v or model.damping[j] != 0
+             or (terms.has("coulomb") and model.friction[j] != 0)], dtype=np.intp)
         x0 = pin.neutral(model)
         if self.closures is None:
             S = np.eye(self.nv)[:, ind]
@@ -186,8 +219,10 @@ class RobotModel:
         self.base: BaseParameters = self._identify_base(state)
         ind_b = self.base.independent
         n_in = 10 * (self.model.njoints - 1)
+        n_fr = len(terms.kinds) * self.friction_joints.size
         self.inertial_columns = ind_b[ind_b < n_in]
-        self.friction_columns = ind_b[ind_b >= n_in] - n_in
+        self.friction_columns = ind_b[(ind_b >= n_in) & (ind_b < n_in + n_fr)] - n_in
+        self.armature_columns = ind_b[ind_b >= n_in + n_fr] - n_in - n_fr
         self.theta: NDArray[np.float64] = self.base.B @ self.pi
         for value in vars(self).values():
             if isinstance(value, np.ndarray):
@@ -202,7 +237,7 @@ class RobotModel:
         (:mod:`clic.world.plant`). Base parameters and ``theta`` are identified anew on it.
         """
         return cls(description.source, locked_joints=list(description.locked_joints),
-                   check_inertia=description.check_inertia, model=model)
+                   check_inertia=description.check_inertia, model=model, terms=description.terms)
 
     def __setattr__(self, name: str, value: object) -> None:
         if self.__dict__.get("_frozen"):
@@ -313,8 +348,12 @@ class RobotModel:
 
     def _full_parameters(self) -> NDArray[np.float64]:
         inertial = [self.model.inertias[j].toDynamicParameters() for j in range(1, self.model.njoints)]
-        friction = self.damping[self.friction_joints]
-        return np.concatenate([*inertial, friction])
+        fj = self.friction_joints
+        values = {"viscous": self.damping, "coulomb": self.coulomb, "offset": self.offset}
+        extra = [values[k][fj] for k in self.terms.kinds]
+        if self.terms.armature:
+            extra.append(self.armature[fj])
+        return np.concatenate([*inertial, *extra])
 
     def _body_names(self) -> list[str]:
         names = []
@@ -328,7 +367,8 @@ class RobotModel:
         names = [f"{s}_{b}" for b in self._body_names() for s in _PARAM_SUFFIXES]
         joint_of_v = {self.model.joints[j].idx_v: self.model.names[j]
                       for j in range(1, self.model.njoints)}
-        names += [f"kv_{joint_of_v[j]}" for j in self.friction_joints]
+        kinds = [*self.terms.kinds, *(["armature"] if self.terms.armature else [])]
+        names += [f"{PREFIX[k]}_{joint_of_v[j]}" for k in kinds for j in self.friction_joints]
         return names
 
     def _identify_base(self, state: Robot) -> BaseParameters:
@@ -354,10 +394,11 @@ class RobotModel:
     def __repr__(self) -> str:
         closures = [c.name for c in self.doc.constraints]
         base = self.__dict__.get("base")
+        terms = "" if self.terms == JointTerms() else f", {self.terms}"
         return (
             f"RobotModel({self.name!r}, n={self.n}, joints={self.joint_names}, "
             f"passive={self.passive_names}, closures={closures}, "
-            f"base_parameters={base.rank if base is not None else '?'})"
+            f"base_parameters={base.rank if base is not None else '?'}{terms})"
         )
 
 

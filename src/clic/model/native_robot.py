@@ -73,9 +73,13 @@ def _make_kernel_model(description: RobotModel) -> object:
         text=description.model.saveToString().encode(), n=description.n,
         independent=description.independent.tolist(), passive=description.passive.tolist(),
         revolute=revolute, pairs=[(int(a), int(b)) for a, b in pairs],
-        damping=description.damping, friction_joints=description.friction_joints.tolist(),
+        damping=description.damping, coulomb=description.coulomb, offset=description.offset,
+        coulomb_velocity=description.terms.coulomb_velocity,
+        friction_joints=description.friction_joints.tolist(),
+        friction_terms=description.terms.codes,
         inertial_columns=description.inertial_columns.tolist(),
-        friction_columns=description.friction_columns.tolist(), tolerances=tolerances(),
+        friction_columns=description.friction_columns.tolist(),
+        armature_columns=description.armature_columns.tolist(), tolerances=tolerances(),
         q0=asm.q, x0=asm.x, S0=asm.S)
 
 

@@ -133,8 +133,15 @@ class PaperFiveBar:
         return np.linalg.solve(self.mass_matrix(q), rhs)
 
 
+#: full-parameter prefixes of the joint terms the paper's model has not (clic.model.joint_terms)
+_JOINT_TERM_PREFIXES = ("fc_", "fo_", "Ia_")
+
+
 def paper_parametrisation(robot):  # type: ignore[no-untyped-def]
     """The paper's 5 parameters on top of ``robot``'s base set: ``theta_b = T theta_paper``.
+
+    A robot loaded with more joint terms (``friction="viscous+coulomb"``, ...) has them as
+    parameters after the paper's five, named as its base parameters.
 
     T is fitted so that ``robot.regressor(...) @ T == PaperFiveBar().regressor(...)`` on random
     states, and the fit is checked to be exact.
@@ -162,4 +169,16 @@ def paper_parametrisation(robot):  # type: ignore[no-untyped-def]
     err = float(np.max(np.abs(A @ T - Bm)))
     if err > 1e-8:
         raise UrdfError(f"{robot.name}: regressor is not a linear map of the paper's (err {err:.2g})")
-    return Parametrisation(T, ("theta1", "theta2", "theta3", "theta4", "theta5"), paper.theta)
+    names, theta = ["theta1", "theta2", "theta3", "theta4", "theta5"], paper.theta
+    # joint terms the paper has not (Coulomb friction, offsets, an armature no body's inertia
+    # absorbs: clic.model.joint_terms) are parameters of their own beside the paper's five
+    extra = [k for k, row in enumerate(robot.base.B)
+             if all(robot.full_parameter_names[j].startswith(_JOINT_TERM_PREFIXES)
+                    for j in np.flatnonzero(row))]
+    if extra:
+        E = np.zeros((T.shape[0], len(extra)))
+        E[extra, np.arange(len(extra))] = 1.0
+        T = np.hstack([T, E])
+        names += [robot.base.names[k] for k in extra]
+        theta = np.concatenate([theta, robot.theta[extra]])
+    return Parametrisation(T, tuple(names), theta)

@@ -70,9 +70,10 @@ def singular_inertia_message(q: NDArray[np.float64]) -> str:
 #: the description's fields a Robot state exposes as its own (read them, do not write them)
 DESCRIPTION_FIELDS = (
     "source", "locked_joints", "check_inertia", "doc", "name", "model", "closures", "n", "nv",
-    "joint_names", "passive_names", "independent", "passive", "identity", "damping", "lower",
-    "upper", "velocity_limit", "effort_limit", "friction_joints", "reference_assembly", "q_ref",
-    "pi", "full_parameter_names", "base", "inertial_columns", "friction_columns", "theta",
+    "joint_names", "passive_names", "independent", "passive", "identity", "terms", "damping",
+    "coulomb", "offset", "armature", "lower", "upper", "velocity_limit", "effort_limit",
+    "friction_joints", "reference_assembly", "q_ref", "pi", "full_parameter_names", "base",
+    "inertial_columns", "friction_columns", "armature_columns", "theta",
 )
 
 
@@ -104,8 +105,17 @@ class Robot:
         self._ind, self._pas = description.independent, description.passive
         self._identity = description.identity
         self._friction_joints = description.friction_joints
+        terms = description.terms
+        self._kinds, self._v_c = terms.kinds, terms.coulomb_velocity
+        nf = description.friction_joints.size
+        self._all_ai = np.arange(nf if terms.armature else 0)
+        # the friction actually present in the dynamics (the Python reference adds no zeros)
+        self._fric_terms = (description.damping.any(), description.coulomb.any(),
+                            description.offset.any())
+        # before the base parameters are known (while they are identified): the full columns
         self._ii = description.__dict__.get("inertial_columns", slice(None))
         self._fi = description.__dict__.get("friction_columns", slice(None))
+        self._ai = description.__dict__.get("armature_columns", self._all_ai)
 
     def create_state(self) -> Robot:
         """Another state of the same description (see :meth:`RobotModel.create_state`)."""
@@ -254,10 +264,21 @@ class Robot:
             self.model, self.data, asm.x), asm.q)
 
     def _friction(self, asm: Assembly, dq: NDArray) -> NDArray[np.float64]:
-        return asm.S.T @ (self.damping * (asm.S @ dq))
+        viscous, coulomb, offset = self._fric_terms
+        v = asm.S @ dq
+        f = self.damping * v
+        if coulomb:
+            f = f + self.coulomb * np.tanh(v / self._v_c)
+        if offset:
+            f = f + self.offset
+        return asm.S.T @ f
 
     def friction(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
-        """Viscous friction F = S^T D S dq (D from the URDF ``<dynamics damping>``)."""
+        """Friction F = S^T (D v + F_c tanh(v / v_c) + f_o), v = S dq (the model's terms).
+
+        D is the URDF ``<dynamics damping>``, F_c its ``friction`` and f_o zero, each where the
+        robot's :class:`~clic.model.joint_terms.JointTerms` has the term (zero otherwise).
+        """
         asm = self._at(self._check("q", q))
         dq = self._check("dq", dq)
         return finite_output("friction", self._friction(asm, dq), asm.q, dq)
@@ -295,44 +316,76 @@ class Robot:
     # -- regressors --------------------------------------------------------------------------
 
     def _tree_regressor(self, asm: Assembly, v: NDArray, a: NDArray,
-                        cols: NDArray[np.intp] | slice = slice(None)) -> NDArray[np.float64]:
-        """S^T Y_t(x, S v, S a + b(S v))[:, cols]: reduced torque regressor, inertial columns."""
+                        cols: NDArray[np.intp] | slice = slice(None),
+                        arm: NDArray[np.intp] | None = None) -> NDArray[np.float64]:
+        """S^T [Y_t(x, S v, S a + b(S v))[:, cols], armature]: the tree's torque regressor.
+
+        The armature columns ``arm`` (of the friction joints f) are S_f^T a_f with a = S a + b
+        the tree acceleration: the armature's torque I_a a_f is linear in I_a as the bodies'
+        is in their parameters, so every polarised form below serves both.
+        """
         model, data = self.model, self.data
+        arm = self._ai if arm is None else arm
         if self._identity:  # S = I: no mapping, no closure bias
             Y = pin.computeJointTorqueRegressor(model, data, asm.x, v, a)
-            return Y.reshape(self.nv, -1)[:, cols]  # Pinocchio returns a 1-D array when nv = 1
+            Y = Y.reshape(self.nv, -1)[:, cols]  # Pinocchio returns a 1-D array when nv = 1
+            if not arm.size:
+                return Y
+            fj = self._friction_joints[arm]
+            A = np.zeros((self.n, arm.size))
+            A[fj, np.arange(arm.size)] = a[fj]
+            return np.hstack([Y, A])
         S = asm.S
         vt = S @ v
         at = S @ a + self._bias(asm, vt)
         Y = pin.computeJointTorqueRegressor(model, data, asm.x, vt, at).reshape(self.nv, -1)
-        return S.T @ Y[:, cols]
+        Y = S.T @ Y[:, cols]
+        if not arm.size:
+            return Y
+        fj = self._friction_joints[arm]
+        return np.hstack([Y, S[fj].T * at[fj]])
 
-    def _gravity_regressor(self, asm: Assembly, cols: NDArray[np.intp] | slice = slice(None)) -> NDArray:
-        """S^T Y_t(x, 0, 0)[:, cols], cached per configuration."""
+    def _gravity_regressor(self, asm: Assembly, cols: NDArray[np.intp] | slice = slice(None),
+                           arm: NDArray[np.intp] | None = None) -> NDArray:
+        """S^T Y_t(x, 0, 0)[:, cols] (armature columns zero), cached per configuration."""
         key = "Yg_all" if isinstance(cols, slice) else "Yg_base"  # the two column sets used
         Yg = asm.cache.get(key)
         if Yg is None:
-            Yg = asm.cache[key] = self._tree_regressor(asm, self._zeros_n, self._zeros_n, cols)
+            Yg = asm.cache[key] = self._tree_regressor(asm, self._zeros_n, self._zeros_n, cols, arm)
         return Yg
 
     def _friction_columns(self, asm: Assembly, dq: NDArray) -> NDArray[np.float64]:
+        """The friction block, term-major: per term, one column S_f^T phi(v_f) per friction joint."""
         rows = asm.S[self._friction_joints]  # (nf, n)
-        return rows.T * (rows @ dq)
+        v = rows @ dq
+        blocks = {"viscous": v, "coulomb": np.tanh(v / self._v_c), "offset": np.ones_like(v)}
+        if len(self._kinds) == 1:
+            return rows.T * blocks[self._kinds[0]]
+        return np.hstack([rows.T * blocks[k] for k in self._kinds]) if self._kinds else \
+            np.zeros((self.n, 0))
+
+    def _with_friction(self, Yt: NDArray, F: NDArray, ni: int) -> NDArray[np.float64]:
+        """[inertial | friction | armature] from the tree part [inertial | armature] and F."""
+        if Yt.shape[1] == ni:
+            return np.hstack([Yt, F])
+        return np.hstack([Yt[:, :ni], F, Yt[:, ni:]])
 
     def _slotine_li(self, q: NDArray, dq: NDArray, phi1: NDArray, phi2: NDArray,
                     ii: NDArray[np.intp] | slice = slice(None),
-                    fi: NDArray[np.intp] | slice = slice(None)) -> NDArray:
-        """Polarised regressor on the inertial columns ``ii`` and friction columns ``fi``."""
+                    fi: NDArray[np.intp] | slice = slice(None),
+                    ai: NDArray[np.intp] | None = None) -> NDArray:
+        """Polarised regressor on the inertial ``ii``, friction ``fi`` and armature ``ai`` columns."""
         asm = self._at(q)
+        ai = self._all_ai if ai is None else ai
         u, w = balanced(dq, phi2)
-        Yi = 0.25 * (self._tree_regressor(asm, u + w, 2.0 * phi1, ii)
-                     - self._tree_regressor(asm, u - w, -2.0 * phi1, ii))
-        Yi += self._gravity_regressor(asm, ii)
-        return finite_output("regressor", np.hstack([Yi, self._friction_columns(asm, dq)[:, fi]]),
-                             q, dq)
+        Yt = 0.25 * (self._tree_regressor(asm, u + w, 2.0 * phi1, ii, ai)
+                     - self._tree_regressor(asm, u - w, -2.0 * phi1, ii, ai))
+        Yt += self._gravity_regressor(asm, ii, ai)
+        Y = self._with_friction(Yt, self._friction_columns(asm, dq)[:, fi], Yt.shape[1] - ai.size)
+        return finite_output("regressor", Y, q, dq)
 
     def regressor_full(self, q: ArrayLike, dq: ArrayLike, phi1: ArrayLike, phi2: ArrayLike) -> NDArray:
-        """Regressor on the full parameters ``pi`` (10 per body, then friction)."""
+        """Regressor on the full parameters ``pi`` (10 per body, then friction, then armature)."""
         q, dq = self._check("q", q), self._check("dq", dq)
         return self._slotine_li(q, dq, self._check("phi1", phi1), self._check("phi2", phi2))
 
@@ -343,7 +396,7 @@ class Robot:
         """
         q, dq = self._check("q", q), self._check("dq", dq)
         phi1, phi2 = self._check("phi1", phi1), self._check("phi2", phi2)
-        return self._slotine_li(q, dq, phi1, phi2, self._ii, self._fi)
+        return self._slotine_li(q, dq, phi1, phi2, self._ii, self._fi, self._ai)
 
     def regressors(self, q: ArrayLike, dq: ArrayLike, phi1: ArrayLike, phi2: ArrayLike
                    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
@@ -361,8 +414,8 @@ class Robot:
         q, dq = self._check("q", q), self._check("dq", dq)
         asm, ii = self._at(q), self._ii
         Yp = self._tree_regressor(asm, self._zeros_n, dq, ii) - self._gravity_regressor(asm, ii)
-        return finite_output("momentum_regressor", np.hstack([Yp, np.zeros((self.n, self._fi.size))]),
-                             q, dq)
+        Yp = self._with_friction(Yp, np.zeros((self.n, self._fi.size)), Yp.shape[1] - self._ai.size)
+        return finite_output("momentum_regressor", Yp, q, dq)
 
     def remaining_regressor(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
         """Y_o with ``Y_o @ theta == -C(q, dq)^T dq + g(q) + F(dq)``.
@@ -379,8 +432,8 @@ class Robot:
             Ce = (self._tree_regressor(asm, u + w, zero, ii)
                   - self._tree_regressor(asm, u - w, zero, ii))
             Y[i] -= 0.25 * (dq @ Ce)
-        return finite_output("remaining_regressor",
-                             np.hstack([Y, self._friction_columns(asm, dq)[:, self._fi]]), q, dq)
+        Y = self._with_friction(Y, self._friction_columns(asm, dq)[:, self._fi], Y.shape[1] - self._ai.size)
+        return finite_output("remaining_regressor", Y, q, dq)
 
     def parametrisation(self, T: ArrayLike | None = None, names: list[str] | None = None) -> Parametrisation:
         """A parametrisation ``theta = T theta'`` of the base parameters (identity by default).

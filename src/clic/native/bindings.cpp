@@ -129,6 +129,8 @@ NB_MODULE(_kernel, m) {
 
   m.attr("PINOCCHIO_VERSION") = CLIC_PINOCCHIO_VERSION;
   m.attr("TELEMETRY") = export_layout(clic::TELEMETRY);
+  // the friction terms by code, as Robot::friction_columns reads them (clic.model.joint_terms)
+  m.attr("FRICTION_TERMS") = nb::make_tuple("viscous", "coulomb", "offset");
   m.attr("WORLD_OUT") = export_layout(clic::WORLD_OUT);
   m.attr("OUT") = export_layout(clic::OUT);
   m.attr("DESIRED") = export_layout(clic::DESIRED);
@@ -173,6 +175,7 @@ NB_MODULE(_kernel, m) {
       .field("kd", &ClicConstants::kd)
       .field("theta0", &ClicConstants::theta0)
       .field("encourage", &ClicConstants::encourage)
+      .field("learn_applied", &ClicConstants::learn_applied)
       .field("rule_max", &ClicConstants::rule_max)
       .field("stride", &ClicConstants::stride)
       .field("window", &ClicConstants::window)
@@ -210,17 +213,20 @@ NB_MODULE(_kernel, m) {
   nb::class_<clic::Model>(m, "Model", "The immutable description of a robot (clic.model.description.RobotModel).")
       .def(nb::new_([](const nb::bytes& text, int n, std::vector<int> ind, std::vector<int> pas,
                        std::vector<int> rev, std::vector<std::pair<int, int>> pairs,
-                       const Vec& damping, std::vector<int> fric, std::vector<int> ii,
-                       std::vector<int> fi, const clic::Tolerances& tl, const Vec& q0,
-                       const Vec& x0, const Mat& S0) {
+                       const Vec& damping, const Vec& coulomb, const Vec& offset, double v_c,
+                       std::vector<int> fric, std::vector<int> kinds, std::vector<int> ii,
+                       std::vector<int> fi, std::vector<int> ai, const clic::Tolerances& tl,
+                       const Vec& q0, const Vec& x0, const Mat& S0) {
              return std::make_shared<clic::Model>(
                  std::string(text.c_str(), text.size()), n, std::move(ind), std::move(pas),
-                 std::move(rev), std::move(pairs), damping, std::move(fric), std::move(ii),
-                 std::move(fi), tl, q0, x0, S0);
+                 std::move(rev), std::move(pairs), damping, coulomb, offset, v_c,
+                 std::move(fric), std::move(kinds), std::move(ii), std::move(fi), std::move(ai),
+                 tl, q0, x0, S0);
            }),
-           "text"_a, "n"_a, "independent"_a, "passive"_a, "revolute"_a, "pairs"_a, "damping"_a,
-           "friction_joints"_a, "inertial_columns"_a, "friction_columns"_a, "tolerances"_a,
-           "q0"_a, "x0"_a, "S0"_a)
+           nb::kw_only(), "text"_a, "n"_a, "independent"_a, "passive"_a, "revolute"_a, "pairs"_a,
+           "damping"_a, "coulomb"_a, "offset"_a, "coulomb_velocity"_a, "friction_joints"_a,
+           "friction_terms"_a, "inertial_columns"_a, "friction_columns"_a, "armature_columns"_a,
+           "tolerances"_a, "q0"_a, "x0"_a, "S0"_a)
       .def_ro("n", &clic::Model::n)
       .def_ro("nv", &clic::Model::nv)
       .def_ro("base_parameters", &clic::Model::pb)
@@ -291,6 +297,8 @@ NB_MODULE(_kernel, m) {
            },
            "t"_a, "q"_a, "dq"_a, "tau_e"_a, "q_d"_a, "dq_d"_a, "ddq_d"_a,
            "(u, telemetry row) for the period starting at t, then the parameter update")
+      .def("applied", [](clic::Clic& c, const Vec& u) { c.applied(u); }, "u"_a,
+           "the torque that acts over the period just commanded (learn_from='applied')")
       .def_prop_rw("theta", [](const clic::Clic& c) { return Vec(c.theta); },
                    [](clic::Clic& c, const Vec& th) { c.set_theta(th); })
       .def_ro("p", &clic::Clic::p)

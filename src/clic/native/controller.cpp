@@ -254,6 +254,14 @@ void Clic::step(double t, const Vec& q, const Vec& dq, const Vec& tau_e, const V
   has_u = true;
 }
 
+// CLIC.torque_applied: the torque that acted over the period just commanded replaces the command
+// in y = LP[u + tau_e] (learn_from = "applied"); ignored otherwise
+void Clic::applied(const Vec& u) {
+  if (u.size() != n) throw std::invalid_argument("applied torque of the wrong size");
+  if (!u.allFinite()) throw NonFiniteError("the applied torque holds non-finite values " + vec_str(u));
+  if (k.learn_applied && has_u) u_prev = u;
+}
+
 void Clic::set_theta(const Vec& theta_new) {
   if (theta_new.size() != p) throw std::invalid_argument("theta_hat of the wrong size");
   if (!theta_new.allFinite()) throw NonFiniteError("theta_hat holds non-finite values");

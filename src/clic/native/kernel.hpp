@@ -143,9 +143,12 @@ struct Model {
   std::vector<int> rev;                     // passive revolute joints (tree indices)
   std::vector<std::pair<int, int>> pairs;   // closure point frames (parent, child)
   bool closed = false, identity = false;    // identity: a tree with S = I
-  Vec damping;
+  Vec damping, coulomb, offset;             // friction per tree velocity (clic.model.joint_terms)
+  double v_c = 0.01;                        // [rad/s] of the Coulomb term's tanh(v / v_c)
+  bool has_coulomb = false, has_offset = false;
   std::vector<int> fric;                    // friction joints (tree indices)
-  std::vector<int> ii, fi;                  // base columns: inertial, friction
+  std::vector<int> kinds;                   // friction terms (codes of FRICTION_TERMS), column order
+  std::vector<int> ii, fi, ai;              // base columns: inertial, friction block, armature block
   Tolerances tol;
   // the reference assembly every new state starts from
   Vec q0, x0;
@@ -153,8 +156,9 @@ struct Model {
 
   Model(const std::string& text, int n, std::vector<int> ind, std::vector<int> pas,
         std::vector<int> rev, std::vector<std::pair<int, int>> pairs, const Vec& damping,
-        std::vector<int> fric, std::vector<int> ii, std::vector<int> fi, const Tolerances& tol,
-        const Vec& q0, const Vec& x0, const Mat& S0);
+        const Vec& coulomb, const Vec& offset, double v_c, std::vector<int> fric,
+        std::vector<int> kinds, std::vector<int> ii, std::vector<int> fi, std::vector<int> ai,
+        const Tolerances& tol, const Vec& q0, const Vec& x0, const Mat& S0);
   void check_frame(int fid) const;
 };
 
@@ -175,7 +179,7 @@ struct Robot {
   // workspace
   Mat Jc, tmpA, tmpB, full_P, full_D, full_G, pass_P, pass_D, pass_G;
   Matrix6x Jtmp;
-  Vec c, vt, acc, gam, zero_v, fd_h, fd_v, fd_b, fd_rhs, tr_b, bias_p, bias_k;
+  Vec c, vt, acc, gam, zero_v, fd_h, fd_v, fd_b, fd_rhs, fd_tree, tr_b, bias_p, bias_k;
   Mat fd_MS, fd_Mr;
   Eigen::PartialPivLU<Mat> fd_lu;
   Mat tg_Jp, tg_Jq, tg_Sp, tg_Sprev, tg_k, tg_kprev;
@@ -262,6 +266,7 @@ struct ClicConstants {
   double relearn;                  // CLICGains.relearn, 0 for None
   Vec k2, md, bd, kd, theta0;
   bool encourage, rule_max;
+  bool learn_applied;              // CLICGains.learn_from == "applied"
   int stride, window;              // lambda_min stride, window length in periods
   Mat Phi, G0, G1;                 // reference generator (8)
   double decay, b_zoh, b0, b1;     // first-order filter (15): clic.control.filters.FilterWeights
@@ -312,6 +317,7 @@ struct Clic {
   void restart_window();
   void step(double t, const Vec& q, const Vec& dq, const Vec& tau_e, const Vec& qd,
             const Vec& dqd, const Vec& ddqd, Vec& u);
+  void applied(const Vec& u);
   void set_theta(const Vec& theta_new);
   void telemetry(double* out) const;
 };

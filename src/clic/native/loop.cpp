@@ -232,6 +232,7 @@ void simulate(Robot& P, Clic& C, World& W, const ChunkIO& io) {
       W.apply(u_cmd, io.dt, u);
       W.coulomb_torque(dq, coul);
     }
+    C.applied(u);  // what acted, for a CLIC that learns from it
     // the logged acceleration (previous torque still held) and RK4's first stage share M, h
     tau_c = tau_e + coul;
     {

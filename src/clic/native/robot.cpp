@@ -29,28 +29,37 @@ std::string vec_str(const Vec& v) {
 
 Model::Model(const std::string& text, int n_, std::vector<int> ind_, std::vector<int> pas_,
              std::vector<int> rev_, std::vector<std::pair<int, int>> pairs_, const Vec& damping_,
-             std::vector<int> fric_, std::vector<int> ii_, std::vector<int> fi_,
-             const Tolerances& tol_, const Vec& q0_, const Vec& x0_, const Mat& S0_)
+             const Vec& coulomb_, const Vec& offset_, double v_c_, std::vector<int> fric_,
+             std::vector<int> kinds_, std::vector<int> ii_, std::vector<int> fi_,
+             std::vector<int> ai_, const Tolerances& tol_, const Vec& q0_, const Vec& x0_,
+             const Mat& S0_)
     : model(pin::model_from_string(text)), n(n_), nv(model.nv), ind(std::move(ind_)),
       pas(std::move(pas_)), rev(std::move(rev_)), pairs(std::move(pairs_)), damping(damping_),
-      fric(std::move(fric_)), ii(std::move(ii_)), fi(std::move(fi_)), tol(tol_), q0(q0_), x0(x0_),
-      S0(S0_) {
+      coulomb(coulomb_), offset(offset_), v_c(v_c_), fric(std::move(fric_)),
+      kinds(std::move(kinds_)), ii(std::move(ii_)), fi(std::move(fi_)), ai(std::move(ai_)),
+      tol(tol_), q0(q0_), x0(x0_), S0(S0_) {
   auto bad = [](const std::string& what) { throw std::invalid_argument("kernel model: " + what); };
-  if ((int)ind.size() != n || damping.size() != nv || x0.size() != nv || q0.size() != n ||
-      S0.rows() != nv || S0.cols() != n)
+  if ((int)ind.size() != n || damping.size() != nv || coulomb.size() != nv ||
+      offset.size() != nv || x0.size() != nv || q0.size() != n || S0.rows() != nv || S0.cols() != n)
     bad("sizes do not match the Pinocchio model");
+  if (!(v_c > 0) || !std::isfinite(v_c)) bad("v_c must be finite and > 0");
+  for (int k : kinds) if (k < 0 || k > 2) bad("a friction term code is out of range");
+  for (int j : ai) if (j < 0 || j >= (int)fric.size()) bad("an armature column is out of range");
+  has_coulomb = coulomb.cwiseAbs().maxCoeff() > 0;
+  has_offset = offset.cwiseAbs().maxCoeff() > 0;
   for (int j : ind) if (j < 0 || j >= nv) bad("an independent index is out of range");
   for (int j : pas) if (j < 0 || j >= nv) bad("a passive index is out of range");
   for (int j : rev) if (j < 0 || j >= nv) bad("a revolute index is out of range");
   for (int j : fric) if (j < 0 || j >= nv) bad("a friction index is out of range");
   for (auto [a, b] : pairs)
     if (a < 0 || a >= model.nframes || b < 0 || b >= model.nframes) bad("a closure frame is out of range");
-  for (int j : fi) if (j < 0 || j >= (int)fric.size()) bad("a friction column is out of range");
+  for (int j : fi)
+    if (j < 0 || j >= (int)(fric.size() * kinds.size())) bad("a friction column is out of range");
   for (int j : ii) if (j < 0 || j >= 10 * (model.njoints - 1)) bad("an inertial column is out of range");
   closed = !pairs.empty();
   identity = !closed && n == nv;
   for (int k = 0; identity && k < n; ++k) identity = ind[k] == k;
-  pb = (int)(ii.size() + fi.size());
+  pb = (int)(ii.size() + fi.size() + ai.size());
 }
 
 void Model::check_frame(int fid) const {
@@ -339,7 +348,8 @@ void Robot::balance(const Vec& u, const Vec& w, Vec& ub, Vec& wb) const {
   wb = w.unaryExpr([k](double x) { return std::ldexp(x, k); });
 }
 
-// Robot._tree_regressor on the base inertial columns: S^T Y_t(x, S v, S a + b)[:, ii]
+// Robot._tree_regressor on the base inertial and armature columns:
+// [S^T Y_t(x, S v, S a + b)[:, ii], S_f^T (S a + b)_f for the armature joints f]
 void Robot::tree_regressor(const Vec& v, const Vec& ddx, Mat& out) {
   const Mat* Y;
   if (M.identity) {
@@ -351,20 +361,33 @@ void Robot::tree_regressor(const Vec& v, const Vec& ddx, Mat& out) {
     acc.noalias() += a.S * ddx;
     Y = &pin::joint_torque_regressor(model, data, a.x, vt, acc);
   }
-  out.resize(n, M.ii.size());
+  const Index ni = M.ii.size();
+  out.resize(n, ni + M.ai.size());
   if (M.identity) {
-    for (size_t j = 0; j < M.ii.size(); ++j) out.col(j) = Y->col(M.ii[j]);
+    for (Index j = 0; j < ni; ++j) out.col(j) = Y->col(M.ii[j]);
   } else {
-    for (size_t j = 0; j < M.ii.size(); ++j) out.col(j).noalias() = a.S.transpose() * Y->col(M.ii[j]);
+    for (Index j = 0; j < ni; ++j) out.col(j).noalias() = a.S.transpose() * Y->col(M.ii[j]);
+  }
+  for (size_t k = 0; k < M.ai.size(); ++k) {
+    const int f = M.fric[M.ai[k]];
+    if (M.identity) {
+      out.col(ni + k).setZero();
+      out(f, ni + k) = ddx[f];
+    } else {
+      out.col(ni + k) = a.S.row(f).transpose() * acc[f];
+    }
   }
 }
 
-// Robot._friction_columns[:, fi]: column j is S[f_j]^T (S[f_j] dq)
+// Robot._friction_columns[:, fi]: column j (term t, joint f) is S[f]^T phi_t(S[f] dq), with
+// phi = v (viscous), tanh(v / v_c) (Coulomb), 1 (offset)
 void Robot::friction_columns(const Vec& dq, Eigen::Ref<Mat> out) {
+  const int nf = (int)M.fric.size();
   for (size_t j = 0; j < M.fi.size(); ++j) {
-    int row = M.fric[M.fi[j]];
-    double s = a.S.row(row).dot(dq);
-    out.col(j) = a.S.row(row).transpose() * s;
+    const int row = M.fric[M.fi[j] % nf], kind = M.kinds[M.fi[j] / nf];
+    const double v = a.S.row(row).dot(dq);
+    const double phi = kind == 0 ? v : kind == 1 ? std::tanh(v / M.v_c) : 1.0;
+    out.col(j) = a.S.row(row).transpose() * phi;
   }
 }
 
@@ -379,8 +402,10 @@ void Robot::regressor(const Vec& dq, const Vec& phi1, const Vec& phi2, Eigen::Re
   balance(dq, phi2, bl_u, bl_w);
   tree_regressor(c_ * (bl_u + bl_w), phi1, tmpA);
   tree_regressor(r2 * c_ * (bl_u - bl_w), phi1, tmpB);
-  Y.leftCols(ni) = 2.0 * tmpA - tmpB;
-  friction_columns(dq, Y.rightCols(M.fi.size()));
+  const Index na = M.ai.size();
+  Y.leftCols(ni) = 2.0 * tmpA.leftCols(ni) - tmpB.leftCols(ni);
+  if (na) Y.rightCols(na) = 2.0 * tmpA.rightCols(na) - tmpB.rightCols(na);
+  friction_columns(dq, Y.middleCols(ni, M.fi.size()));
 }
 
 // One kinematic pass at tree velocity v (computeJointJacobiansTimeVariation) gives, on the
@@ -452,8 +477,16 @@ void Robot::momentum_remaining(const Vec& dq, Eigen::Ref<Mat> Yp, Eigen::Ref<Mat
     Yo.leftCols(ni).noalias() = a.S.transpose() * (pass_G - pass_D);
     if (M.closed) Yo.leftCols(ni).noalias() -= Sdot.transpose() * pass_P;
   }
-  Yp.rightCols(M.fi.size()).setZero();
-  friction_columns(dq, Yo.rightCols(M.fi.size()));
+  Yp.middleCols(ni, M.fi.size()).setZero();
+  friction_columns(dq, Yo.middleCols(ni, M.fi.size()));
+  // armature: tree momentum e_f v_f (no C of its own): M dq gets S_f^T v_f, C^T dq gets S'_f^T v_f
+  const Index off = ni + M.fi.size();
+  for (size_t k = 0; k < M.ai.size(); ++k) {
+    const int f = M.fric[M.ai[k]];
+    Yp.col(off + k) = a.S.row(f).transpose() * vt[f];
+    if (M.closed) Yo.col(off + k) = -Sdot.row(f).transpose() * vt[f];
+    else Yo.col(off + k).setZero();
+  }
 }
 
 // M_r (factorised) and h = C dq + g + F at (q, dq): what forward dynamics needs
@@ -461,7 +494,11 @@ void Robot::dynamics_terms(const Vec& q, const Vec& dq) {
   at(q);
   fd_v.noalias() = a.S * dq;
   bias(fd_v, fd_b);
-  fd_h.noalias() = a.S.transpose() * (pin::rnea(model, data, a.x, fd_v, fd_b) + M.damping.cwiseProduct(fd_v));
+  fd_tree = pin::rnea(model, data, a.x, fd_v, fd_b);
+  fd_tree += M.damping.cwiseProduct(fd_v);
+  if (M.has_coulomb) fd_tree += M.coulomb.cwiseProduct((fd_v / M.v_c).array().tanh().matrix());
+  if (M.has_offset) fd_tree += M.offset;
+  fd_h.noalias() = a.S.transpose() * fd_tree;
   pin::crba(model, data, a.x);
   data.M.triangularView<Eigen::StrictlyLower>() = data.M.transpose().triangularView<Eigen::StrictlyLower>();
   fd_MS.noalias() = data.M * a.S;

@@ -80,9 +80,9 @@ def designed_excitation(robot: Robot, backend: str | Backend = "auto") -> Excita
 
     :func:`clic.control.excitation_design.design_excitation` with period GENERIC_TAU_D and its
     default limits, seed and evaluation budget, evaluated by the ``backend``'s model; the same
-    robot gives the same design.
+    robot (with the same joint terms) gives the same design.
     """
-    key = (str(robot.source.path), robot.locked_joints)
+    key = (str(robot.source.path), robot.locked_joints, robot.terms)
     if key not in _DESIGNS:
         _DESIGNS[key] = design_excitation(robot, home_posture(robot), period=GENERIC_TAU_D,
                                           dynamics=resolve(backend).dynamics(robot))
@@ -97,7 +97,8 @@ def generic_scenario(robot_name: str, frame: str | None = None, duration: float 
                      locked_joints: list[str] | None = None, excitation: str = "designed",
                      rate: float | None = 1.0, home: NDArray[np.float64] | None = None,
                      effort_limits: str = "urdf", rate_hz: float = 1000.0,
-                     gamma: float | None = None) -> Scenario:
+                     gamma: float | None = None, friction: str = "viscous",
+                     armature: bool = False) -> Scenario:
     """A scenario for any robot, with rules instead of per-robot numbers.
 
     * task: two sines per joint around the home posture (:func:`home_posture`),
@@ -134,7 +135,10 @@ def generic_scenario(robot_name: str, frame: str | None = None, duration: float 
     * ``effort_limits``: ``"urdf"`` (default): the divergence guard bounds the torque by the
       URDF's effort limits, and limits that gravity alone exceeds at the start are refused as
       placeholders (example-parallel-robots' five-bars declare ``effort="1"``);
-      ``"ignore"``: the guard does not bound the torque (the limits are not the drives').
+      ``"ignore"``: the guard does not bound the torque (the limits are not the drives');
+    * ``friction``, ``armature``: the joint terms of the controller's model (and the plant's),
+      as :func:`~clic.model.description.load_robot` takes them: with ``"viscous+coulomb"`` or
+      ``armature=True`` they are parameters, learnt, and the excitation is designed for them.
 
     Raises:
         UnknownNameError: for an unknown ``excitation`` or ``effort_limits``.
@@ -148,7 +152,10 @@ def generic_scenario(robot_name: str, frame: str | None = None, duration: float 
     if effort_limits not in EFFORT_LIMITS:
         raise UnknownNameError(f"effort_limits={effort_limits!r}: use one of "
                                f"{', '.join(EFFORT_LIMITS)}")
-    robot = load_robot(robot_name, locked_joints=locked_joints)
+    robot_kwargs: dict[str, Any] = {"locked_joints": locked_joints} if locked_joints else {}
+    if friction != "viscous" or armature:
+        robot_kwargs.update(friction=friction, armature=armature)
+    robot = load_robot(robot_name, **robot_kwargs)
     n = robot.n
     frame = frame or default_frame(robot)
     robot.frame_id(frame)  # unknown frame: FrameNotFoundError listing the frames
@@ -223,7 +230,7 @@ def generic_scenario(robot_name: str, frame: str | None = None, duration: float 
         name=f"{robot.name}_generic", robot=robot_name, impedance=imp, trajectory=traj,
         force=force, frame=frame, q0=q0, dq0=np.zeros(n), duration=duration,
         theta_hat0=robot.theta * signs, parametrisation="base", gains=gains,
-        robot_kwargs={"locked_joints": locked_joints} if locked_joints else {},
+        robot_kwargs=robot_kwargs,
         task=None if excitation == "none" else task,
         guard=DEFAULT_GUARD if effort_limits == "urdf" else DivergenceGuard(torque_factor=None),
     )

@@ -115,8 +115,8 @@ def make_controller(name: str, scenario: Scenario, robot: Robot, dt: float,
                                f"are {', '.join(s.gains) or 'none'}")
     be = resolve(backend)
     kw: dict[str, Any] = {**scenario.gains.get(name, {}), **overrides, **s.fixed}
-    args: tuple[Any, ...] = (robot, scenario.impedance, scenario.trajectory, dt,
-                             scenario.make_parametrisation(robot))
+    par = scenario.make_parametrisation(robot)
+    args: tuple[Any, ...] = (robot, scenario.impedance, scenario.trajectory, dt, par)
     if s.estimate:
-        args += (scenario.theta_hat0,)
+        args += (scenario.initial_estimate(par),)
     return be.controller(s.cls, args, kw)

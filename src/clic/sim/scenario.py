@@ -82,6 +82,21 @@ class Scenario:
         """A fresh robot instance (plant and controller each get their own)."""
         return load_robot(self.robot, **self.robot_kwargs)
 
+    def initial_estimate(self, parametrisation: Parametrisation) -> NDArray[np.float64] | None:
+        """theta_hat(0) in ``parametrisation``: ``theta_hat0``, zeros for parameters beyond it.
+
+        The paper's parametrisation of a robot with more joint terms (Coulomb friction, ...)
+        has them after the paper's five (:func:`~clic.model.paper.paper_parametrisation`): the
+        paper's initial estimate is kept for its five and the others start at zero.
+        """
+        if self.theta_hat0 is None:
+            return None
+        theta0 = np.asarray(self.theta_hat0, dtype=float)
+        extra = parametrisation.size - theta0.size
+        if self.parametrisation == "paper" and theta0.ndim == 1 and extra > 0:
+            return np.concatenate([theta0, np.zeros(extra)])
+        return theta0
+
     def make_parametrisation(self, robot: Robot) -> Parametrisation:
         """The controller's parametrisation on ``robot``."""
         if self.parametrisation == "paper":

@@ -352,6 +352,8 @@ class Simulator:
         sensing = (MeasurementChain(self.sensors, self.dt, self.revolute)
                    if self.sensors is not None else None)
         drives = ActuatorChain(self.actuators.delay, self.torque_limit, self.rate_limit, self.dt)
+        # what acted, for a controller that learns from it (a user's may not take it)
+        report_applied = getattr(ctrl, "torque_applied", None)
         switches = dict(self.switch_ticks())
         for k in range(ticks):
             t = k * self.dt
@@ -377,6 +379,8 @@ class Simulator:
                 if u_cmd.shape != (n,) or not np.all(np.isfinite(u_cmd)):
                     raise SimulationError(f"non-finite or misshaped torque {u_cmd}")
                 u = drives.apply(u_cmd)
+                if report_applied is not None:
+                    report_applied(u)
                 # the acceleration just before this torque update (u of the previous period
                 # still held), so that e includes what the sample-and-hold costs
                 ddq = self._fd(q, dq, (u if u_prev is None else u_prev) + tau_e

@@ -12,6 +12,11 @@ section 7):
 * Coulomb friction on the actuated joints, tau_c = -f_c tanh(dq / v_c), smooth so that RK4
   integrates it, added by the simulator to the plant's input on both backends.
 
+A controller's model loaded with those terms as parameters (``load_robot(...,
+friction="viscous+coulomb", armature=True)``, :mod:`clic.model.joint_terms`) can express the
+armature and the Coulomb friction: :meth:`Plant.truth` then counts them in the plant's true
+parameters, and names them as unmodelled otherwise.
+
 The changes are applied to the Pinocchio model before the description's base parameters are
 identified, so ``Plant.robot_at(t).theta`` is the plant's true parameter vector in its own
 base; :meth:`Plant.theta_in` expresses it in the controller's base.
@@ -27,6 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InvalidGainError, UnknownNameError, UrdfError
 from ..model.description import RobotModel
+from ..model.joint_terms import COULOMB_VELOCITY
 from ..model.regressor import Parametrisation
 from ..model.state import Robot
 from ..util.arguments import positive, positive_gain, real_array, vector3
@@ -97,7 +103,7 @@ class PlantChanges:
 
     payload: Payload | None = None
     coulomb: ArrayLike | None = None
-    coulomb_velocity: float = 0.01
+    coulomb_velocity: float = COULOMB_VELOCITY
     armature: ArrayLike | None = None
     inertia_scale: dict[str, float] = field(default_factory=dict)
 
@@ -248,29 +254,60 @@ class Plant:
             return np.zeros_like(dq)
         return -self.coulomb * np.tanh(dq / self.coulomb_velocity)
 
+    def full_parameters_in(self, model: Robot, t: float) -> NDArray[np.float64] | None:
+        """The plant's full parameters at t, in ``model``'s full parameters (names), or None.
+
+        The inertial parameters are the plant's bodies' (None if the plant's bodies are not the
+        model's); each joint term the model has is the plant's physical value, whatever the
+        plant's own parametrisation: its damping, its Coulomb friction (the URDF's plus the
+        change's, when their v_c is the model's), its offset and its armature.
+        """
+        robot = self.robot_at(t)
+        names = list(model.full_parameter_names)
+        n_in = 10 * (model.model.njoints - 1)
+        if list(robot.full_parameter_names[:n_in]) != names[:n_in] or \
+                robot.model.njoints != model.model.njoints:
+            return None
+        coulomb = robot.coulomb.copy()  # zero unless the plant's own terms have it
+        if self.coulomb is not None:
+            coulomb[robot.independent] += self.coulomb
+        values = {"kv": robot.damping, "fc": coulomb, "fo": robot.offset,
+                  "Ia": robot.model.armature}  # Pinocchio's CRBA and RNEA add armature always
+        joint_v = {robot.model.names[j]: robot.model.joints[j].idx_v
+                   for j in range(1, robot.model.njoints)}
+        pi = np.empty(len(names))
+        pi[:n_in] = robot.pi[:n_in]
+        for k, name in enumerate(names[n_in:], start=n_in):
+            prefix, joint = name.split("_", 1)
+            pi[k] = values[prefix][joint_v[joint]]
+        return pi
+
     def theta_in(self, model: Robot, t: float) -> NDArray[np.float64]:
         """The plant's true parameters at t in ``model``'s base parameters (B_model pi_plant).
 
-        Meaningful when the plant's changes keep the model's structure (a payload, scaled
-        inertias); armature and Coulomb friction have no column in the model's regressor.
+        pi_plant is :meth:`full_parameters_in` (NaN where the plant is another robot). What the
+        model's terms leave out (armature or Coulomb friction without a column) is not in it:
+        :meth:`truth` names it.
         """
-        return model.base.B @ self.robot_at(t).pi
+        pi = self.full_parameters_in(model, t)
+        if pi is None:
+            return np.full(model.base.rank, np.nan)
+        return model.base.B @ pi
 
     def truth(self, model: Robot, parametrisation: Parametrisation) -> PlantTruth:
         """The plant's true parameters as the controller (``model``, ``parametrisation``) sees them.
 
         Per phase of the plant: B_model pi_plant expressed in the parametrisation
         (:meth:`~clic.model.regressor.Parametrisation.express`), and everything the controller's
-        parameters cannot express: armature and Coulomb friction (no column in its regressor),
-        and the part of the base parameters the parametrisation misses.
+        parameters cannot express: armature and Coulomb friction where its model has no column
+        for them, and the part of the base parameters the parametrisation misses.
         """
         p = parametrisation.size
-        names = list(model.full_parameter_names)
         unmodelled: list[str] = []
         starts, thetas, residuals = [], [], []
-        for start, robot in self.phases:
+        for start, _ in self.phases:
             starts.append(float(start))
-            if list(robot.full_parameter_names) != names:
+            if self.full_parameters_in(model, start) is None:
                 thetas.append(np.full(p, np.nan))
                 residuals.append(float("nan"))
                 continue
@@ -286,13 +323,22 @@ class Plant:
                 unmodelled.append(f"from t={start:g} s the controller's {p} parameters express "
                                   f"the plant's base parameters only to a relative residual of "
                                   f"{res:.3g}")
-        ch = self.changes
-        if ch.armature is not None and np.any(np.asarray(ch.armature, dtype=float) > 0):
+        ch, terms = self.changes, model.terms
+        if ch.armature is not None and np.any(np.asarray(ch.armature, dtype=float) > 0) and \
+                not terms.armature:
             unmodelled.append(f"armature {np.array2string(np.asarray(ch.armature, dtype=float), precision=3)}"
-                              " kg m^2 (no armature column in the controller's regressor)")
+                              " kg m^2 (no armature column in the controller's regressor: load "
+                              "the robot with armature=True)")
         if self.coulomb is not None and np.any(self.coulomb > 0):
-            unmodelled.append(f"Coulomb friction {np.array2string(self.coulomb, precision=3)} N m "
-                              "(no Coulomb column in the controller's regressor)")
+            level = np.array2string(self.coulomb, precision=3)
+            if not terms.has("coulomb"):
+                unmodelled.append(f"Coulomb friction {level} N m (no Coulomb column in the "
+                                  "controller's regressor: load the robot with "
+                                  "friction='viscous+coulomb')")
+            elif terms.coulomb_velocity != self.coulomb_velocity:
+                unmodelled.append(f"Coulomb friction {level} N m with v_c = "
+                                  f"{self.coulomb_velocity:g} rad/s (the controller's tanh has "
+                                  f"v_c = {terms.coulomb_velocity:g} rad/s)")
         return PlantTruth(tuple(starts), np.array(thetas, dtype=float).reshape(len(starts), p),
                           tuple(residuals), tuple(unmodelled))
 
