@@ -16,13 +16,15 @@ import pinocchio as pin
 import pytest
 
 import clic
-from clic.errors import InvalidArgumentError, InvalidGainError, UnknownNameError
+from clic.errors import InvalidArgumentError, InvalidGainError, UnknownNameError, UrdfError
 from clic.model.description import RobotModel
-from clic.model.joint_terms import COULOMB_VELOCITY, JointTerms
+from clic.model.joint_terms import COULOMB_VELOCITY, FRICTION_TERMS, JointTerms
 from clic.model.native_robot import NativeRobot
 from clic.model.paper import paper_parametrisation
 from clic.model.state import Robot
 from clic.model.urdf import bundled_urdf_dir
+from clic.model.validation import run_checks
+from clic.native import kernel
 from clic.sim.run import run
 from clic.sim.scenario import with_realism
 from clic.world.plant import Plant, PlantChanges
@@ -36,8 +38,7 @@ LOOP_TOL = 1e-8
 
 
 
-def _with_terms(name: str | Path, armature: float = 0.1, coulomb: float = 0.3,
-                offset: float = 0.0) -> Robot:
+def _with_terms(name: str | Path, armature: float = 0.1, coulomb: float = 0.3) -> Robot:
     """A robot with every joint term a parameter and non-zero values for them (a plant's)."""
     robot = clic.load_robot(name, **ALL_TERMS)
     model = pin.Model(robot.model)
@@ -160,7 +161,7 @@ def test_the_paper_model_is_unchanged_by_default() -> None:
 
 def test_native_matches_python_with_joint_terms(passive_friction_urdf: Path) -> None:
     for name in ("panda", "five_bar", passive_friction_urdf):
-        robot = _with_terms(name, offset=0.0)
+        robot = _with_terms(name)
         nat = NativeRobot(robot)
         for q, dq, phi1, phi2 in _states(robot, 5):
             for a, b in zip(robot.regressors(q, dq, phi1, phi2), nat.regressors(q, dq, phi1, phi2),
@@ -168,6 +169,20 @@ def test_native_matches_python_with_joint_terms(passive_friction_urdf: Path) -> 
                 np.testing.assert_allclose(a, b, rtol=0, atol=EXACT * max(1.0, np.abs(a).max()))
             np.testing.assert_allclose(robot.forward_dynamics(q, dq, phi1),
                                        nat.forward_dynamics(q, dq, phi1), rtol=0, atol=EXACT)
+
+
+def test_the_kernel_reads_the_friction_terms_in_clics_order() -> None:
+    assert tuple(kernel().FRICTION_TERMS) == FRICTION_TERMS
+
+
+def test_validation_table_passes_with_joint_terms(passive_friction_urdf: Path) -> None:
+    """clic-validate's checks (constraint dynamics, the paper's closed form) with every term."""
+    for robot in (clic.load_robot(passive_friction_urdf, friction="viscous+coulomb"),
+                  clic.load_robot("five_bar", **ALL_TERMS)):
+        failed = [c for c in run_checks(robot, count=10) if not c.passed]
+        assert not failed, failed
+    with pytest.raises(UrdfError, match="friction that includes 'viscous'"):
+        paper_parametrisation(clic.load_robot("five_bar", friction="coulomb"))
 
 
 def test_joint_terms_errors() -> None:

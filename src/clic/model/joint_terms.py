@@ -1,8 +1,8 @@
 """The joint terms beyond the rigid bodies: friction and armature, as parameters of the model.
 
 Per joint with a friction parameter (every actuated joint, and a passive one the URDF gives
-``<dynamics damping>`` or ``friction``), in tree velocity v_j = S_j dq (docs/design.md
-section 3):
+``<dynamics damping>``, or ``friction`` when Coulomb friction is a term), in tree velocity
+v_j = S_j dq (docs/design.md section 3):
 
 * viscous friction ``f_v v_j`` (``kv_<joint>``: the URDF ``damping``);
 * Coulomb friction ``f_c tanh(v_j / v_c)`` (``fc_<joint>``: the URDF ``friction``), smooth so

@@ -22,6 +22,7 @@ from ..native import kernel
 from ..util.arguments import as_vector, finite_output
 from . import closure, state
 from .description import RobotModel
+from .joint_terms import FRICTION_TERMS
 from .state import Robot
 
 __all__ = ["NativeRobot", "kernel_model", "tolerances"]
@@ -65,6 +66,10 @@ def kernel_model(description: RobotModel) -> object:
 
 
 def _make_kernel_model(description: RobotModel) -> object:
+    if tuple(kernel().FRICTION_TERMS) != FRICTION_TERMS:  # a kernel built from other sources
+        raise NativeUnavailableError(
+            f"the kernel's friction terms {kernel().FRICTION_TERMS} are not clic's "
+            f"{FRICTION_TERMS}: reinstall clic (pip install -e .) so the kernel is rebuilt")
     asm = description.reference_assembly
     closures = description.closures
     pairs = closures.pairs if closures is not None else []

@@ -156,6 +156,10 @@ def paper_parametrisation(robot):  # type: ignore[no-untyped-def]
 
     if robot.n != 2:
         raise UrdfError(f"the paper's parametrisation is for the five-bar (n=2), not n={robot.n}")
+    if not robot.terms.has("viscous"):
+        raise UrdfError(f"the paper's parametrisation has viscous friction (theta4, theta5), but "
+                        f"the robot is loaded with friction={robot.terms.friction!r}: load it "
+                        "with a friction that includes 'viscous'")
     paper = PaperFiveBar()
     rng = np.random.default_rng(7)
     Yb, Yp = [], []

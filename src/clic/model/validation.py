@@ -50,7 +50,7 @@ def constraint_dynamics(robot: Robot, q: NDArray, dq: NDArray, tau: NDArray,
     """Ddq from Pinocchio's constraint dynamics of the full tree with the closures as contacts.
 
     An independent algorithm (a proximal KKT solve on the tree) used to cross-check
-    :meth:`Robot.forward_dynamics`. Friction enters as a joint torque -D v.
+    :meth:`Robot.forward_dynamics`. Friction enters as a joint torque -F(v) per tree joint.
     """
     model = robot.model
     cmodels = []
@@ -67,7 +67,9 @@ def constraint_dynamics(robot: Robot, q: NDArray, dq: NDArray, tau: NDArray,
     v = robot.tangent_map(q) @ dq
     tau_tree = np.zeros(model.nv)
     tau_tree[robot.independent] = tau
-    tau_tree -= robot.damping * v
+    # the model's friction per tree joint (its joint terms: clic.model.joint_terms)
+    tau_tree -= (robot.damping * v + robot.coulomb * np.tanh(v / robot.terms.coulomb_velocity)
+                 + robot.offset)
     prox = pin.ProximalSettings(1e-12, mu, 200)
     ddx = pin.constraintDynamics(model, data, x, v, tau_tree, cmodels, cdatas, prox)
     return np.array(ddx)[robot.independent]
@@ -115,7 +117,7 @@ def run_checks(robot: Robot, count: int = 100, seed: int = 1) -> list[Check]:
         from .paper import PaperFiveBar, paper_parametrisation
 
         paper = PaperFiveBar()
-        T = paper_parametrisation(robot).T
+        T = paper_parametrisation(robot).T[:, :5]  # the paper's five (joint terms follow them)
     h = 1e-6
     for q, dq, ddq, phi1, phi2 in states:
         tau = robot.inverse_dynamics(q, dq, ddq)

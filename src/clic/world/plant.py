@@ -259,8 +259,9 @@ class Plant:
 
         The inertial parameters are the plant's bodies' (None if the plant's bodies are not the
         model's); each joint term the model has is the plant's physical value, whatever the
-        plant's own parametrisation: its damping, its Coulomb friction (the URDF's plus the
-        change's, when their v_c is the model's), its offset and its armature.
+        plant's own parametrisation: its damping, its Coulomb friction (the URDF's, when a term
+        of the plant's, plus the change's; :meth:`truth` names a v_c other than the model's),
+        its offset and its armature.
         """
         robot = self.robot_at(t)
         names = list(model.full_parameter_names)
