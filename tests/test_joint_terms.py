@@ -16,6 +16,7 @@ import pinocchio as pin
 import pytest
 
 import clic
+from clic.control.clic import CLICGains
 from clic.errors import InvalidArgumentError, InvalidGainError, UnknownNameError, UrdfError
 from clic.model.description import RobotModel
 from clic.model.joint_terms import COULOMB_VELOCITY, FRICTION_TERMS, JointTerms
@@ -28,6 +29,7 @@ from clic.native import kernel
 from clic.sim.run import run
 from clic.sim.scenario import with_realism
 from clic.world.plant import Plant, PlantChanges
+from clic.world.realism import typical_sensors
 from tolerances import EXACT, REGRESSOR_REL
 
 ALL_TERMS = {"friction": "viscous+coulomb+offset", "armature": True}
@@ -258,3 +260,44 @@ def test_backends_agree_with_joint_terms_and_applied_torque() -> None:
     for key in ("q", "u", "u_cmd", "theta_hat", "e"):
         a, b = nat.series[key], ref.series[key]
         assert np.abs(a - b).max() / max(1.0, np.abs(b).max()) < LOOP_TOL, key
+
+
+# -- an interaction term that survives sensor noise (CLIC.interaction, clic_real) ------------
+
+
+def _noisy(level: float):
+    sc = clic.scenario("paper1")
+    return dataclasses.replace(sc, sensors=typical_sensors(level)) if level else sc
+
+
+def test_clic_real_keeps_the_paper_figure_and_survives_noise() -> None:
+    """Case 1: within 10 % of the paper's CLIC ideally, below 2x clic_no_beta's error with noise."""
+    ideal = run(_noisy(0), "clic_real", backend="native")
+    paper_ideal = run(_noisy(0), "clic", backend="native").metrics()["e_max_last2s"]
+    assert ideal.params["controller"] == "clic_real"
+    assert ideal.metrics()["e_max_last2s"] <= 1.1 * paper_ideal
+    noisy = run(_noisy(1.0), "clic_real", backend="native").metrics()["e_max_last2s"]
+    no_beta = run(_noisy(1.0), "clic_no_beta", backend="native").metrics()["e_max_last2s"]
+    paper = run(_noisy(1.0), "clic", backend="native").metrics()["e_max_last2s"]
+    assert paper > 1.0  # the fault: beta switches at the noise level (5.1 measured)
+    assert noisy <= 2.0 * no_beta
+
+
+def test_interaction_term_backends_agree_under_noise() -> None:
+    """The filtered decision and its noise dead zone, Python against the kernel, through T_e."""
+    sc = _noisy(1.0)
+    ref = run(sc, "clic_real", backend="python", duration=4.5)
+    nat = run(sc, "clic_real", backend="native", duration=4.5)
+    for key in ("u", "beta", "theta_hat", "e"):
+        a, b = nat.series[key], ref.series[key]
+        assert np.abs(a - b).max() / max(1.0, np.abs(b).max()) < LOOP_TOL, key
+
+
+def test_interaction_term_gains_are_checked() -> None:
+    robot = clic.load_robot("five_bar")
+    with pytest.raises(InvalidGainError, match="beta_deadzone needs beta_filter"):
+        CLICGains(beta_deadzone=3.0).checked(robot.n)
+    with pytest.raises(InvalidGainError, match="beta_filter"):
+        CLICGains(beta_filter=-1.0).checked(robot.n)
+    with pytest.raises(UnknownNameError, match="learn_from"):
+        CLICGains(learn_from="measured").checked(robot.n)

@@ -8,6 +8,12 @@ with e1 = q_r - q, e2 = de1 + k1 e1 (10); the interaction term, Eq. (13)::
 
     beta = [1 - tanh(e2^T tau_e / eps)] tau_e   if e2^T tau_e >= 0,   tau_e otherwise
 
+Under sensor noise the sign of e2^T tau_e is the noise's wherever CLIC tracks well (e2 ~ 0), and
+beta switches tau_e in and out at the sample rate (max |e| 0.017 -> 5.1 N m on Case 1 with the
+typical noise). With ``beta_filter`` the decision reads s = LP[e2]^T LP[tau_e] (first-order
+filters of that bandwidth); with ``beta_deadzone`` = kappa it encourages only where s exceeds
+kappa times the noise of s, measured online (:meth:`CLIC.interaction`, docs/design.md section 4).
+
 and the composite-learning law, Eq. (21)::
 
     theta_hat' = gamma (Y^T e2 + k_p e_p),   e_p = N_e - Q_e theta_hat   (0 before T_e)
@@ -31,7 +37,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import UnknownNameError
+from ..errors import InvalidGainError, UnknownNameError
 from ..model.regressor import Parametrisation
 from ..model.state import Robot
 from ..util.arguments import as_vector, positive, positive_gain
@@ -41,7 +47,18 @@ from .filters import FirstOrder
 from .impedance import ImpedanceModel
 from .trajectory import Trajectory
 
-__all__ = ["CLIC", "CLICGains", "CLICLoopGains", "LEARN_FROM", "beta", "clic_gains"]
+__all__ = ["BETA_FILTER", "BETA_DEADZONE", "CLIC", "CLICGains", "CLICLoopGains", "LEARN_FROM",
+           "NOISE_TIME", "beta", "clic_gains", "noise_deadzone"]
+
+#: [rad/s] bandwidth of the filters on e2 and tau_e that beta's decision reads (clic_real):
+#: 20 Hz, a fifth of the typical velocity filter (100 Hz). Chosen from a measured table (docs/
+#: studies/README.md: 5, 10, 20 Hz x kappa 2, 3): 5 Hz lags the wall's contact transients (+11 %
+#: force error without noise), 20 Hz keeps Case 1's figures (0.0156 ideal, 0.14 noise x1)
+BETA_FILTER = 2.0 * np.pi * 20.0
+#: the dead zone of beta's decision in standard deviations of the noise of the filtered s
+BETA_DEADZONE = 3.0
+#: [s] time constant of the running estimate of the noise of s = e2^T tau_e
+NOISE_TIME = 1.0
 
 #: what the filtered torque y = LP[tau + tau_e] is built from (CLICGains.learn_from)
 LEARN_FROM = ("command", "applied")
@@ -54,6 +71,16 @@ def beta(e2: NDArray[np.float64], tau_e: NDArray[np.float64], eps: float) -> NDA
     """
     s = float(e2 @ tau_e)
     return (1.0 - np.tanh(s / eps)) * tau_e if s >= 0.0 else tau_e.copy()
+
+
+def noise_deadzone(variance: float, decay: float, kappa: float) -> float:
+    """Kappa x the standard deviation of a first-order filter's output, given its input's.
+
+    ``variance``: of the unfiltered s about the filtered one (white, to first order);
+    ``decay``: the filter's a = exp(-omega dt), which passes (1 - a) / (1 + a) of a white
+    noise's variance.
+    """
+    return kappa * float(np.sqrt(variance * (1.0 - decay) / (1.0 + decay)))
 
 
 @dataclass(frozen=True)
@@ -85,6 +112,11 @@ class CLICGains:
         learn_from: ``"command"`` (the paper: y = LP[u + tau_e] with the commanded u) or
             ``"applied"`` (the torque that acted, as the drives report it through
             :meth:`CLIC.torque_applied`; the command where none is reported).
+        beta_filter: [rad/s] None (the paper: beta decides on e2^T tau_e) or the bandwidth of
+            first-order filters on e2 and tau_e whose product beta decides on.
+        beta_deadzone: None (no dead zone) or kappa: beta encourages only where the filtered
+            s exceeds kappa standard deviations of its noise, estimated online over NOISE_TIME
+            from s minus the filtered s (needs ``beta_filter``).
 
     """
 
@@ -101,6 +133,8 @@ class CLICGains:
     rate: float | None = None
     relearn: float | None = None
     learn_from: str = "command"
+    beta_filter: float | None = None
+    beta_deadzone: float | None = None
 
     def composite_weight(self, lambda_e: float) -> float:
         """k_p in force once T_e is found with lambda_min(Q_e) = ``lambda_e``.
@@ -128,6 +162,10 @@ class CLICGains:
         if self.learn_from not in LEARN_FROM:
             raise UnknownNameError(f"learn_from={self.learn_from!r}: use one of "
                                    f"{', '.join(LEARN_FROM)}")
+        if self.beta_deadzone is not None and self.beta_filter is None:
+            raise InvalidGainError("beta_deadzone needs beta_filter: the dead zone is set from "
+                                   "the noise of the filtered e2^T tau_e (give beta_filter, "
+                                   f"e.g. {BETA_FILTER:.4g} rad/s)")
         k2 = positive_gain("k2", self.k2, n)
         k2.setflags(write=False)
         return replace(self, k1=positive("k1", self.k1), k2=k2, gamma=positive("gamma", self.gamma),
@@ -135,7 +173,11 @@ class CLICGains:
                        alpha=positive("alpha", self.alpha), tau_d=positive("tau_d", self.tau_d),
                        rho=positive("rho", self.rho), encourage=bool(self.encourage),
                        rate=None if self.rate is None else positive("rate", self.rate),
-                       relearn=None if self.relearn is None else positive("relearn", self.relearn))
+                       relearn=None if self.relearn is None else positive("relearn", self.relearn),
+                       beta_filter=None if self.beta_filter is None
+                       else positive("beta_filter", self.beta_filter),
+                       beta_deadzone=None if self.beta_deadzone is None
+                       else positive("beta_deadzone", self.beta_deadzone, allow_zero=True))
 
     @property
     def name(self) -> str:
@@ -238,6 +280,7 @@ class CLIC(CLICLoopGains, ImpedanceController):
         self._lp_y.x = np.zeros(self.robot.n)
         self._Z, self._tau_e, self._u = Z, tau_e.copy(), None
         self._lu_key: float | None = None
+        self._beta_state: tuple[NDArray, NDArray, float] | None = None  # LP e2, LP tau_e, var
 
     def _filters(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> None:
         Yp, Z = self._regressors_for_W(q, dq)
@@ -254,6 +297,34 @@ class CLIC(CLICLoopGains, ImpedanceController):
             # plant from now on (their memory of the old one decays only at rate alpha)
             self._lp_Z.x = -self.gains.alpha * Yp
             self._lp_y.x = np.zeros(self.robot.n)
+
+    def interaction(self, e2: NDArray[np.float64], tau_e: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Beta of this tick: Eq. (13), or decided on filtered signals outside a noise dead zone.
+
+        With ``beta_filter`` (omega) the filters LP[e2], LP[tau_e] start at the first tick's
+        values and advance by x <- a x + (1 - a) input, a = exp(-omega dt); s is their product,
+        and the variance of e2^T tau_e - s is averaged with weight 1 - exp(-dt / NOISE_TIME).
+        With ``beta_deadzone`` kappa, beta = (1 - tanh((s - d) / eps)) tau_e where s > d =
+        kappa sigma (:func:`noise_deadzone`), and tau_e (no encouragement) otherwise.
+        """
+        g = self.gains
+        if not g.encourage:
+            return tau_e
+        if g.beta_filter is None:
+            return beta(e2, tau_e, g.eps)
+        a = float(np.exp(-g.beta_filter * self.dt))
+        if self._beta_state is None:
+            ef, tf, var = e2.copy(), tau_e.copy(), 0.0
+        else:
+            ef, tf, var = self._beta_state
+            ef = a * ef + (1.0 - a) * e2
+            tf = a * tf + (1.0 - a) * tau_e
+        s = float(ef @ tf)
+        w = 1.0 - float(np.exp(-self.dt / NOISE_TIME))
+        var = (1.0 - w) * var + w * (float(e2 @ tau_e) - s) ** 2
+        self._beta_state = (ef, tf, var)
+        x = s - (noise_deadzone(var, a, g.beta_deadzone) if g.beta_deadzone is not None else 0.0)
+        return (1.0 - np.tanh(x / g.eps)) * tau_e if x >= 0.0 else tau_e.copy()
 
     def torque_applied(self, u: ArrayLike) -> None:
         """The torque that acts over the period just commanded (the drives' output).
@@ -277,7 +348,7 @@ class CLIC(CLICLoopGains, ImpedanceController):
         e1, de1 = ref.q_r - q, ref.dq_r - dq
         e2 = de1 + self.gains.k1 * e1
         Y = self.Y(q, dq, ref.ddq_r + self.gains.k1 * de1, dq + e2)
-        b = beta(e2, tau_e, self.gains.eps) if self.gains.encourage else tau_e
+        b = self.interaction(e2, tau_e)
         u = self.gains.k2 * e2 + Y @ self.theta_hat - b
         self._filters(t, q, dq, tau_e)
         ex = self.excitation

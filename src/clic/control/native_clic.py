@@ -21,7 +21,7 @@ from ..native import kernel
 from ..native.layout import split
 from ..util.arguments import as_vector
 from .base import ImpedanceSetup
-from .clic import CLICGains, CLICLoopGains, clic_gains
+from .clic import NOISE_TIME, CLICGains, CLICLoopGains, clic_gains
 from .excitation import LAMBDA_STRIDE, window_periods
 from .filters import first_order_weights
 from .impedance import ImpedanceModel, reference_matrices
@@ -60,7 +60,10 @@ class NativeCLIC(CLICLoopGains, ImpedanceSetup):
             window=window_periods(dt, g.tau_d, robot.n, self.p), dt=dt, Phi=ref.Phi, G0=ref.G0,
             G1=ref.G1, md=impedance.md, bd=impedance.bd, kd=impedance.kd, decay=w.decay,
             b_zoh=w.b_zoh, b0=w.b0, b1=w.b1, theta0=self.theta_hat0,
-            learn_applied=g.learn_from == "applied")
+            learn_applied=g.learn_from == "applied", beta_filtered=g.beta_filter is not None,
+            beta_deadzone=g.beta_deadzone is not None,
+            beta_a=0.0 if g.beta_filter is None else float(np.exp(-g.beta_filter * dt)),
+            beta_kappa=g.beta_deadzone or 0.0, noise_w=1.0 - float(np.exp(-dt / NOISE_TIME)))
         self.kernel = K.Clic(self.native_robot.state, constants)
         self._telemetry = K.TELEMETRY
         self._last: NDArray[np.float64] | None = None  # the last tick's telemetry row

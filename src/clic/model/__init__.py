@@ -5,7 +5,8 @@
 :mod:`.description` (:class:`RobotModel`, the immutable description, and ``load_robot``),
 :mod:`.state` (:class:`Robot`, one state: M, C, g, F, dynamics, Jacobians, regressors),
 :mod:`.dynamics` (the :class:`Dynamics` protocol both backends implement),
-:mod:`.native_robot` (the compiled one), :mod:`.regressor` (base parameters,
+:mod:`.native_robot` (the compiled one), :mod:`.joint_terms` (friction and armature as
+parameters), :mod:`.regressor` (base parameters,
 parametrisations), :mod:`.paper` (the paper's closed form), :mod:`.validation` (the table of
 ``clic-validate``).
 """

@@ -59,6 +59,8 @@ void Clic::reset_state() {
   restart_window();
   lu_valid = false;
   has_u = false;
+  bf_started = false;
+  bf_var = 0.0;
   e2 = Vec::Zero(n); beta = Vec::Zero(n); e_p = Vec::Zero(p);
   state = Vec::Zero(2 * n);
 }
@@ -201,11 +203,28 @@ void Clic::step(double t, const Vec& q, const Vec& dq, const Vec& tau_e, const V
     r->regressor(dq, ddq_r + k.k1 * de1, dq + e2, Yb);
   }
   if (T_identity) Y = Yb; else Y.noalias() = Yb * k.T;
-  if (k.encourage) {
+  if (!k.encourage) {
+    beta = tau_e;
+  } else if (!k.beta_filtered) {
     const double s = e2.dot(tau_e);
     beta = s >= 0.0 ? Vec((1.0 - std::tanh(s / k.eps)) * tau_e) : tau_e;
-  } else {
-    beta = tau_e;
+  } else {  // CLIC.interaction
+    if (!bf_started) {
+      bf_e = e2;
+      bf_t = tau_e;
+      bf_var = 0.0;
+      bf_started = true;
+    } else {
+      bf_e = k.beta_a * bf_e + (1.0 - k.beta_a) * e2;
+      bf_t = k.beta_a * bf_t + (1.0 - k.beta_a) * tau_e;
+    }
+    const double s = bf_e.dot(bf_t), hf = e2.dot(tau_e) - s;
+    bf_var = (1.0 - k.noise_w) * bf_var + k.noise_w * (hf * hf);
+    // noise_deadzone: kappa sigma of the filtered s, (1 - a) / (1 + a) of the white variance
+    const double d = k.beta_deadzone
+        ? k.beta_kappa * std::sqrt(bf_var * (1.0 - k.beta_a) / (1.0 + k.beta_a)) : 0.0;
+    const double x = s - d;
+    beta = x >= 0.0 ? Vec((1.0 - std::tanh(x / k.eps)) * tau_e) : tau_e;
   }
   u = k.k2.cwiseProduct(e2) + Y * theta - beta;
   // CLIC._filters

@@ -267,6 +267,10 @@ struct ClicConstants {
   Vec k2, md, bd, kd, theta0;
   bool encourage, rule_max;
   bool learn_applied;              // CLICGains.learn_from == "applied"
+  // CLIC.interaction: beta decided on filtered e2, tau_e (decay beta_a = exp(-omega dt)) outside
+  // a dead zone of beta_kappa noise deviations (variance averaged with weight noise_w)
+  bool beta_filtered, beta_deadzone;
+  double beta_a, beta_kappa, noise_w;
   int stride, window;              // lambda_min stride, window length in periods
   Mat Phi, G0, G1;                 // reference generator (8)
   double decay, b_zoh, b0, b1;     // first-order filter (15): clic.control.filters.FilterWeights
@@ -283,6 +287,10 @@ struct Clic {
   Mat lpZ, Zprev;
   Vec lpy, tau_prev, u_prev;
   bool has_u = false;
+  // CLIC.interaction's state: LP[e2], LP[tau_e], the noise variance of e2^T tau_e
+  Vec bf_e, bf_t;
+  double bf_var = 0.0;
+  bool bf_started = false;
   // sliding window
   std::vector<Mat> Wbuf;
   std::vector<Vec> ybuf;

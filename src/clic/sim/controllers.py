@@ -16,7 +16,7 @@ from typing import Any
 
 from ..control.adaptive import AdaptiveImpedance
 from ..control.base import Controller, ImpedanceController, ImpedanceSetup
-from ..control.clic import CLIC, CLICGains
+from ..control.clic import BETA_DEADZONE, BETA_FILTER, CLIC, CLICGains
 from ..control.computed_torque import ComputedTorqueImpedance
 from ..control.sliding_mode import RobustImpedance, SlidingModeImpedance
 from ..errors import InvalidGainError, UnknownNameError
@@ -65,6 +65,14 @@ CONTROLLERS: dict[str, ControllerSpec] = {
         {"encourage": False}),
     "clic_kp0": ControllerSpec("CLIC with k_p = 0 (no composite learning: plain adaptation)",
                                CLIC, {"k_p": 0.0}),
+    "clic_beta_filtered": ControllerSpec(
+        "CLIC whose beta decides on 20 Hz filtered e2 and tau_e", CLIC,
+        {"beta_filter": BETA_FILTER}),
+    "clic_real": ControllerSpec(
+        "CLIC for a real robot: beta decides on filtered e2, tau_e outside a dead zone of 3 "
+        "noise deviations (measured online), and learns from the torque the drives applied",
+        CLIC, {"beta_filter": BETA_FILTER, "beta_deadzone": BETA_DEADZONE,
+               "learn_from": "applied"}),
     "adaptive": ControllerSpec(
         "adaptive impedance control [24, 25] (needs a real factorisation)", AdaptiveImpedance),
     "smc": ControllerSpec("sliding-mode impedance control [19], Eq. (39)", SlidingModeImpedance),
@@ -114,9 +122,14 @@ def make_controller(name: str, scenario: Scenario, robot: Robot, dt: float,
         raise InvalidGainError(f"{name} has no gain {', '.join(map(repr, unknown))}; its gains "
                                f"are {', '.join(s.gains) or 'none'}")
     be = resolve(backend)
-    kw: dict[str, Any] = {**scenario.gains.get(name, {}), **overrides, **s.fixed}
+    # a CLIC variant without gains of its own in the scenario takes the scenario's CLIC gains
+    own = scenario.gains.get(name, scenario.gains.get("clic", {}) if issubclass(s.cls, CLIC) else {})
+    kw: dict[str, Any] = {**own, **overrides, **s.fixed}
     par = scenario.make_parametrisation(robot)
     args: tuple[Any, ...] = (robot, scenario.impedance, scenario.trajectory, dt, par)
     if s.estimate:
         args += (scenario.initial_estimate(par),)
-    return be.controller(s.cls, args, kw)
+    ctrl = be.controller(s.cls, args, kw)
+    if s.fixed:  # a variant is known by its registry name (in logs, results and errors)
+        ctrl.name = name
+    return ctrl

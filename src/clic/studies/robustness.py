@@ -39,7 +39,7 @@ __all__ = ["CONTACT_FACTORS", "CONTROLLERS", "FACTORS", "RELEARN_RULES", "relear
 
 #: the controllers compared, with the paper's gains (CLIC without beta: what the encouragement
 #: term costs under noise)
-CONTROLLERS = ("clic", "clic_no_beta", "adaptive", "smc", "robust")
+CONTROLLERS = ("clic", "clic_no_beta", "clic_real", "adaptive", "smc", "robust")
 #: [N m] the torque limit of the "torque limit" factor (the ideal CLIC's peak is ~22 N m)
 TORQUE_LIMIT = 10.0
 #: [kg] the payload at P from t = 5 s (the five-bar's links weigh 0.2-0.6 kg)

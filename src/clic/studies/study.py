@@ -662,7 +662,8 @@ def summarise(study: Study, rows: list[dict[str, str]]) -> str:
     if "theta_rel_error" in study.metrics:
         lines += ["theta_rel_error is measured against the plant's parameters in the "
                   "controller's base at the end of each run (a payload or scaled inertias move "
-                  "them; armature and Coulomb friction have no place in that base).", ""]
+                  "them; armature and Coulomb friction count where the model has their "
+                  "columns, and are left out otherwise).", ""]
     for axis in study.axes:
         values = list(dict.fromkeys(r.get(axis, "") for r in rows))
         if len(values) > 12:  # a continuous random axis: by quartile bins
