@@ -301,3 +301,17 @@ def test_interaction_term_gains_are_checked() -> None:
         CLICGains(beta_filter=-1.0).checked(robot.n)
     with pytest.raises(UnknownNameError, match="learn_from"):
         CLICGains(learn_from="measured").checked(robot.n)
+
+
+def test_an_estimate_of_the_wrong_size_names_the_parameters() -> None:
+    """theta_hat0 counts parameters, not joints; the paper's is padded for the extra terms."""
+    from clic.errors import ShapeError
+    from clic.sim.controllers import make_controller
+
+    sc = dataclasses.replace(clic.scenario("paper1"), parametrisation="base")
+    with pytest.raises(ShapeError, match=r"theta_hat0 has shape \(5,\) but the parametrisation has p=6"):
+        make_controller("clic", sc, sc.load_robot(), 1e-3, backend="python")
+    rich = dataclasses.replace(clic.scenario("paper1"), robot_kwargs={"friction": "viscous+coulomb"})
+    ctrl = make_controller("clic", rich, rich.load_robot(), 1e-3, backend="python")
+    np.testing.assert_array_equal(ctrl.theta_hat0[5:], [0.0, 0.0])
+    np.testing.assert_array_equal(ctrl.theta_hat0[:5], clic.scenario("paper1").theta_hat0)

@@ -93,7 +93,8 @@ class ImpedanceSetup(Controller):
         self.par = parametrisation or robot.parametrisation()
         self.p = self.par.size
         self.theta_hat0 = (np.zeros(self.p) if theta_hat0 is None
-                           else as_vector("theta_hat0", theta_hat0, self.p).copy())
+                           else as_vector("theta_hat0", theta_hat0, self.p,
+                                             "the parametrisation has p").copy())
         self.desired: Desired = trajectory(0.0)
         self.telemetry = {}
 

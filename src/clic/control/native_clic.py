@@ -108,7 +108,7 @@ class NativeCLIC(CLICLoopGains, ImpedanceSetup):
 
     @theta_hat.setter
     def theta_hat(self, value: ArrayLike) -> None:
-        self.kernel.theta = as_vector("theta_hat", value, self.p)
+        self.kernel.theta = as_vector("theta_hat", value, self.p, "the parametrisation has p")
 
     def reset(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> None:
         """Start at t with q_r = q, dq_r = dq and all filters at rest."""

@@ -106,8 +106,12 @@ def real_array(name: str, value: object) -> NDArray[np.float64]:
     return arr.astype(float, copy=False)
 
 
-def as_vector(name: str, value: ArrayLike, n: int) -> NDArray[np.float64]:
+def as_vector(name: str, value: ArrayLike, n: int, size: str = "the robot has n"
+              ) -> NDArray[np.float64]:
     """Return ``value`` as a finite float vector of length ``n``.
+
+    ``size`` names what n counts in the message (``"the parametrisation has p"`` for an
+    estimate).
 
     Raises:
         ShapeError: if the size is not ``n`` or the entries are not numbers.
@@ -119,7 +123,7 @@ def as_vector(name: str, value: ArrayLike, n: int) -> NDArray[np.float64]:
             return value
     arr = real_array(name, value)
     if arr.ndim == 0 or arr.reshape(-1).size != n or arr.ndim > 1 and arr.squeeze().ndim > 1:
-        raise ShapeError(f"{name} has shape {arr.shape} but the robot has n={n}: pass {n} values")
+        raise ShapeError(f"{name} has shape {arr.shape} but {size}={n}: pass {n} values")
     arr = arr.reshape(n)
     if not np.all(np.isfinite(arr)):
         raise NonFiniteError(f"{name} holds non-finite values {arr}: check its source")
