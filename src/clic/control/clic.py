@@ -245,6 +245,9 @@ class CLIC(CLICLoopGains, ImpedanceController):
         self._lp_Z = FirstOrder(g.alpha, dt, (n, p))
         self._lp_y = FirstOrder(g.alpha, dt, (n,))
         self.excitation = Excitation(n, p, dt, g.tau_d, g.rho, g.te_rule, relearn=g.relearn)
+        # interaction's filter decay and noise-average weight, fixed with the gains and dt
+        self._beta_a = 0.0 if g.beta_filter is None else float(np.exp(-g.beta_filter * dt))
+        self._noise_w = 1.0 - float(np.exp(-dt / NOISE_TIME))
 
     @property
     def T_e(self) -> float | None:
@@ -312,7 +315,7 @@ class CLIC(CLICLoopGains, ImpedanceController):
             return tau_e
         if g.beta_filter is None:
             return beta(e2, tau_e, g.eps)
-        a = float(np.exp(-g.beta_filter * self.dt))
+        a = self._beta_a
         if self._beta_state is None:
             ef, tf, var = e2.copy(), tau_e.copy(), 0.0
         else:
@@ -320,7 +323,7 @@ class CLIC(CLICLoopGains, ImpedanceController):
             ef = a * ef + (1.0 - a) * e2
             tf = a * tf + (1.0 - a) * tau_e
         s = float(ef @ tf)
-        w = 1.0 - float(np.exp(-self.dt / NOISE_TIME))
+        w = self._noise_w
         var = (1.0 - w) * var + w * (float(e2 @ tau_e) - s) ** 2
         self._beta_state = (ef, tf, var)
         x = s - (noise_deadzone(var, a, g.beta_deadzone) if g.beta_deadzone is not None else 0.0)

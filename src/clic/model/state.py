@@ -109,9 +109,8 @@ class Robot:
         self._kinds, self._v_c = terms.kinds, terms.coulomb_velocity
         nf = description.friction_joints.size
         self._all_ai = np.arange(nf if terms.armature else 0)
-        # the friction actually present in the dynamics (the Python reference adds no zeros)
-        self._fric_terms = (description.damping.any(), description.coulomb.any(),
-                            description.offset.any())
+        # the friction terms actually present in the dynamics (the Python reference adds no zeros)
+        self._coulomb_on, self._offset_on = description.coulomb.any(), description.offset.any()
         # before the base parameters are known (while they are identified): the full columns
         self._ii = description.__dict__.get("inertial_columns", slice(None))
         self._fi = description.__dict__.get("friction_columns", slice(None))
@@ -264,12 +263,11 @@ class Robot:
             self.model, self.data, asm.x), asm.q)
 
     def _friction(self, asm: Assembly, dq: NDArray) -> NDArray[np.float64]:
-        viscous, coulomb, offset = self._fric_terms
         v = asm.S @ dq
         f = self.damping * v
-        if coulomb:
+        if self._coulomb_on:
             f = f + self.coulomb * np.tanh(v / self._v_c)
-        if offset:
+        if self._offset_on:
             f = f + self.offset
         return asm.S.T @ f
 
@@ -358,10 +356,11 @@ class Robot:
         """The friction block, term-major: per term, one column S_f^T phi(v_f) per friction joint."""
         rows = asm.S[self._friction_joints]  # (nf, n)
         v = rows @ dq
-        blocks = {"viscous": v, "coulomb": np.tanh(v / self._v_c), "offset": np.ones_like(v)}
-        if len(self._kinds) == 1:
-            return rows.T * blocks[self._kinds[0]]
-        return np.hstack([rows.T * blocks[k] for k in self._kinds]) if self._kinds else \
+        if self._kinds == ("viscous",):  # the paper's model: no other term evaluated
+            return rows.T * v
+        phi = {"viscous": lambda: v, "coulomb": lambda: np.tanh(v / self._v_c),
+               "offset": lambda: np.ones_like(v)}
+        return np.hstack([rows.T * phi[k]() for k in self._kinds]) if self._kinds else \
             np.zeros((self.n, 0))
 
     def _with_friction(self, Yt: NDArray, F: NDArray, ni: int) -> NDArray[np.float64]:

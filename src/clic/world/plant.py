@@ -283,6 +283,10 @@ class Plant:
             pi[k] = values[prefix][joint_v[joint]]
         return pi
 
+    def _theta_of(self, model: Robot, pi: NDArray[np.float64] | None) -> NDArray[np.float64]:
+        """B_model pi (NaN where the plant is another robot: pi is None)."""
+        return np.full(model.base.rank, np.nan) if pi is None else model.base.B @ pi
+
     def theta_in(self, model: Robot, t: float) -> NDArray[np.float64]:
         """The plant's true parameters at t in ``model``'s base parameters (B_model pi_plant).
 
@@ -290,10 +294,7 @@ class Plant:
         model's terms leave out (armature or Coulomb friction without a column) is not in it:
         :meth:`truth` names it.
         """
-        pi = self.full_parameters_in(model, t)
-        if pi is None:
-            return np.full(model.base.rank, np.nan)
-        return model.base.B @ pi
+        return self._theta_of(model, self.full_parameters_in(model, t))
 
     def truth(self, model: Robot, parametrisation: Parametrisation) -> PlantTruth:
         """The plant's true parameters as the controller (``model``, ``parametrisation``) sees them.
@@ -308,11 +309,12 @@ class Plant:
         starts, thetas, residuals = [], [], []
         for start, _ in self.phases:
             starts.append(float(start))
-            if self.full_parameters_in(model, start) is None:
+            pi = self.full_parameters_in(model, start)
+            if pi is None:
                 thetas.append(np.full(p, np.nan))
                 residuals.append(float("nan"))
                 continue
-            theta, res = parametrisation.express(self.theta_in(model, start))
+            theta, res = parametrisation.express(self._theta_of(model, pi))
             thetas.append(theta)
             residuals.append(res)
         if any(np.isnan(r) for r in residuals):
