@@ -118,7 +118,8 @@ def robustness_figure(rows: list[dict], path: str | os.PathLike[str]) -> Path:
     """Write the robustness study's figure (clic.studies.robustness) and return its path.
 
     Panels: max |e| over the last 2 s of paper1 per factor and controller (log scale, a cross
-    where the run diverged), and five_bar_wall's steady-state normal-force error.
+    where the run diverged), and five_bar_wall's and panda_surface's steady-state normal-force
+    error.
     """
     from clic.studies.robustness import summary_arrays
 
@@ -126,10 +127,14 @@ def robustness_figure(rows: list[dict], path: str | os.PathLike[str]) -> Path:
     mpl.use("Agg")
     plt = require("matplotlib.pyplot")
     panels = [("tracking", "e_max_last2s", "paper1: max |e|, last 2 s [N m]"),
-              ("contact", "force_error_ss", "five_bar_wall: steady-state force error [N]")]
-    fig, axes = plt.subplots(len(panels), 1, figsize=(10, 8), constrained_layout=True)
+              ("contact", "force_error_ss", "five_bar_wall: steady-state force error [N]"),
+              ("panda", "force_error_ss", "panda_surface: steady-state force error [N]")]
+    fig, axes = plt.subplots(len(panels), 1, figsize=(10, 11), constrained_layout=True)
     for ax, (table, key, label) in zip(axes, panels, strict=True):
         factors, ctrls, values = summary_arrays(rows, table, key)
+        if not factors:  # a study run without that table
+            ax.set_visible(False)
+            continue
         width = 0.8 / max(len(ctrls), 1)
         x = np.arange(len(factors))
         floor = np.nanmin(values[values > 0]) / 3 if np.any(values > 0) else 1e-3

@@ -165,11 +165,7 @@ class ImpedanceController(ImpedanceSetup):
     def _reference(self, t: float, tau_e: NDArray, first: bool, q: NDArray, dq: NDArray) -> None:
         """Advance (or, at reset, initialise) q_r to time t with the measured tau_e."""
         self.desired = d = self.trajectory(t)
-        xi = self.impedance.xi(d.q, d.dq, d.ddq, tau_e)
-        if first:
-            self.reference.reset(q, dq, xi)  # q_r(0) = q(0), dq_r(0) = dq(0)
-        else:
-            self.reference.advance(xi)
+        self.reference.update(d, tau_e, q, dq, first)  # at reset q_r(0) = q(0), dq_r(0) = dq(0)
 
     def _log(self, q: NDArray, dq: NDArray, **values: NDArray | float) -> None:
         """Record this tick's internals; e2 defaults to (dq_r - dq) + (q_r - q) (k1 = 1)."""

@@ -42,6 +42,7 @@ from ..model.regressor import Parametrisation
 from ..model.state import Robot
 from ..util.arguments import as_vector, positive, positive_gain
 from .base import ImpedanceController
+from .cartesian import CartesianImpedance, CartesianReference
 from .excitation import TE_RULES, Excitation
 from .filters import FirstOrder
 from .impedance import ImpedanceModel
@@ -228,6 +229,9 @@ class CLIC(CLICLoopGains, ImpedanceController):
             :class:`~clic.control.base.ImpedanceSetup`.
         gains: the :class:`CLICGains` (default: the paper's); keyword arguments (``gamma=...``)
             override single gains.
+        cartesian: a :class:`~clic.control.cartesian.CartesianImpedance` the reference q_r
+            comes from (:class:`~clic.control.cartesian.CartesianReference`) instead of the
+            joint target ``impedance`` (None).
 
     Attributes:
         gains: the checked :class:`CLICGains`.
@@ -237,10 +241,14 @@ class CLIC(CLICLoopGains, ImpedanceController):
     def __init__(self, robot: Robot, impedance: ImpedanceModel, trajectory: Trajectory, dt: float,
                  parametrisation: Parametrisation | None = None,
                  theta_hat0: ArrayLike | None = None, gains: CLICGains | None = None,
-                 **overrides: object) -> None:
+                 cartesian: CartesianImpedance | None = None, **overrides: object) -> None:
         super().__init__(robot, impedance, trajectory, dt, parametrisation, theta_hat0)
         self.gains = g = clic_gains(robot.n, gains, overrides)
         self.name = g.name
+        #: the Cartesian target q_r comes from (None: the joint target ``impedance``)
+        self.cartesian = cartesian
+        if cartesian is not None:
+            self.reference = CartesianReference(robot.create_state(), cartesian, dt)
         n, p = robot.n, self.p
         self._lp_Z = FirstOrder(g.alpha, dt, (n, p))
         self._lp_y = FirstOrder(g.alpha, dt, (n,))

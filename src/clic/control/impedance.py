@@ -19,8 +19,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..errors import FactorisationError, InvalidGainError, ShapeError
 from ..util.arguments import as_vector, positive
+from .trajectory import Desired
 
-__all__ = ["ImpedanceModel", "ReferenceGenerator", "ReferenceMatrices", "reference_matrices"]
+__all__ = ["ImpedanceModel", "ReferenceGenerator", "ReferenceMatrices", "discretise",
+           "reference_matrices"]
 
 
 def _diag(name: str, value: ArrayLike, n: int | None) -> NDArray[np.float64]:
@@ -135,11 +137,20 @@ class ReferenceMatrices(NamedTuple):
 
 def reference_matrices(impedance: ImpedanceModel, dt: float) -> ReferenceMatrices:
     """Exact discretisation of (8) at period dt, from the exponential of an augmented system."""
-    n = impedance.n
+    return discretise(impedance.A, dt)
+
+
+def discretise(A: NDArray[np.float64], dt: float) -> ReferenceMatrices:
+    """Exact discretisation of x' = A x + [0; I] xi, xi linear over each period dt.
+
+    ``A`` is the (2n, 2n) state matrix of a second-order system in (position, velocity)
+    (a joint-space target (8), or a Cartesian one, :mod:`clic.control.cartesian`).
+    """
+    n = A.shape[0] // 2
     dt = positive("dt", dt)
     B = np.vstack([np.zeros((n, n)), np.eye(n)])
     aug = np.zeros((4 * n, 4 * n))
-    aug[:2 * n, :2 * n] = impedance.A * dt
+    aug[:2 * n, :2 * n] = A * dt
     aug[:2 * n, 2 * n:3 * n] = B * dt
     aug[2 * n:3 * n, 3 * n:] = np.eye(n)
     E = scipy.linalg.expm(aug)
@@ -171,6 +182,15 @@ class ReferenceGenerator:
         """Set q_r, dq_r and the current input xi."""
         self.state = np.concatenate([as_vector("q_r", q_r, self.n), as_vector("dq_r", dq_r, self.n)])
         self._xi = as_vector("xi", xi, self.n).copy()
+
+    def update(self, desired: Desired, tau_e: NDArray[np.float64], q: NDArray[np.float64],
+               dq: NDArray[np.float64], first: bool) -> None:
+        """Advance to the next tick with the measured tau_e (or start at q_r = q, dq_r = dq)."""
+        xi = self.impedance.xi(desired.q, desired.dq, desired.ddq, tau_e)
+        if first:
+            self.reset(q, dq, xi)
+        else:
+            self.advance(xi)
 
     def advance(self, xi_next: NDArray[np.float64]) -> None:
         """Propagate over one period to the next sample, whose input is ``xi_next``."""

@@ -214,6 +214,21 @@ class Robot:
         )
         return J.reshape(6, self.nv) @ asm.S  # Pinocchio returns a 1-D array when nv = 1
 
+    def frame_bias(self, q: ArrayLike, dq: ArrayLike, frame: str) -> NDArray[np.float64]:
+        """(6,) dJ/dt dq of ``frame``: its classical acceleration at ddq = 0, [linear; angular].
+
+        World-aligned at the frame, as :meth:`frame_jacobian`; on a closed chain the passive
+        joints' acceleration bias b (ddx = S ddq + b) is included.
+        """
+        fid = self.frame_id(frame)
+        asm = self._at(self._check("q", q))
+        v = asm.S @ self._check("dq", dq)
+        b = self._bias(asm, v)
+        pin.forwardKinematics(self.model, self.data, asm.x, v, b)
+        acc = pin.getFrameClassicalAcceleration(self.model, self.data, fid,
+                                                pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        return finite_output("frame_bias", acc.vector.copy(), asm.q, dq)
+
     def frame_jacobian3(self, q: ArrayLike, frame: str | int) -> NDArray[np.float64]:
         """(3, n) linear rows of :meth:`frame_jacobian` (the Jacobian of the force frame)."""
         return self.frame_jacobian(q, frame)[:3]

@@ -13,6 +13,7 @@ import numpy as np
 import scipy.optimize
 from numpy.typing import NDArray
 
+from ..control.cartesian import CartesianImpedance, cartesian_target, natural_frequency
 from ..control.impedance import ImpedanceModel
 from ..control.trajectory import Phased, Sum, SumOfSines, Trajectory
 from ..errors import AssemblyError
@@ -22,6 +23,7 @@ from ..sim.contact import implied_force
 from ..sim.scenario import Scenario
 from ..world.drives import Actuators
 from ..world.environments import Wall
+from ..world.realism import typical_sensors
 from .generic import generic_scenario
 from .paper import PAPER_GAMMA, paper_case
 
@@ -68,7 +70,8 @@ def _planar_rows(robot: Robot, frame: str, q: NDArray[np.float64]) -> NDArray[np
 
 
 def _press_and_slide(robot: Robot, frame: str, home: NDArray[np.float64], normal: NDArray,
-                     tangent: NDArray, impedance: ImpedanceModel, stiffness: float
+                     tangent: NDArray, impedance: ImpedanceModel | CartesianImpedance,
+                     stiffness: float
                      ) -> tuple[Wall, Trajectory, NDArray[np.float64], float]:
     """The surface, the desired motion and the start posture of a press-and-slide task.
 
@@ -86,9 +89,14 @@ def _press_and_slide(robot: Robot, frame: str, home: NDArray[np.float64], normal
     p_home = robot.frame_position(home, frame)
     J = robot.frame_jacobian(home, frame)[:3]
     rows = _planar_rows(robot, frame, home)
-    Jr = J[rows]
-    compliance = Jr @ np.diag(1.0 / impedance.kd) @ Jr.T  # frame displacement per unit force
-    k_target = 1.0 / float(normal[rows] @ compliance @ normal[rows])
+    if isinstance(impedance, CartesianImpedance):  # its translational axes' compliance
+        lin = impedance.rows[impedance.rows < 3]
+        compliance = np.linalg.inv(impedance.kd)[:lin.size, :lin.size]
+        k_target = 1.0 / float(normal[lin] @ compliance @ normal[lin])
+    else:
+        Jr = J[rows]
+        compliance = Jr @ np.diag(1.0 / impedance.kd) @ Jr.T  # frame displacement per unit force
+        k_target = 1.0 / float(normal[rows] @ compliance @ normal[rows])
     k_series = 1.0 / (1.0 / k_target + 1.0 / stiffness)
     surface = p_home - START_GAP * normal
     wall = Wall(surface, normal, stiffness=stiffness, damping=_damping(stiffness),
@@ -150,27 +158,55 @@ def five_bar_wall() -> Scenario:
                                duration=12.0)
 
 
+#: libfranka's cartesian_impedance_control example: translational [N/m] and rotational
+#: [N m/rad] stiffness of the tool
+FRANKA_STIFFNESS = (150.0, 10.0)
+#: [N/m] panda_surface's table
+TABLE_STIFFNESS = 3e4
+#: [ticks] the measurement delay the Panda's target is designed for (a real arm's one tick)
+DESIGN_DELAY = 1
+
+
+def design_lag(dt: float) -> float:
+    """[s] the lag of a real arm's force measurement the Panda's target is designed for.
+
+    DESIGN_DELAY ticks, half a tick of sampling, and the time constant 1 / (2 pi f_c) of the
+    force filter of :func:`~clic.world.realism.typical_sensors` (f_c = 200 Hz): 2.3 ms at 1 kHz.
+    """
+    cutoff = typical_sensors(1.0).force_cutoff
+    return dt * (DESIGN_DELAY + 0.5) + 1.0 / (2.0 * np.pi * cutoff)
+
+
 def panda_surface() -> Scenario:
     """Panda presses its tool on a compliant table (3e4 N/m, mu = 0.2) and slides along x.
 
-    Home: Franka's "ready" posture PANDA_READY (tool pointing down); the generic scenario's
-    rules (:func:`generic_scenario`) at that posture: Md = diag M(home), Bd = 10 Md,
-    Kd = 21 Md, k2 = 2 Md, its theta_hat(0) and CLIC gains with the paper's gamma = 2 (the
-    figures of this scenario are measured with it); the table's normal +z, START_GAP
-    below the tool; the desired motion of :func:`_press_and_slide`; the drives limited to the
-    URDF effort; 10 s. (libfranka's rate limit, ``--rate-limit 1000``, is not on by default:
-    CLIC's commanded torque at the paper's gains moves faster than 1 N m/ms in the first
-    0.2 s and the lagging drive destabilises joint 7. Sensor effects do the same: a 200 Hz
-    force filter alone, differentiated encoders or 0.1 N of force noise make the contact loop
-    through the wrist's small joint inertias (diag M = 0.0067 kg m^2 on joint 7, the target Md)
-    diverge within 0.5 s, for CLIC with or without beta: a joint-space target impedance with
-    per-joint inertia is a poor model of a tool on a stiff table, and a Cartesian one is not in
-    clic yet.)
+    Home: Franka's "ready" posture PANDA_READY (tool pointing down). The target is Cartesian
+    at the tool frame, position and orientation (:func:`~clic.control.cartesian.cartesian_target`):
+    libfranka's stiffness FRANKA_STIFFNESS; Md the arm's own Cartesian inertia Lambda at home;
+    Bd critical from Md and Kd, plus k lag along the table's normal for the lag of a real
+    arm's force measurement (:func:`design_lag`); the null space pulled toward the desired
+    joint motion. CLIC's feedback k2 = 2 omega_t diag M(home), omega_t the target's fastest
+    mode (:func:`~clic.control.cartesian.natural_frequency`, 39 rad/s, the tool's rotation),
+    so that the tracking loop is as fast as what it tracks; the other gains and theta_hat(0)
+    are the generic scenario's (:func:`generic_scenario`) with the paper's gamma = 2, whose
+    joint target (Md = diag M(home), ...) the baselines keep (they have no Cartesian one). The
+    table's normal +z, START_GAP below the tool; the desired motion of
+    :func:`_press_and_slide`, pressing PRESS_FORCE with the Cartesian target; the drives
+    limited to the URDF effort; 10 s. (With the joint target of earlier versions any sensor
+    effect made the contact diverge within 0.5 s: Md = diag M is 0.0067 kg m^2 on joint 7.)
     """
     sc = generic_scenario("panda", duration=10.0, excitation="none", home=PANDA_READY,
                           gamma=PAPER_GAMMA)
-    wall, traj, q0, _ = _press_and_slide(sc.load_robot(), sc.frame or "panda_hand_tcp",
-                                         PANDA_READY, np.array([0.0, 0.0, 1.0]),
-                                         np.array([1.0, 0.0, 0.0]), sc.impedance, 3e4)
+    robot = sc.load_robot()
+    frame = sc.frame or "panda_hand_tcp"
+    k_lin, k_rot = FRANKA_STIFFNESS
+    normal = np.array([0.0, 0.0, 1.0])
+    target = cartesian_target(robot, frame, PANDA_READY, [k_lin] * 3 + [k_rot] * 3, axes="pose",
+                              contact=(TABLE_STIFFNESS, normal), lag=design_lag(1e-3))
+    wall, traj, q0, _ = _press_and_slide(robot, frame, PANDA_READY, normal,
+                                         np.array([1.0, 0.0, 0.0]), target, TABLE_STIFFNESS)
+    k2 = 2.0 * natural_frequency(target) * np.diag(robot.mass_matrix(PANDA_READY))
+    gains = {name: ({**g, "k2": k2} if "k2" in g else g) for name, g in sc.gains.items()}
     return dataclasses.replace(sc, name="panda_surface", trajectory=traj, force=wall, q0=q0,
-                               task=None, actuators=Actuators("urdf"))
+                               task=None, actuators=Actuators("urdf"), cartesian=target,
+                               gains=gains)

@@ -6,6 +6,8 @@ component, delta the penetration of the logged frame position):
 * ``peak_penetration`` [m]: max delta;
 * ``contact_fraction``: the share of ticks after the first contact with delta > 0;
 * ``contact_losses``: how many times contact is lost after the first contact;
+* ``held_from`` [s]: the instant from which contact is never lost to the end (None: not in
+  contact at the end);
 * ``force_overshoot``: (max f_n - f*) / f* with f* the force the target impedance implies at
   the end of the run (below);
 * ``force_error_ss`` [N]: mean |f_n - f*(t)| over EQUILIBRIUM_SAMPLES ticks evenly spread
@@ -34,6 +36,7 @@ import numpy as np
 import scipy.optimize
 from numpy.typing import NDArray
 
+from ..control.cartesian import CartesianImpedance
 from ..control.impedance import ImpedanceModel
 from ..control.trajectory import Trajectory
 from ..errors import ShapeError
@@ -52,10 +55,17 @@ EQUILIBRIUM_TOL = 1e-9
 EQUILIBRIUM_SAMPLES = 20
 
 
-def implied_force(robot: Robot, frame: str, wall: Wall, impedance: ImpedanceModel,
-                  q_d: NDArray[np.float64], dq_d: NDArray[np.float64] | None = None) -> float:
-    """[N] f*: the wall's normal force at the equilibrium of the target impedance (docstring)."""
+def implied_force(robot: Robot, frame: str, wall: Wall,
+                  impedance: ImpedanceModel | CartesianImpedance, q_d: NDArray[np.float64],
+                  dq_d: NDArray[np.float64] | None = None) -> float:
+    """[N] f*: the wall's normal force at the equilibrium of the target impedance (docstring).
+
+    For a Cartesian target the equilibrium is the frame's: x - x_d = Kd^-1 [f_w; 0] on the task
+    axes at x_d = x(q_d), moving at J(q_d) dq_d (the posture does not enter).
+    """
     dq_d = np.zeros_like(q_d) if dq_d is None else dq_d
+    if isinstance(impedance, CartesianImpedance):
+        return _task_force(robot, frame, wall, impedance, q_d, dq_d)
 
     def force(q: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         J = robot.frame_jacobian(q, frame)[:3]
@@ -88,8 +98,48 @@ def implied_force(robot: Robot, frame: str, wall: Wall, impedance: ImpedanceMode
     return float(force(sol.x)[1] @ wall.normal)
 
 
+def _task_force(robot: Robot, frame: str, wall: Wall, target: CartesianImpedance,
+                q_d: NDArray[np.float64], dq_d: NDArray[np.float64]) -> float:
+    """f* of a Cartesian target: the frame's equilibrium on its translational task axes."""
+    rows = target.rows
+    lin = rows[rows < 3]
+    if lin.size == 0:
+        raise ShapeError(f"the target {target} has no translational axis: it presses no force")
+    p_d = robot.frame_position(q_d, frame)
+    v_d = robot.frame_jacobian(q_d, frame)[:3] @ dq_d
+    C = np.linalg.inv(target.kd)[:lin.size, :lin.size]  # displacement per unit force
+    Ci = np.linalg.inv(C)
+    e = wall.exponent
+
+    def at(y: NDArray[np.float64]) -> NDArray[np.float64]:
+        x = p_d.copy()
+        x[lin] = y
+        return x
+
+    def energy(y: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
+        x, d = at(y), y - p_d[lin]
+        delta = max(0.0, float(wall.penetration(x)))
+        value = 0.5 * float(d @ Ci @ d) + wall.stiffness * delta ** (e + 1) / (e + 1)
+        return value, Ci @ d - (wall.stiffness * delta**e * wall.normal)[lin]
+
+    def residual(y: NDArray[np.float64]) -> NDArray[np.float64]:
+        return y - p_d[lin] - C @ wall.contact_force(at(y), v_d)[lin]
+
+    rest = scipy.optimize.minimize(energy, p_d[lin], jac=True, method="BFGS",
+                                   options={"gtol": 1e-12})
+    tol = EQUILIBRIUM_TOL * max(1.0, float(np.abs(p_d).max()))
+    for start in (rest.x, p_d[lin]):
+        sol = scipy.optimize.root(residual, start, method="hybr", options={"xtol": 1e-13})
+        if np.abs(sol.fun).max() <= tol:
+            break
+    else:
+        raise ShapeError(f"the equilibrium with the wall was not found ({sol.message})")
+    return float(wall.contact_force(at(sol.x), v_d) @ wall.normal)
+
+
 def contact_metrics(result: Result, environment: Environment, robot: Robot,
-                    impedance: ImpedanceModel, trajectory: Trajectory, frame: str,
+                    impedance: ImpedanceModel | CartesianImpedance, trajectory: Trajectory,
+                    frame: str,
                     window: float = WINDOW) -> dict[str, Any]:
     """The contact metrics of the module docstring (the first wall of ``environment``)."""
     if not environment.walls:
@@ -102,6 +152,8 @@ def contact_metrics(result: Result, environment: Environment, robot: Robot,
     first = int(np.argmax(touching)) if touching.any() else t.size
     after = touching[first:]
     losses = int(np.count_nonzero(after[:-1] & ~after[1:])) if after.size > 1 else 0
+    regained = np.flatnonzero(~after[:-1] & after[1:]) + first + 1 if after.size > 1 else []
+    held = after[-1] if after.size else False  # in contact at the end: since the last regain
     last = np.flatnonzero(t >= t[-1] - window)
     picks = last[np.linspace(0, last.size - 1, min(EQUILIBRIUM_SAMPLES, last.size)).astype(int)]
     desired = [trajectory(float(t[k])) for k in picks]
@@ -111,6 +163,7 @@ def contact_metrics(result: Result, environment: Environment, robot: Robot,
         "peak_penetration": float(delta.max()),
         "contact_fraction": float(after.mean()) if after.size else 0.0,
         "contact_losses": losses,
+        "held_from": (float(t[regained[-1]] if len(regained) else t[first]) if held else None),
         "force_target": f_star,
         "force_overshoot": float((f_n.max() - f_star) / f_star) if f_star > 0 else None,
         "force_error_ss": float(np.mean(np.abs(f_n[picks] - target))),

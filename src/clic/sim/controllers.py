@@ -19,12 +19,13 @@ from ..control.base import Controller, ImpedanceController, ImpedanceSetup
 from ..control.clic import BETA_DEADZONE, BETA_FILTER, CLIC, CLICGains
 from ..control.computed_torque import ComputedTorqueImpedance
 from ..control.sliding_mode import RobustImpedance, SlidingModeImpedance
-from ..errors import InvalidGainError, UnknownNameError
+from ..errors import InvalidArgumentError, InvalidGainError, UnknownNameError
 from ..model.state import Robot
 from .backend import Backend, resolve
 from .scenario import Scenario
 
-__all__ = ["CONTROLLERS", "ControllerSpec", "controller_gains", "make_controller"]
+__all__ = ["CONTROLLERS", "ControllerSpec", "cartesian_controllers", "controller_gains",
+           "make_controller"]
 
 
 @dataclass(frozen=True)
@@ -98,6 +99,11 @@ def spec(name: str) -> ControllerSpec:
     return CONTROLLERS[name]
 
 
+def cartesian_controllers() -> list[str]:
+    """The controllers that take a Cartesian target (the CLIC variants)."""
+    return [name for name, s in CONTROLLERS.items() if issubclass(s.cls, CLIC)]
+
+
 def controller_gains(name: str) -> tuple[str, ...]:
     """The gains (keyword overrides) controller ``name`` of :data:`CONTROLLERS` accepts."""
     return spec(name).gains
@@ -125,6 +131,12 @@ def make_controller(name: str, scenario: Scenario, robot: Robot, dt: float,
     # a CLIC variant without gains of its own in the scenario takes the scenario's CLIC gains
     own = scenario.gains.get(name, scenario.gains.get("clic", {}) if issubclass(s.cls, CLIC) else {})
     kw: dict[str, Any] = {**own, **overrides, **s.fixed}
+    if scenario.cartesian is not None:
+        if not issubclass(s.cls, CLIC):
+            raise InvalidArgumentError(
+                f"{name} has a joint-space target only, and {scenario.name}'s target is "
+                f"Cartesian: use a CLIC variant ({', '.join(cartesian_controllers())})")
+        kw["cartesian"] = scenario.cartesian
     par = scenario.make_parametrisation(robot)
     args: tuple[Any, ...] = (robot, scenario.impedance, scenario.trajectory, dt, par)
     if s.estimate:

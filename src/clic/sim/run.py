@@ -36,7 +36,7 @@ def run(scenario: Scenario, controller: str, rate_hz: float = 1000.0,
     backend = resolve(backend)  # once, for the controller, the plant and the loop
     plant, model = Plant(scenario.load_robot(), scenario.changes), scenario.load_robot()
     ctrl = make_controller(controller, scenario, model, dt, backend, **overrides)
-    sim = Simulator(plant, ctrl, scenario.impedance, scenario.force, scenario.frame, dt, substeps,
+    sim = Simulator(plant, ctrl, scenario.target(), scenario.force, scenario.frame, dt, substeps,
                     backend=backend, log_every=log_every, sensors=scenario.sensors,
                     actuators=scenario.actuators, guard=scenario.guard)
     result = sim.run(scenario.q0, scenario.dq0, duration, progress)

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..control.cartesian import CartesianImpedance, TaskError
 from ..control.impedance import ImpedanceModel
 from ..control.trajectory import Trajectory
 from ..errors import UnknownNameError
@@ -56,6 +57,9 @@ class Scenario:
             (:class:`~clic.world.plant.PlantChanges`, None: the plant is the URDF).
         guard: the divergence guard of its runs (:class:`~clic.sim.guard.DivergenceGuard`, None:
             none).
+        cartesian: a Cartesian target (:class:`~clic.control.cartesian.CartesianImpedance`)
+            the CLIC variants take their reference from (None: the joint target
+            ``impedance``); its impedance error is what the runs log as e.
 
     """
 
@@ -77,6 +81,7 @@ class Scenario:
     actuators: Actuators | None = None
     changes: PlantChanges | None = None
     guard: DivergenceGuard | None = DEFAULT_GUARD
+    cartesian: CartesianImpedance | None = None
 
     def load_robot(self) -> Robot:
         """A fresh robot instance (plant and controller each get their own)."""
@@ -104,6 +109,11 @@ class Scenario:
 
             return paper_parametrisation(robot)
         return robot.parametrisation()
+
+    def target(self) -> ImpedanceModel | TaskError:
+        """What a run's impedance error e is measured against (a Cartesian one on its own robot)."""
+        return self.impedance if self.cartesian is None else TaskError(self.load_robot(),
+                                                                       self.cartesian)
 
 
 def with_realism(scenario: Scenario, **settings: object) -> Scenario:

@@ -1,6 +1,6 @@
 """The robustness study: CLIC against the baselines, one non-ideal factor at a time.
 
-The paper's gains; the factors: noise, delays, torque and rate limits, Coulomb friction, a
+The paper's gains (the scenario's own on panda_surface); the factors: noise, delays, torque and rate limits, Coulomb friction, a
 payload.
 
 Two tables (docs/robustness.md, written by ``scripts/robustness.py``):
@@ -10,7 +10,10 @@ Two tables (docs/robustness.md, written by ``scripts/robustness.py``):
   parameter error and the peak torque, or the failure (the divergence guard's message);
 * ``contact``: ``five_bar_wall`` (12 s) under :data:`CONTACT_FACTORS`: the contact metrics of
   :mod:`clic.sim.contact` (steady-state force error against the force the target impedance
-  implies, overshoot, losses, peak penetration) and max |e| over the last 2 s.
+  implies, overshoot, losses, peak penetration) and max |e| over the last 2 s;
+* ``panda``: ``panda_surface`` (10 s, its Cartesian target) under :data:`PANDA_FACTORS`, for
+  the CLIC variants (:data:`PANDA_CONTROLLERS`, the controllers that take a Cartesian target):
+  the same contact metrics.
 
 Every run is independent; they go to the batch engine (:mod:`clic.studies.engine`: local Dask
 workers, an existing scheduler, or this process). Nothing is tuned: each factor is a named
@@ -34,7 +37,8 @@ from ..world.plant import Payload, PlantChanges
 from ..world.realism import typical_sensors
 from .engine import Engine
 
-__all__ = ["CONTACT_FACTORS", "CONTROLLERS", "FACTORS", "RELEARN_RULES", "relearning_rows",
+__all__ = ["CONTACT_FACTORS", "CONTROLLERS", "FACTORS", "PANDA_CONTROLLERS", "PANDA_FACTORS",
+           "RELEARN_RULES", "TABLES", "relearning_rows",
            "render", "render_relearning", "run_study"]
 
 #: the controllers compared, with the paper's gains (CLIC without beta: what the encouragement
@@ -66,6 +70,17 @@ FACTORS: dict[str, Callable[[Scenario], Scenario]] = {
     "Coulomb 0.5 N m": lambda sc: with_realism(sc, coulomb=0.5),
     f"payload {PAYLOAD:g} kg at 5 s": _payload,
 }
+#: the realism panda_surface must hold its contact with: typical sensors, a one-tick delay,
+#: libfranka's torque-rate limit and the URDF torque limits (the scenario's drives)
+REALISM = "realism: noise x1, delay 1 tick, 1 N m/ms, URDF limits"
+PANDA_FACTORS = {**{f: FACTORS[f] for f in ("ideal", "noise x1", "delay 1 tick",
+                                            "rate limit 1 N m/ms")},
+                 REALISM: lambda sc: with_realism(sc, noise=1.0, delay=1, rate_limit=1000.0,
+                                                  torque_limit="urdf")}
+#: the controllers of the Panda table: those that take its Cartesian target
+PANDA_CONTROLLERS = ("clic", "clic_no_beta", "clic_real")
+#: the scenario of each table
+TABLES = {"tracking": "paper1", "contact": "five_bar_wall", "panda": "panda_surface"}
 #: the factors of the contact table
 CONTACT_FACTORS = ("ideal", "noise x1", "delay 1 tick", "command delay 1 tick",
                    f"torque limit {TORQUE_LIMIT:g} N m", "Coulomb 0.1 N m",
@@ -77,8 +92,8 @@ Job = tuple[str, str, str]  # table, factor, controller
 def _one(job: Job) -> dict[str, Any]:
     """Run one (table, factor, controller) and return its row."""
     table, factor, controller = job
-    base = get("paper1" if table == "tracking" else "five_bar_wall")
-    sc = FACTORS[factor](base)
+    base = get(TABLES[table])
+    sc = (PANDA_FACTORS if table == "panda" else FACTORS)[factor](base)
     row: dict[str, Any] = {"table": table, "factor": factor, "controller": controller}
     try:
         r = run(sc, controller)
@@ -86,8 +101,8 @@ def _one(job: Job) -> dict[str, Any]:
         row.update(e_max_last2s=m["e_max_last2s"], e_rms=m["e_rms"],
                    theta_rel_error=m["theta_rel_error"], u_peak=m["u_peak"],
                    wall_time_s=r.params["wall_time_s"], unmodelled=r.params["unmodelled"])
-        if table == "contact":
-            row.update(contact_metrics(r, sc.force, sc.load_robot(), sc.impedance,
+        if table in ("contact", "panda"):
+            row.update(contact_metrics(r, sc.force, sc.load_robot(), sc.cartesian or sc.impedance,
                                        sc.trajectory, sc.frame or "P"))
     except ClicError as exc:
         row["failed"] = exc.describe(hint=False) if isinstance(exc, SimulationError) else str(exc)
@@ -99,7 +114,8 @@ def _one(job: Job) -> dict[str, Any]:
 def jobs() -> list[Job]:
     """Every run of the study."""
     return ([("tracking", f, c) for f in FACTORS for c in CONTROLLERS]
-            + [("contact", f, c) for f in CONTACT_FACTORS for c in CONTROLLERS])
+            + [("contact", f, c) for f in CONTACT_FACTORS for c in CONTROLLERS]
+            + [("panda", f, c) for f in PANDA_FACTORS for c in PANDA_CONTROLLERS])
 
 
 def run_study(engine: Engine | None = None, progress: Callable[[float], None] | None = None,
@@ -144,7 +160,15 @@ def render(rows: list[dict[str, Any]]) -> str:
                                                   "error against the target impedance's [N]"),
             ("contact", "peak_penetration", ".2e", "five_bar_wall: peak penetration [m]"),
             ("contact", "contact_losses", "d", "five_bar_wall: contact losses after the first contact"),
-            ("contact", "e_max_last2s", ".4f", "five_bar_wall: max |e| over the last 2 s [N m]")):
+            ("contact", "held_from", ".3f", "five_bar_wall: contact held without a loss from [s]"),
+            ("contact", "e_max_last2s", ".4f", "five_bar_wall: max |e| over the last 2 s [N m]"),
+            ("panda", "force_error_ss", ".3f", "panda_surface (10 s, the Cartesian target): "
+                                                "steady-state normal-force error [N]"),
+            ("panda", "contact_losses", "d", "panda_surface: contact losses after the first "
+                                            "contact"),
+            ("panda", "held_from", ".3f", "panda_surface: contact held without a loss from [s]"),
+            ("panda", "e_max_last2s", ".4f", "panda_surface: max |J^T e_x| over the last 2 s "
+                                             "(the Cartesian impedance error) [N m]")):
         sub = [r for r in rows if r["table"] == table]
         if not sub:
             continue
