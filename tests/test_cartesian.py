@@ -38,6 +38,11 @@ DOUBLE_ROOT = 1e-6
 #: |x(q_r) - x_r| the reference keeps on a redundant arm (Gauss-Newton per tick)
 TASK_RESIDUAL = 1e-9
 
+#: the compiled Cartesian reference against the Python one over 0.3 s of contact: the same
+#: arithmetic in another order (measured 1e-16 rad ideal); with noise and a delay the stiff
+#: contact amplifies rounding (measured 2e-9 rad in 0.5 s)
+PARITY_IDEAL, PARITY_REAL = 1e-12, 1e-8
+
 FIVE_BAR_HOME = np.array([0.0, 1.0])
 
 
@@ -242,16 +247,32 @@ def test_panda_surface_holds_its_contact_with_realism_on() -> None:
     c = contact_metrics(r, sc.force, sc.load_robot(), sc.cartesian, sc.trajectory, sc.frame)
     assert c["contact_losses"] == 0 and c["contact_fraction"] == 1.0
     assert c["force_error_ss"] <= 1.0
-    assert r.params["backend"]["controller"] in ("python", "native (regressor)")
+    assert c["held_from"] == pytest.approx(r.t[np.argmax(sc.force.penetration(r.p_frame) > 0)])
 
 
 @pytest.mark.skipif(not available(), reason="the compiled kernel is not built here")
-def test_backends_agree_on_the_cartesian_contact() -> None:
-    """The Cartesian CLIC's tick is Python on both backends; the native one compiles the
-    regressor and the plant: the two runs agree through the first impact."""
-    sc = dataclasses.replace(_real(get("panda_surface")), duration=0.3)
+@pytest.mark.parametrize("world", ["ideal", "realism"])
+def test_backends_agree_on_the_cartesian_contact(world: str) -> None:
+    """The kernel's Cartesian reference (cartesian.cpp) in the compiled loop against the Python
+    reference, through the first impact: to rounding in the ideal world; with noise, a delay and
+    the rate limit, the contact's amplification of rounding stays below 1e-8 rad in 0.3 s."""
+    sc = get("panda_surface")
+    sc = dataclasses.replace(_real(sc) if world == "realism" else sc, duration=0.3)
     a, b = run(sc, "clic_real", backend="python"), run(sc, "clic_real", backend="native")
-    assert b.params["backend"] == {"plant": "native", "controller": "native (regressor)",
-                                   "loop": "python"}
-    assert np.abs(a.series["q"] - b.series["q"]).max() < 1e-8
-    assert np.abs(a.series["u"] - b.series["u"]).max() < 1e-6
+    assert b.params["backend"] == {"plant": "native", "controller": "native", "loop": "native"}
+    tol = {"ideal": PARITY_IDEAL, "realism": PARITY_REAL}[world]
+    for key in ("q", "q_r", "dq_r"):
+        assert np.abs(a.series[key] - b.series[key]).max() < tol, key
+    assert np.abs(a.series["e"] - b.series["e"]).max() < 1e3 * tol
+
+
+@pytest.mark.skipif(not available(), reason="the compiled kernel is not built here")
+def test_backends_agree_on_the_five_bar_cartesian_reference() -> None:
+    """The same on a closed chain (the passive joints' bias in J' dq), P's 2-D target."""
+    sc = get("five_bar_wall")
+    target = cartesian_target(sc.load_robot(), "P", sc.q0, [300.0, 200.0])
+    sc = dataclasses.replace(sc, cartesian=target, duration=0.2)
+    a, b = run(sc, "clic", backend="python"), run(sc, "clic", backend="native")
+    assert b.params["backend"]["loop"] == "native"
+    for key in ("q", "q_r", "dq_r", "u"):
+        assert np.abs(a.series[key] - b.series[key]).max() < PARITY_IDEAL, key

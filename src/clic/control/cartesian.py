@@ -43,7 +43,8 @@ from ..util.arguments import as_vector, positive
 from .impedance import discretise
 from .trajectory import Desired
 
-__all__ = ["AXES", "CartesianImpedance", "CartesianReference", "TaskError", "cartesian_target",
+__all__ = ["AXES", "CartesianImpedance", "CartesianReference", "TaskError", "cartesian_constants",
+           "cartesian_target",
            "critical_damping", "damped_inverse", "lag_damping", "natural_frequency"]
 
 #: the task axes, in the order of a world-aligned frame Jacobian's rows
@@ -416,6 +417,22 @@ class CartesianReference:
         return self.z[:self.m].copy(), self.z[self.m:].copy()
 
 
+def cartesian_constants(K: object, robot: Robot, target: CartesianImpedance, dt: float
+                        ) -> object:
+    """The kernel's CartesianConstants of ``target`` on ``robot`` at period dt (``K``: the kernel)."""
+    if target.home is not None and target.home.shape != (robot.n,):
+        raise ShapeError(f"the target's home posture has {target.home.size} joints but "
+                         f"{robot.name} has {robot.n}")
+    ref = discretise(target.A, dt)
+    kn = target.posture_stiffness
+    return K.CartesianConstants(  # type: ignore[attr-defined]
+        rows=[int(r) for r in target.rows], fid=robot.frame_id(target.frame), Phi=ref.Phi,
+        G0=ref.G0, G1=ref.G1, Mi=np.linalg.inv(target.md), kd=target.kd, bd=target.bd, kn=kn,
+        dn=2.0 * np.sqrt(kn), home=np.zeros(0) if target.home is None else target.home,
+        band=SINGULAR_BAND, max_damping=MAX_DAMPING, ik_tol=IK_TOL, ik_iterations=IK_ITERATIONS,
+        dt=positive("dt", dt))
+
+
 class TaskError:
     """The Cartesian impedance error of a run, mapped to the joints (what the logs call e).
 
@@ -435,7 +452,10 @@ class TaskError:
 
     def error(self, q: NDArray, dq: NDArray, ddq: NDArray, qd: NDArray, dqd: NDArray,
               ddqd: NDArray, tau_e: NDArray) -> NDArray[np.float64]:
-        """The error J(q)^T e_x [N m] (class docstring)."""
+        """The error J(q)^T e_x [N m] (class docstring); rows of ticks give rows of e."""
+        if np.ndim(q) == 2:
+            return np.array([self.error(*row) for row in zip(q, dq, ddq, qd, dqd, ddqd, tau_e,
+                                                             strict=True)]).reshape(np.shape(q))
         kin, t = self.kin, self.target
         now, d = kin.task(q, dq, ddq), kin.task(qd, dqd, ddqd)
         e_x = (t.md @ (d.a - now.a) + t.bd @ (d.v - now.v)

@@ -21,6 +21,7 @@ from ..native import kernel
 from ..native.layout import split
 from ..util.arguments import as_vector
 from .base import ImpedanceSetup
+from .cartesian import CartesianImpedance, cartesian_constants
 from .clic import NOISE_TIME, CLICGains, CLICLoopGains, clic_gains
 from .excitation import LAMBDA_STRIDE, window_periods
 from .filters import first_order_weights
@@ -34,8 +35,8 @@ class NativeCLIC(CLICLoopGains, ImpedanceSetup):
     """CLIC, Eqs. (12), (13), (21), with its tick in the compiled kernel.
 
     Args:
-        robot, impedance, trajectory, dt, parametrisation, theta_hat0, gains, overrides: as
-            :class:`~clic.control.clic.CLIC`.
+        robot, impedance, trajectory, dt, parametrisation, theta_hat0, gains, cartesian,
+            overrides: as :class:`~clic.control.clic.CLIC`.
 
     Raises:
         NativeUnavailableError: if the kernel is not installed here.
@@ -45,8 +46,9 @@ class NativeCLIC(CLICLoopGains, ImpedanceSetup):
     def __init__(self, robot: Robot, impedance: ImpedanceModel, trajectory: Trajectory, dt: float,
                  parametrisation: Parametrisation | None = None,
                  theta_hat0: ArrayLike | None = None, gains: CLICGains | None = None,
-                 **overrides: object) -> None:
+                 cartesian: CartesianImpedance | None = None, **overrides: object) -> None:
         super().__init__(robot, impedance, trajectory, dt, parametrisation, theta_hat0)
+        self.cartesian = cartesian
         self.gains = g = clic_gains(robot.n, gains, overrides)
         self.name = g.name
         self.native_robot = NativeRobot(robot)
@@ -64,7 +66,13 @@ class NativeCLIC(CLICLoopGains, ImpedanceSetup):
             beta_deadzone=g.beta_deadzone is not None,
             beta_a=0.0 if g.beta_filter is None else float(np.exp(-g.beta_filter * dt)),
             beta_kappa=g.beta_deadzone or 0.0, noise_w=1.0 - float(np.exp(-dt / NOISE_TIME)))
-        self.kernel = K.Clic(self.native_robot.state, constants)
+        if cartesian is None:
+            self.kernel = K.Clic(self.native_robot.state, constants)
+        else:  # the reference's kinematics on a state of its own, as CartesianReference's
+            self._reference_robot = NativeRobot(robot)
+            self.kernel = K.Clic(self.native_robot.state, constants,
+                                 self._reference_robot.state, cartesian_constants(
+                                     K, robot, cartesian, dt))
         self._telemetry = K.TELEMETRY
         self._last: NDArray[np.float64] | None = None  # the last tick's telemetry row
 

@@ -282,11 +282,42 @@ NB_MODULE(_kernel, m) {
            },
            "q"_a, "frame"_a, "(J3, p): the frame's linear Jacobian and its world position");
 
+  using clic::CartesianConstants;
+  Settings<CartesianConstants>(m, "CartesianConstants",
+                               "What the Cartesian reference needs, computed once in Python")
+      .field("rows", &CartesianConstants::rows)
+      .field("fid", &CartesianConstants::fid)
+      .field("Phi", &CartesianConstants::Phi)
+      .field("G0", &CartesianConstants::G0)
+      .field("G1", &CartesianConstants::G1)
+      .field("Mi", &CartesianConstants::Mi)
+      .field("kd", &CartesianConstants::kd)
+      .field("bd", &CartesianConstants::bd)
+      .field("kn", &CartesianConstants::kn)
+      .field("dn", &CartesianConstants::dn)
+      .field("home", &CartesianConstants::home)
+      .field("band", &CartesianConstants::band)
+      .field("max_damping", &CartesianConstants::max_damping)
+      .field("ik_tol", &CartesianConstants::ik_tol)
+      .field("ik_iterations", &CartesianConstants::ik_iterations)
+      .field("dt", &CartesianConstants::dt)
+      .done();
+
   nb::class_<clic::Clic>(m, "Clic", "The CLIC tick (clic.control.clic.CLIC), compiled.")
       .def(nb::new_([](clic::Robot& robot, clic::ClicConstants constants) {
              return new clic::Clic(&robot, std::move(constants));
            }),
            "robot"_a, "constants"_a, nb::keep_alive<1, 2>())
+      .def(nb::new_([](clic::Robot& robot, clic::ClicConstants constants, clic::Robot& reference,
+                       CartesianConstants cartesian) {
+             auto* c = new clic::Clic(&robot, std::move(constants));
+             c->cart = std::make_unique<clic::CartesianRef>(&reference, std::move(cartesian));
+             return c;
+           }),
+           "robot"_a, "constants"_a, "reference"_a, "cartesian"_a, nb::keep_alive<1, 2>(),
+           nb::keep_alive<1, 4>(),
+           "with a Cartesian target: q_r from clic.control.cartesian.CartesianReference, on "
+           "the state `reference` (a state of the controller's model of its own)")
       .def("reset",
            [](clic::Clic& c, const Vec& q, const Vec& dq, const Vec& tau_e, const Vec& qd,
               const Vec& dqd, const Vec& ddqd) { c.reset(q, dq, tau_e, qd, dqd, ddqd); },

@@ -94,7 +94,8 @@ void Clic::reset(const Vec& q, const Vec& dq, const Vec& tau_e, const Vec& qd, c
                  const Vec& ddqd) {
   reset_state();
   state << q, dq;
-  xi = xi_of(qd, dqd, ddqd, tau_e);
+  if (cart) cart->update(qd, dqd, ddqd, tau_e, q, dq, true);
+  else xi = xi_of(qd, dqd, ddqd, tau_e);
   r->at(q);
   regressors_for_W(dq);
   lpZ = -k.alpha * Yp;
@@ -188,13 +189,17 @@ void Clic::step(double t, const Vec& q, const Vec& dq, const Vec& tau_e, const V
                 const Vec& dqd, const Vec& ddqd, Vec& u) {
   Section whole(Profile::CONTROLLER);
   theta_logged = theta;  // the log holds the estimate before this tick's update
-  if (has_u) {  // ReferenceGenerator.advance
+  if (has_u && cart) {  // CartesianReference.update
+    cart->update(qd, dqd, ddqd, tau_e, q, dq, false);
+  } else if (has_u) {  // ReferenceGenerator.advance
     Vec xi_next = xi_of(qd, dqd, ddqd, tau_e);
     state = k.Phi * state + k.G0 * xi + k.G1 * (xi_next - xi);
     xi = xi_next;
   }
+  if (cart) state << cart->q_r, cart->dq_r;
   const Vec q_r = state.head(n), dq_r = state.tail(n);
-  const Vec ddq_r = xi - (k.kd.cwiseProduct(q_r) + k.bd.cwiseProduct(dq_r)).cwiseQuotient(k.md);
+  const Vec ddq_r = cart ? cart->ddq_r
+      : Vec(xi - (k.kd.cwiseProduct(q_r) + k.bd.cwiseProduct(dq_r)).cwiseQuotient(k.md));
   const Vec e1 = q_r - q, de1 = dq_r - dq;
   e2 = de1 + k.k1 * e1;
   r->at(q);

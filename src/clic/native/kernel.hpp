@@ -40,6 +40,7 @@ using Mat = Eigen::MatrixXd;
 using Vec = Eigen::VectorXd;
 using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 using Matrix6x = pinocchio::Data::Matrix6x;
+using Vector6 = Eigen::Matrix<double, 6, 1>;
 
 // -- errors: each becomes the clic.errors class of the same name in bindings.cpp ------------
 struct AssemblyError : std::runtime_error { using std::runtime_error::runtime_error; };
@@ -108,6 +109,9 @@ void compute_frame_jacobian_lwa(const pinocchio::Model& m, pinocchio::Data& d, c
                                 int frame, Matrix6x& J);
 Eigen::Vector3d frame_classical_acceleration_lwa(const pinocchio::Model& m, pinocchio::Data& d,
                                                  int frame);
+// [linear; angular] classical acceleration of a frame, world-aligned
+Vector6 frame_classical_acceleration6_lwa(const pinocchio::Model& m, pinocchio::Data& d,
+                                          int frame);
 void crba(const pinocchio::Model& m, pinocchio::Data& d, const Vec& q);
 const Vec& rnea(const pinocchio::Model& m, pinocchio::Data& d, const Vec& q, const Vec& v,
                 const Vec& a);
@@ -276,8 +280,44 @@ struct ClicConstants {
   double decay, b_zoh, b0, b1;     // first-order filter (15): clic.control.filters.FilterWeights
 };
 
+// -- the Cartesian reference (clic.control.cartesian.CartesianReference), computed once in Python
+struct CartesianConstants {  // bound with named fields and built by keyword, as ClicConstants
+  std::vector<int> rows;     // the task rows of a world-aligned frame Jacobian (AXES order)
+  int fid = -1;              // the frame
+  Mat Phi, G0, G1;           // the deviation's exact discretisation (impedance.discretise)
+  Mat Mi, kd, bd;            // Md^-1, Kd, Bd
+  double kn = 0, dn = 0;     // posture stiffness and damping
+  Vec home;                  // the posture (empty: the desired joint motion)
+  double band = 0, max_damping = 0, ik_tol = 0, dt = 0;  // SINGULAR_BAND, MAX_DAMPING, IK_TOL
+  int ik_iterations = 0;     // IK_ITERATIONS
+};
+
+struct CartesianRef {
+  Robot* r;                  // a state of its own
+  CartesianConstants k;
+  int n, m, lin = 0;
+  bool rot = false;
+  Vec z, xi, q_r, dq_r, ddq_r;
+  Matrix6x J6;
+  Mat Jfull, J, Jp;
+
+  CartesianRef(Robot* robot, CartesianConstants constants);
+  void pose(const Vec& q, Eigen::Vector3d& p, Eigen::Matrix3d& R);
+  void jacobian6(const Vec& q, Mat& J);
+  void rows_of(const Mat& J, Mat& Jr) const;
+  Vector6 bias(const Vec& q, const Vec& dq);
+  double damped_inverse(const Mat& J, Mat& Jp) const;
+  void task(const Vec& q, const Vec& dq, const Vec& ddq, Eigen::Vector3d& p, Eigen::Matrix3d& R,
+            Vec& v, Vec& a);
+  Vec difference(const Eigen::Vector3d& p, const Eigen::Matrix3d& R, const Vec& q);
+  Vec force(const Vec& q, const Vec& tau_e);
+  void update(const Vec& qd, const Vec& dqd, const Vec& ddqd, const Vec& tau_e, const Vec& q,
+              const Vec& dq, bool first);
+};
+
 struct Clic {
   Robot* r;
+  std::unique_ptr<CartesianRef> cart;  // the reference's source when the target is Cartesian
   int n, p, pb;
   ClicConstants k;
   bool T_identity;

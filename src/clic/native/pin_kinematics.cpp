@@ -50,6 +50,13 @@ Eigen::Vector3d frame_classical_acceleration_lwa(const pinocchio::Model& m, pino
       .linear();
 }
 
+Vector6 frame_classical_acceleration6_lwa(const pinocchio::Model& m, pinocchio::Data& d,
+                                          int frame) {
+  return pinocchio::getFrameClassicalAcceleration(m, d, (pinocchio::FrameIndex)frame,
+                                                  pinocchio::LOCAL_WORLD_ALIGNED)
+      .toVector();
+}
+
 void crba(const pinocchio::Model& m, pinocchio::Data& d, const Vec& q) {
   pinocchio::crba(m, d, CRef(q), pinocchio::Convention::WORLD);
 }

@@ -58,10 +58,8 @@ class Backend:
         """``cls(*args, **kwargs)``, with its tick (CLIC) or its regressor compiled if native.
 
         ``args`` start with the controller's model (a :class:`~clic.model.state.Robot`).
-        A CLIC with a Cartesian target (``cartesian=``) keeps its tick in Python, with the
-        regressor compiled: the kernel has no Cartesian reference yet.
         """
-        if self.native and issubclass(cls, CLIC) and kwargs.get("cartesian") is None:
+        if self.native and issubclass(cls, CLIC):
             return NativeCLIC(*args, **kwargs)  # the same arguments and gains, compiled
         ctrl = cls(*args, **kwargs)
         if self.native and isinstance(ctrl, ImpedanceController):

@@ -1,0 +1,171 @@
+// The Cartesian reference: clic.control.cartesian.CartesianReference, line for line. The
+// deviation z = x_r - x_d is propagated exactly (Phi, G0, G1 from Python); q_r solves
+// x(q_r) = x_r by Gauss-Newton with the singularity-robust inverse, dq_r and ddq_r follow
+// through J# with the null-space posture term.
+#include <pinocchio/spatial/explog.hpp>
+
+#include "kernel.hpp"
+
+namespace clic {
+
+using V3 = Eigen::Vector3d;
+using M3 = Eigen::Matrix3d;
+
+CartesianRef::CartesianRef(Robot* robot, CartesianConstants constants)
+    : r(robot), k(std::move(constants)), n(robot->n), m((int)k.rows.size()) {
+  lin = 0;
+  for (int row : k.rows) {
+    if (row < 0 || row > 5) throw std::invalid_argument("kernel Cartesian reference: a task row outside 0..5");
+    if (row < 3) ++lin;
+  }
+  rot = m - lin == 3;
+  if (m < 1 || (m - lin != 0 && !rot) || k.Phi.rows() != 2 * m || k.Phi.cols() != 2 * m ||
+      k.G0.rows() != 2 * m || k.G0.cols() != m || k.G1.rows() != 2 * m || k.G1.cols() != m ||
+      k.Mi.rows() != m || k.Mi.cols() != m || k.kd.rows() != m || k.bd.rows() != m ||
+      (k.home.size() != 0 && k.home.size() != n) || k.ik_iterations < 0)
+    throw std::invalid_argument("kernel Cartesian reference: constants of the wrong size");
+  r->M.check_frame(k.fid);
+  z = Vec::Zero(2 * m); xi = Vec::Zero(m);
+  q_r = Vec::Zero(n); dq_r = Vec::Zero(n); ddq_r = Vec::Zero(n);
+  J6.setZero(6, r->nv);
+}
+
+void CartesianRef::pose(const Vec& q, V3& p, M3& R) {
+  r->at(q);
+  pin::forward_kinematics(r->model, r->data, r->a.x);
+  pin::update_frame_placement(r->model, r->data, k.fid);
+  p = r->data.oMf[k.fid].translation();
+  R = r->data.oMf[k.fid].rotation();
+}
+
+// the full (6, n) world-aligned frame Jacobian through S
+void CartesianRef::jacobian6(const Vec& q, Mat& J) {
+  r->at(q);
+  J6.setZero();
+  pin::compute_frame_jacobian_lwa(r->model, r->data, r->a.x, k.fid, J6);
+  J.noalias() = J6 * r->a.S;
+}
+
+void CartesianRef::rows_of(const Mat& J, Mat& Jr) const {
+  Jr.resize(m, J.cols());
+  for (int i = 0; i < m; ++i) Jr.row(i) = J.row(k.rows[i]);
+}
+
+// Robot.frame_bias: J' dq, the classical acceleration at ddq = 0 (passive joints' bias included)
+Vector6 CartesianRef::bias(const Vec& q, const Vec& dq) {
+  r->at(q);
+  const Vec v = r->a.S * dq;
+  Vec b;
+  r->bias(v, b);
+  pin::forward_kinematics(r->model, r->data, r->a.x, v, b);
+  return pin::frame_classical_acceleration6_lwa(r->model, r->data, k.fid);
+}
+
+// damped_inverse: J# = V diag(s / (s^2 + lambda^2)) U^T
+double CartesianRef::damped_inverse(const Mat& J, Mat& Jp) const {
+  Eigen::JacobiSVD<Mat> svd(J, Eigen::ComputeThinU | Eigen::ComputeThinV);
+  const Vec& s = svd.singularValues();
+  const double s_min = s.size() ? s[s.size() - 1] : 0.0;
+  const double lam2 = s_min >= k.band ? 0.0
+      : k.max_damping * k.max_damping * (1.0 - (s_min / k.band) * (s_min / k.band));
+  const Vec w = s.array() / (s.array().square() + lam2);
+  Jp.noalias() = svd.matrixV() * w.asDiagonal() * svd.matrixU().transpose();
+  return lam2;
+}
+
+// _Kinematics.task: position, rotation, and the task rows of velocity and acceleration
+void CartesianRef::task(const Vec& q, const Vec& dq, const Vec& ddq, V3& p, M3& R, Vec& v, Vec& acc) {
+  pose(q, p, R);
+  jacobian6(q, Jfull);
+  const Vector6 vb = Jfull * dq, ab = Jfull * ddq + bias(q, dq);
+  v.resize(m); acc.resize(m);
+  for (int i = 0; i < m; ++i) { v[i] = vb[k.rows[i]]; acc[i] = ab[k.rows[i]]; }
+}
+
+// _Kinematics.difference: (p, R) - x(q), positions then log(R R(q)^T)
+Vec CartesianRef::difference(const V3& p, const M3& R, const Vec& q) {
+  V3 pq; M3 Rq;
+  pose(q, pq, Rq);
+  Vec e(m);
+  for (int i = 0; i < lin; ++i) e[i] = p[k.rows[i]] - pq[k.rows[i]];
+  if (rot) e.tail<3>() = pinocchio::log3(M3(R * Rq.transpose()));
+  return e;
+}
+
+Vec CartesianRef::force(const Vec& q, const Vec& tau_e) {
+  jacobian6(q, Jfull);
+  rows_of(Jfull, J);
+  const double lam2 = damped_inverse(J, Jp);
+  Mat A = J * J.transpose();
+  A.diagonal().array() += lam2;
+  return A.partialPivLu().solve(J * tau_e);
+}
+
+void CartesianRef::update(const Vec& qd, const Vec& dqd, const Vec& ddqd, const Vec& tau_e,
+                          const Vec& q, const Vec& dq, bool first) {
+  const Vec f = force(q, tau_e);
+  const Vec xi_next = k.Mi * f;
+  V3 pd; M3 Rd; Vec vd, ad;
+  task(qd, dqd, ddqd, pd, Rd, vd, ad);
+  Vec q_pred, dq_pred;
+  if (first) {
+    q_pred = q; dq_pred = dq;
+    V3 p0; M3 R0; Vec v0, a0;
+    task(q, dq, Vec::Zero(n), p0, R0, v0, a0);
+    for (int i = 0; i < lin; ++i) z[i] = p0[k.rows[i]] - pd[k.rows[i]];
+    if (rot) z.segment<3>(lin) = pinocchio::log3(M3(R0 * Rd.transpose()));
+    z.tail(m) = v0 - vd;
+  } else {
+    const double dt = k.dt;
+    q_pred = q_r + dt * dq_r + 0.5 * dt * dt * ddq_r;
+    dq_pred = dq_r + dt * ddq_r;
+    z = k.Phi * z + k.G0 * xi + k.G1 * (xi_next - xi);
+  }
+  xi = xi_next;
+  const Vec zz = z.head(m), dz = z.tail(m);
+  const Vec ddz = xi - k.Mi * (k.kd * zz + k.bd * dz);
+  // _reference_task: x_r = x_d + z
+  V3 p = pd; M3 R = Rd;
+  Vec v = vd + dz, a = ad + ddz;
+  for (int i = 0; i < lin; ++i) p[k.rows[i]] += zz[i];
+  if (rot) {
+    const V3 zw = zz.segment<3>(lin), dzw = dz.segment<3>(lin), ddzw = ddz.segment<3>(lin);
+    const M3 E = pinocchio::exp3(zw);
+    M3 Jr;
+    pinocchio::Jexp3(zw, Jr);
+    const M3 Jl = Jr.transpose();  // d/dt Exp(z) = [Jl z']x Exp(z)
+    const V3 w_z = Jl * dzw, w_d = E * vd.segment<3>(lin), al_d = E * ad.segment<3>(lin);
+    v.segment<3>(lin) = w_z + w_d;
+    a.segment<3>(lin) = Jl * ddzw + w_z.cross(w_d) + al_d;
+    R = E * Rd;
+  }
+  // _solve: Gauss-Newton from the prediction
+  Vec qr = q_pred;
+  if (!first) {
+    for (int it = 0; it < k.ik_iterations; ++it) {
+      const Vec e = difference(p, R, qr);
+      if (e.cwiseAbs().maxCoeff() < k.ik_tol) break;
+      jacobian6(qr, Jfull);
+      rows_of(Jfull, J);
+      damped_inverse(J, Jp);
+      qr += Jp * e;
+    }
+  }
+  jacobian6(qr, Jfull);
+  rows_of(Jfull, J);
+  damped_inverse(J, Jp);
+  const Mat N = Mat::Identity(n, n) - Jp * J;
+  const Vec dqr = Jp * v + N * dq_pred;
+  const Vector6 b6 = bias(qr, dqr);
+  Vec b(m);
+  for (int i = 0; i < m; ++i) b[i] = b6[k.rows[i]];
+  // _posture
+  Vec a_null;
+  if (k.home.size() == 0) a_null = ddqd + k.dn * (dqd - dqr) + k.kn * (qd - qr);
+  else a_null = -k.dn * dqr + k.kn * (k.home - qr);
+  q_r = qr;
+  dq_r = dqr;
+  ddq_r = Jp * (a - b) + N * a_null;
+}
+
+}  // namespace clic
