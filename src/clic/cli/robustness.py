@@ -2,10 +2,11 @@
 
 The paper's gains on paper1 (Case 1) and on five_bar_wall, one factor at a time: sensor noise
 at three levels, a measurement delay of 1 and 2 ticks, a command delay, a torque limit, a
-torque-rate limit, Coulomb friction, a payload (clic.studies.robustness). Writes into --out:
-robustness.md (the tables, and panda_payload's re-learning table), robustness.json (every row)
-and robustness.png (the figure). 98 runs, about 4 min on 2 cores; --workers local Dask worker
-processes (default 2; 0: in this process), or --scheduler.
+torque-rate limit, Coulomb friction, a payload; and panda_surface's Cartesian contact for the
+CLIC variants under noise, a delay, the rate limit and all of them (clic.studies.robustness).
+Writes into --out: robustness.md (the tables, and panda_payload's re-learning table),
+robustness.json (every row) and robustness.png (the figure). 129 runs, about 6 min on 2
+cores; --workers local Dask worker processes (default 2; 0: in this process), or --scheduler.
 """
 
 from __future__ import annotations

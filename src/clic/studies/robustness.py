@@ -1,9 +1,9 @@
 """The robustness study: CLIC against the baselines, one non-ideal factor at a time.
 
-The paper's gains (the scenario's own on panda_surface); the factors: noise, delays, torque and rate limits, Coulomb friction, a
-payload.
+The paper's gains (the scenario's own on panda_surface); the factors: noise, delays, torque
+and rate limits, Coulomb friction, a payload.
 
-Two tables (docs/robustness.md, written by ``scripts/robustness.py``):
+Three tables (docs/robustness.md, written by ``scripts/robustness.py``):
 
 * ``tracking``: the paper's Case 1 (``paper1``, 18 s, its force (38)) under each factor of
   :data:`FACTORS`, for :data:`CONTROLLERS`: max |e| over the last 2 s, RMS |e|, the final
