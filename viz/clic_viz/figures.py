@@ -151,7 +151,7 @@ def robustness_figure(rows: list[dict], path: str | os.PathLike[str]) -> Path:
         ax.set_ylabel(label)
         ax.grid(alpha=0.3, axis="y")
         ax.legend(fontsize=8, ncol=len(ctrls))
-    fig.suptitle("Robustness with the paper's gains (x: the run diverged)")
+    fig.suptitle("Robustness with the paper's gains, panda_surface's its own (x: the run diverged)")
     try:
         return write_with(path, lambda tmp: fig.savefig(tmp, dpi=90))
     finally:

@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
                    json.dumps({"rows": rows, "relearning": relearn}, indent=1) + "\n")
         write_text(Path(out) / "robustness.md", "# Robustness: CLIC against the baselines\n\n"
                    "Written by `python scripts/robustness.py` (clic.studies.robustness: what each factor "
-                   "is, the paper's gains everywhere).\n\n" + table
+                   "is; the paper's gains, and panda_surface's own on its table).\n\n" + table
                    + "\n### Re-learning after a payload (panda_payload)\n\n"
                    + render_relearning(relearn))
         print(render_relearning(relearn))

@@ -72,7 +72,7 @@ FACTORS: dict[str, Callable[[Scenario], Scenario]] = {
 }
 #: the realism panda_surface must hold its contact with: typical sensors, a one-tick delay,
 #: libfranka's torque-rate limit and the URDF torque limits (the scenario's drives)
-REALISM = "realism: noise x1, delay 1 tick, 1 N m/ms, URDF limits"
+REALISM = "noise+delay+rate+URDF"
 PANDA_FACTORS = {**{f: FACTORS[f] for f in ("ideal", "noise x1", "delay 1 tick",
                                             "rate limit 1 N m/ms")},
                  REALISM: lambda sc: with_realism(sc, noise=1.0, delay=1, rate_limit=1000.0,
