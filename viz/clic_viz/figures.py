@@ -213,3 +213,36 @@ def study_figure(study, rows: list[dict], path: str | os.PathLike[str]) -> Path:
         return write_with(path, lambda tmp: fig.savefig(tmp, dpi=55))
     finally:
         plt.close(fig)
+
+
+def identification_figure(t: np.ndarray, measured: np.ndarray, predicted: dict[str, np.ndarray],
+                          joint_names: list[str], path: str | os.PathLike[str]) -> Path:
+    """Measured against predicted torque per joint on held-out data (clic.cli.identify).
+
+    ``measured``: (N, n) the filtered measured torque; ``predicted``: model name -> (N, n).
+    """
+    mpl = require("matplotlib")
+    mpl.use("Agg")
+    plt = require("matplotlib.pyplot")
+    n = len(joint_names)
+    cols = 2 if n > 3 else 1
+    rows_ = int(np.ceil(n / cols))
+    fig, axes = plt.subplots(rows_, cols, figsize=(11, 2.2 * rows_ + 0.8), sharex=True,
+                             constrained_layout=True, squeeze=False)
+    for j, ax in enumerate(axes.flat):
+        if j >= n:
+            ax.set_visible(False)
+            continue
+        ax.plot(t, measured[:, j], color="black", lw=1.6, label="measured")
+        for k, (name, tau) in enumerate(predicted.items()):
+            ax.plot(t, tau[:, j], color=_COLORS[k % 7], lw=0.9, label=name)
+        ax.set_ylabel(f"{joint_names[j]} [N m]", fontsize=8)
+        ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    axes.flat[0].legend(fontsize=7, ncol=2)
+    fig.suptitle("Held-out torque: measured (filtered) against the identified models")
+    try:
+        return write_with(path, lambda tmp: fig.savefig(tmp, dpi=90))
+    finally:
+        plt.close(fig)

@@ -33,7 +33,7 @@ from .consistency import check_massless, check_physical, check_readers, read_ref
 from .joint_terms import COULOMB_VELOCITY, PREFIX, JointTerms
 from .regressor import BaseParameters, compute_base_parameters
 from .state import Robot
-from .urdf import RobotSource, UrdfDocument, parse_urdf, resolve_robot
+from .urdf import RobotSource, UrdfDocument, parse_urdf, resolve_robot, without_links
 
 __all__ = ["RobotModel", "load_robot"]
 
@@ -57,6 +57,7 @@ def load_robot(
     friction: str = "viscous",
     armature: bool = False,
     coulomb_velocity: float = COULOMB_VELOCITY,
+    without: list[str] | None = None,
 ) -> Robot:
     """Load a robot by name (``"five_bar"``, ``"panda"``, ``"ur5"``, ...) or URDF path.
 
@@ -73,6 +74,8 @@ def load_robot(
             URDF's ``<dynamics friction>`` only when ``coulomb`` is a term.
         armature: whether armature (rotor inertia) is a parameter, one per friction joint.
         coulomb_velocity: [rad/s] v_c of the Coulomb term's tanh(v / v_c).
+        without: links removed with everything below them (a tool or hand that is not
+            mounted, e.g. ``["panda_hand"]``; :func:`~clic.model.urdf.without_links`).
 
     Raises:
         UrdfNotFoundError, UrdfError, ClosureError: see :class:`Robot`.
@@ -81,7 +84,8 @@ def load_robot(
     """
     return RobotModel(resolve_robot(name_or_path), locked_joints=locked_joints,
                       check_inertia=check_inertia,
-                      terms=JointTerms(friction, armature, coulomb_velocity)).create_state()
+                      terms=JointTerms(friction, armature, coulomb_velocity),
+                      without=without).create_state()
 
 
 class RobotModel:
@@ -140,6 +144,7 @@ class RobotModel:
         check_inertia: bool = True,
         model: pin.Model | None = None,
         terms: JointTerms | None = None,
+        without: list[str] | tuple[str, ...] | None = None,
     ) -> None:
         self.terms = terms if terms is not None else JointTerms()
         if not isinstance(self.terms, JointTerms):
@@ -149,14 +154,16 @@ class RobotModel:
         self.source = source
         self.locked_joints = tuple(locked_joints or ())
         self.check_inertia = bool(check_inertia)
-        self.doc: UrdfDocument = parse_urdf(source.path)
+        self.without = tuple(without or ())
+        self.doc: UrdfDocument = without_links(parse_urdf(source.path), self.without)
         if self.doc.floating is not None:
             warnings.warn(f"{source.name}: loaded as a fixed-base robot (its root link bolted to "
                           f"the world), but it looks floating-base: {self.doc.floating}; clic "
                           "models fixed-base robots only", FloatingBaseWarning, stacklevel=3)
         self.name = source.name
-        built = self._build_tree(self.doc, [*source.locked_joints, *self.locked_joints],
-                                 self.check_inertia)
+        # the source's default locks (a gripper's fingers) go with the links they move
+        defaults = [j for j in source.locked_joints if j in self.doc.joints]
+        built = self._build_tree(self.doc, [*defaults, *self.locked_joints], self.check_inertia)
         changed = model is not None
         if model is None:
             model = built
@@ -237,7 +244,8 @@ class RobotModel:
         (:mod:`clic.world.plant`). Base parameters and ``theta`` are identified anew on it.
         """
         return cls(description.source, locked_joints=list(description.locked_joints),
-                   check_inertia=description.check_inertia, model=model, terms=description.terms)
+                   check_inertia=description.check_inertia, model=model, terms=description.terms,
+                   without=description.without)
 
     def __setattr__(self, name: str, value: object) -> None:
         if self.__dict__.get("_frozen"):

@@ -16,6 +16,7 @@ DTD or an entity is refused before anything is resolved.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 import sys
@@ -323,6 +324,65 @@ def parse_urdf(source: str | os.PathLike[str], *, is_xml: bool = False) -> UrdfD
         actuated=actuated,
         floating=floating,
     )
+
+
+def without_links(doc: UrdfDocument, links: list[str] | tuple[str, ...]) -> UrdfDocument:
+    """``doc`` without ``links``, every link below them, and the joints into them.
+
+    What a robot is without a tool or hand that was not mounted (``load_robot(...,
+    without=["panda_hand"])``): the removed links' inertia leaves the model with them.
+
+    Raises:
+        UrdfError: for a link that is not in the URDF (lists them), the root link, or a link a
+            ``<constraint>`` closes a loop on.
+
+    """
+    if not links:
+        return doc
+    label = str(doc.path or doc.name)
+    unknown = [link for link in links if link not in doc.links]
+    if unknown:
+        raise UrdfError(f"{label}: without={list(links)}: no link {unknown}; the links are "
+                        f"{', '.join(doc.links)}")
+    root = etree.fromstring(doc.xml.encode(), _PARSER)
+    below: dict[str, list[str]] = {}
+    for el in root.findall("joint"):
+        parent, child = el.find("parent"), el.find("child")
+        if parent is not None and child is not None:
+            below.setdefault(parent.get("link", ""), []).append(child.get("link", ""))
+    children = {c for cs in below.values() for c in cs}
+    removed: set[str] = set()
+    stack = list(links)
+    while stack:
+        link = stack.pop()
+        if link not in removed:
+            removed.add(link)
+            stack.extend(below.get(link, []))
+    roots = [link for link in doc.links if link not in children]
+    if any(r in removed for r in roots):
+        raise UrdfError(f"{label}: without={list(links)} removes the root link {roots[0]!r}: "
+                        "name the tool's links, not the robot's")
+    looped = [c.name for c in doc.constraints if {c.parent, c.child} & removed]
+    if looped:
+        raise UrdfError(f"{label}: without={list(links)} removes links that constraints "
+                        f"{looped} close loops on")
+    gone_joints = set()
+    for el in root.findall("joint"):
+        child = el.find("child")
+        if child is not None and child.get("link", "") in removed:
+            gone_joints.add(el.get("name", ""))
+            root.remove(el)
+    for el in root.findall("link"):
+        if el.get("name", "") in removed:
+            root.remove(el)
+    for tr in root.findall("transmission"):
+        if any(j.get("name", "") in gone_joints for j in tr.findall("joint")):
+            root.remove(tr)
+    return dataclasses.replace(
+        doc, xml=etree.tostring(root, encoding="unicode"),
+        links=[link for link in doc.links if link not in removed],
+        joints={j: kind for j, kind in doc.joints.items() if j not in gone_joints},
+        actuated=[j for j in doc.actuated if j not in gone_joints])
 
 
 #: movable joints a chain from the root body needs to count as a limb (a leg, an arm)

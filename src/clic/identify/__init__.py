@@ -1,0 +1,14 @@
+"""Identification from logged data: base parameters, friction and armature from t, q, dq, tau.
+
+See docs/identification.md.
+
+:mod:`clic.identify.logs` reads and prepares a log (CSV, NPZ, a folder of text files);
+:mod:`clic.identify.fit` builds the regressor rows in CLIC's filtered form or the classic one
+and fits them by weighted least squares.
+"""
+
+from .fit import FORMS, Identification, fit, rows
+from .logs import JointLog, Preparation, prepare, read_log
+
+__all__ = ["FORMS", "Identification", "JointLog", "Preparation", "fit", "prepare", "read_log",
+           "rows"]

@@ -1,0 +1,352 @@
+"""Logged joint data for identification: reading, checking and resampling a robot's log.
+
+A :class:`JointLog` holds t, q, dq and tau of the actuated joints (and optionally the
+interaction torque tau_e), one row per sample, with the joints named. It is read from
+
+* CSV (:func:`read_csv`): a header naming ``t`` and, per joint, ``q.<joint>``, ``dq.<joint>``
+  and ``tau.<joint>`` (optionally ``tau_e.<joint>``), the URDF's joint names;
+* NPZ (:func:`read_npz`): arrays ``t``, ``q``, ``dq``, ``tau`` (and ``tau_e``) and
+  ``joint_names``;
+* a folder of four text files with one number per line, n per sample, row-major
+  (:func:`read_columns`: ``*time*``, ``*position*``, ``*velocit*``, ``*torque*``), the form of
+  the Franka log of Gaz et al. (RA-L 2019).
+
+:func:`prepare` makes a real log usable: it drops repeated samples (a logger that writes the
+same state twice), refuses a time that goes back, NaN or a value in the wrong units, and
+resamples onto a uniform grid; :class:`Preparation` reports what it did.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import InvalidArgumentError, ShapeError
+from ..util.arguments import positive
+
+__all__ = ["VELOCITIES", "VELOCITY_CUTOFF", "JointLog", "Preparation", "prepare", "read_columns",
+           "read_csv", "read_log", "read_npz", "velocity_from_positions"]
+
+#: [rad] a joint position beyond this is not in radians (degrees, or encoder counts)
+MAX_ANGLE = 4.0 * np.pi
+#: relative tolerance of "the same time" between two samples
+SAME_TIME = 1e-9
+#: the most samples a log may hold (about 2 h at 1 kHz)
+MAX_SAMPLES = 10_000_000
+#: where the velocity comes from: the log's, or q differentiated (zero-phase)
+VELOCITIES = ("log", "position")
+#: [Hz] the zero-phase low-pass (Butterworth, order 4) q goes through before it is differentiated
+VELOCITY_CUTOFF = 50.0
+
+
+@dataclass(frozen=True)
+class JointLog:
+    """A log of the actuated joints: one row per sample.
+
+    Attributes:
+        t: [s] (N,) sample times.
+        q, dq, tau: (N, n) positions [rad or m], velocities, torques [N m or N].
+        joint_names: the n joints, in the columns' order.
+        tau_e: (N, n) interaction torque, or None (the robot moved freely).
+        source: where the log came from (for the report).
+
+    """
+
+    t: NDArray[np.float64]
+    q: NDArray[np.float64]
+    dq: NDArray[np.float64]
+    tau: NDArray[np.float64]
+    joint_names: tuple[str, ...]
+    tau_e: NDArray[np.float64] | None = None
+    source: str = "<memory>"
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.t, dtype=float).reshape(-1)
+        object.__setattr__(self, "t", t)
+        n = len(self.joint_names)
+        for name in ("q", "dq", "tau", "tau_e"):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            arr = np.asarray(value, dtype=float)
+            if arr.ndim == 1 and n == 1:
+                arr = arr[:, None]
+            if arr.shape != (t.size, n):
+                raise ShapeError(f"{self.source}: {name} has shape {arr.shape}, expected "
+                                 f"({t.size}, {n}): one row per sample of t, one column per joint "
+                                 f"({', '.join(self.joint_names)})")
+            object.__setattr__(self, name, arr)
+        if t.size < 2:
+            raise ShapeError(f"{self.source}: the log has {t.size} sample(s): give at least two")
+        if t.size > MAX_SAMPLES:
+            raise ShapeError(f"{self.source}: {t.size} samples; clic reads up to {MAX_SAMPLES}")
+
+    @property
+    def n(self) -> int:
+        """Number of joints."""
+        return len(self.joint_names)
+
+    @property
+    def duration(self) -> float:
+        """[s] from the first sample to the last."""
+        return float(self.t[-1] - self.t[0])
+
+    def ordered(self, joint_names: list[str]) -> JointLog:
+        """The log with its columns in ``joint_names``' order (a robot's).
+
+        Raises:
+            InvalidArgumentError: if a joint of the robot is not in the log (names both lists).
+
+        """
+        missing = [j for j in joint_names if j not in self.joint_names]
+        if missing:
+            raise InvalidArgumentError(
+                f"{self.source}: the log has no column for joints {missing}; it has "
+                f"{list(self.joint_names)}. Name the columns with the URDF's joint names, or "
+                "pass joint_names= in that order")
+        idx = [self.joint_names.index(j) for j in joint_names]
+        pick = (lambda a: None if a is None else a[:, idx])  # noqa: E731
+        return JointLog(self.t, self.q[:, idx], self.dq[:, idx], self.tau[:, idx],
+                        tuple(joint_names), pick(self.tau_e), self.source)
+
+    def part(self, start: int, stop: int) -> JointLog:
+        """Samples start..stop-1."""
+        sl = slice(start, stop)
+        return JointLog(self.t[sl], self.q[sl], self.dq[sl], self.tau[sl], self.joint_names,
+                        None if self.tau_e is None else self.tau_e[sl], self.source)
+
+
+@dataclass
+class Preparation:
+    """What :func:`prepare` did to a log (for the report)."""
+
+    samples: int
+    repeats_dropped: int
+    step_min: float
+    step_max: float
+    step_median: float
+    rate_hz: float
+    resampled: int
+    notes: list[str] = field(default_factory=list)
+
+    def describe(self) -> str:
+        """One paragraph."""
+        return (f"{self.samples} samples, steps {1e3 * self.step_min:.2f}-"
+                f"{1e3 * self.step_max:.2f} ms (median {1e3 * self.step_median:.3f} ms); "
+                f"{self.repeats_dropped} repeated samples dropped "
+                f"({100 * self.repeats_dropped / self.samples:.1f} %); resampled to "
+                f"{self.resampled} samples at {self.rate_hz:g} Hz"
+                + "".join(f"; {note}" for note in self.notes))
+
+
+def _check_values(log: JointLog, lower: NDArray | None, upper: NDArray | None) -> None:
+    for name in ("t", "q", "dq", "tau", "tau_e"):
+        arr = getattr(log, name)
+        if arr is None:
+            continue
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            row = int(np.argwhere(bad)[0][0])
+            raise InvalidArgumentError(f"{log.source}: {name} holds NaN or inf (first at sample "
+                                       f"{row}, t = {log.t[row]!r}); remove or fill those rows")
+    back = np.flatnonzero(np.diff(log.t) < -SAME_TIME * max(1.0, abs(float(log.t[-1]))))
+    if back.size:
+        k = int(back[0])
+        raise InvalidArgumentError(f"{log.source}: time goes back at sample {k + 1} "
+                                   f"(t = {log.t[k]:.6g} then {log.t[k + 1]:.6g} s); sort the log "
+                                   "or split it where the logger restarted")
+    big = np.abs(log.q).max(axis=0) > MAX_ANGLE
+    if lower is not None and upper is not None:
+        span = np.maximum(upper - lower, 0.0)
+        finite = np.isfinite(span)
+        big |= finite & ((log.q.min(axis=0) < lower - span) | (log.q.max(axis=0) > upper + span))
+    if big.any():
+        j = int(np.flatnonzero(big)[0])
+        raise InvalidArgumentError(
+            f"{log.source}: joint {log.joint_names[j]} moves over [{log.q[:, j].min():.4g}, "
+            f"{log.q[:, j].max():.4g}], far outside its range: positions must be in radians "
+            "(or metres), not degrees or encoder counts")
+
+
+def prepare(log: JointLog, rate_hz: float | None = None, lower: NDArray | None = None,
+            upper: NDArray | None = None) -> tuple[JointLog, Preparation]:
+    """The log checked, without repeated samples, on a uniform grid; and what was done.
+
+    A repeated sample is one whose time does not advance or whose q, dq and tau all equal the
+    previous sample's (a logger that wrote the same state twice). The rest is resampled by
+    linear interpolation onto t0 + k / rate_hz (``rate_hz`` None: the median step's rate,
+    rounded to a whole Hz).
+
+    Raises:
+        InvalidArgumentError: for NaN, a time that goes back, positions out of their range by
+            more than the range itself (``lower``, ``upper``: the joint limits), or too few
+            samples left.
+
+    """
+    _check_values(log, lower, upper)
+    t = log.t
+    same_t = np.diff(t) <= SAME_TIME * max(1.0, abs(float(t[-1])))
+    same_x = ((np.diff(log.q, axis=0) == 0).all(axis=1) & (np.diff(log.dq, axis=0) == 0).all(axis=1)
+              & (np.diff(log.tau, axis=0) == 0).all(axis=1))
+    keep = np.concatenate([[True], ~(same_t | same_x)])
+    kept = log.part(0, t.size) if keep.all() else JointLog(
+        t[keep], log.q[keep], log.dq[keep], log.tau[keep], log.joint_names,
+        None if log.tau_e is None else log.tau_e[keep], log.source)
+    if kept.t.size < 10:
+        raise InvalidArgumentError(f"{log.source}: {kept.t.size} distinct samples; identification "
+                                   "needs a log of at least a few seconds")
+    steps = np.diff(kept.t)
+    median = float(np.median(steps))
+    rate = float(round(1.0 / median)) if rate_hz is None else positive("rate_hz", rate_hz)
+    grid = kept.t[0] + np.arange(int(np.floor(kept.duration * rate)) + 1) / rate
+
+    def on_grid(a: NDArray | None) -> NDArray | None:
+        if a is None:
+            return None
+        return np.stack([np.interp(grid, kept.t, a[:, j]) for j in range(a.shape[1])], axis=1)
+
+    out = JointLog(grid, on_grid(kept.q), on_grid(kept.dq), on_grid(kept.tau), log.joint_names,
+                   on_grid(kept.tau_e), log.source)
+    notes = []
+    if steps.max() > 5.0 / rate:
+        notes.append(f"the longest gap ({1e3 * steps.max():.2f} ms) is interpolated over")
+    return out, Preparation(t.size, int((~keep).sum()), float(steps.min()), float(steps.max()),
+                            median, rate, grid.size, notes)
+
+
+def velocity_from_positions(log: JointLog, cutoff: float = VELOCITY_CUTOFF) -> JointLog:
+    """The log with dq = d/dt of q through a zero-phase low-pass (a uniformly sampled log).
+
+    A logged velocity is often a filtered one and lags q (a real Franka log's by about 5 ms,
+    the typical sensors' 100 Hz filter by 1.6 ms); a lag biases every velocity-dependent column.
+    Differentiating q through a zero-phase filter has none.
+    """
+    import scipy.signal
+
+    dt = float(np.median(np.diff(log.t)))
+    if cutoff >= 0.5 / dt:
+        raise InvalidArgumentError(f"the velocity cut-off {cutoff} Hz is above the log's Nyquist "
+                                   f"frequency ({0.5 / dt:g} Hz)")
+    b, a = scipy.signal.butter(4, cutoff * 2.0 * dt)
+    q = scipy.signal.filtfilt(b, a, log.q, axis=0)
+    return JointLog(log.t, log.q, np.gradient(q, dt, axis=0), log.tau, log.joint_names, log.tau_e,
+                    log.source)
+
+
+def read_csv(path: str | os.PathLike[str]) -> JointLog:
+    """A CSV log: columns ``t``, ``q.<joint>``, ``dq.<joint>``, ``tau.<joint>`` (module docstring).
+
+    Raises:
+        InvalidArgumentError: for a missing column (names what is missing and what is there).
+
+    """
+    p = Path(path)
+    with p.open(newline="") as fh:
+        reader = csv.reader(fh)
+        try:
+            header = [h.strip() for h in next(reader)]
+        except StopIteration:
+            raise InvalidArgumentError(f"{p}: the CSV file is empty") from None
+        try:
+            rows = np.array([[float(x) for x in row] for row in reader if row], dtype=float)
+        except ValueError as exc:
+            raise InvalidArgumentError(f"{p}: a value is not a number ({exc})") from None
+    if "t" not in header:
+        raise InvalidArgumentError(f"{p}: no column 't' (the sample times [s]); the header is "
+                                   f"{header}")
+    joints = [h[2:] for h in header if h.startswith("q.")]
+    if not joints:
+        raise InvalidArgumentError(f"{p}: no column 'q.<joint>'; the header is {header}")
+    col = {h: i for i, h in enumerate(header)}
+    missing = [f"{k}.{j}" for j in joints for k in ("dq", "tau") if f"{k}.{j}" not in col]
+    if missing:
+        raise InvalidArgumentError(f"{p}: missing columns {missing} (each joint needs q., dq. "
+                                   "and tau.)")
+    if rows.ndim != 2 or rows.shape[1] != len(header):
+        raise InvalidArgumentError(f"{p}: rows of unequal length (the header has {len(header)} "
+                                   "columns)")
+    get = (lambda k: rows[:, [col[f"{k}.{j}"] for j in joints]])  # noqa: E731
+    tau_e = get("tau_e") if all(f"tau_e.{j}" in col for j in joints) else None
+    return JointLog(rows[:, col["t"]], get("q"), get("dq"), get("tau"), tuple(joints), tau_e,
+                    str(p))
+
+
+def read_npz(path: str | os.PathLike[str]) -> JointLog:
+    """An NPZ log: arrays ``t``, ``q``, ``dq``, ``tau``, ``joint_names`` (optionally ``tau_e``)."""
+    p = Path(path)
+    with np.load(p, allow_pickle=False) as data:
+        missing = [k for k in ("t", "q", "dq", "tau", "joint_names") if k not in data.files]
+        if missing:
+            raise InvalidArgumentError(f"{p}: the NPZ file has no {missing} (it has "
+                                       f"{data.files})")
+        names = tuple(str(j) for j in data["joint_names"].reshape(-1))
+        return JointLog(data["t"], data["q"], data["dq"], data["tau"], names,
+                        data["tau_e"] if "tau_e" in data.files else None, str(p))
+
+
+def _numbers(path: Path, n: int) -> NDArray[np.float64]:
+    values = np.loadtxt(path, dtype=float, ndmin=1)
+    if values.size % n:
+        raise InvalidArgumentError(f"{path}: {values.size} numbers is not a whole number of "
+                                   f"samples of {n} joints")
+    return values.reshape(-1, n)
+
+
+def read_columns(folder: str | os.PathLike[str], joint_names: list[str]) -> JointLog:
+    """A folder of four text files, one number per line, n per sample, row-major.
+
+    The files are found by name: ``*time*``, ``*position*``, ``*velocit*`` and ``*torque*``
+    (as in the Franka log of Gaz et al.: exciting_traj_time.txt, ...). ``joint_names``: the
+    robot's joints, in the files' order.
+
+    Raises:
+        InvalidArgumentError: for a file that is not there, or files of different lengths.
+
+    """
+    d = Path(folder)
+    found = {}
+    for key, pattern in (("t", "*time*"), ("q", "*position*"), ("dq", "*velocit*"),
+                         ("tau", "*torque*")):
+        files = sorted(d.glob(pattern))
+        if len(files) != 1:
+            raise InvalidArgumentError(f"{d}: expected one file matching {pattern!r}, found "
+                                       f"{[f.name for f in files]}")
+        found[key] = files[0]
+    n = len(joint_names)
+    t = _numbers(found["t"], 1)[:, 0]
+    q, dq, tau = (_numbers(found[k], n) for k in ("q", "dq", "tau"))
+    if not (t.size == q.shape[0] == dq.shape[0] == tau.shape[0]):
+        raise InvalidArgumentError(f"{d}: the files hold {t.size}, {q.shape[0]}, {dq.shape[0]} and "
+                                   f"{tau.shape[0]} samples; they must hold the same")
+    return JointLog(t, q, dq, tau, tuple(joint_names), None, str(d))
+
+
+def read_log(path: str | os.PathLike[str], joint_names: list[str] | None = None) -> JointLog:
+    """A log by its form: a ``.csv`` or ``.npz`` file, or a folder of text files.
+
+    ``joint_names`` names a folder's columns (the robot's joints); CSV and NPZ name their own.
+
+    Raises:
+        InvalidArgumentError: for a path that is none of these.
+
+    """
+    p = Path(path).expanduser()
+    if p.is_dir():
+        if joint_names is None:
+            raise InvalidArgumentError(f"{p}: a folder of text files has no joint names: give "
+                                       "the robot's (joint_names=)")
+        return read_columns(p, joint_names)
+    if not p.is_file():
+        raise InvalidArgumentError(f"log {str(p)!r} does not exist: check the path")
+    suffix = p.suffix.lower()
+    if suffix == ".csv":
+        return read_csv(p)
+    if suffix == ".npz":
+        return read_npz(p)
+    raise InvalidArgumentError(f"{p}: unknown log form {suffix!r}; give a .csv, a .npz or a "
+                               "folder of text files (ROS bags: not read yet)")
