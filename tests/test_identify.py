@@ -199,3 +199,26 @@ def test_clic_identify_writes_the_parameters_and_the_report(panda_run, tmp_path)
     assert filtered["rms_holdout_mean"] < 0.05
     assert "held out" in (out / "identification.md").read_text()
     assert identify_main([str(tmp_path / "nothing.csv"), "--out", str(out)]) == 2
+
+
+def test_the_consistent_fit_is_physical_and_explains_the_data(panda_run) -> None:
+    """Every body's pseudo-inertia positive semidefinite; on a noisy log of a plant whose
+    parameters are physical, as good as the unconstrained fit held out (within 5 %), and the
+    plant's armature and Coulomb friction recovered."""
+    pytest.importorskip("cvxpy")
+    from clic.identify.consistent import INCONSISTENT_RTOL, pseudo_inertia_eigenvalues
+
+    sc, _, noisy = panda_run
+    robot = sc.load_robot()
+    truth = noisy.series["theta_plant"][-1]
+    train, check = _split(_log(noisy, robot))
+    res = fit(robot, resolve("auto").dynamics(robot), train, check, "filtered", held=True,
+              velocity="position", physical=True)
+    c = res.consistent
+    ev = pseudo_inertia_eigenvalues(c["pi"], len(res.bodies))
+    assert (ev.min(axis=1) >= -INCONSISTENT_RTOL * np.abs(ev).max(axis=1) - 1e-9).all()
+    assert np.mean(c["rms_holdout"]) <= 1.05 * np.mean(res.rms_holdout)
+    assert _relative(c["theta"], truth) < NOISY_LOG["filtered"] * 4
+    names = dict(zip(res.names, c["theta"], strict=True))
+    assert names["Ia_panda_joint4"] == pytest.approx(0.1, rel=0.05)
+    assert res.to_json()["consistent"]["status"] == "optimal"

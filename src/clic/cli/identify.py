@@ -71,6 +71,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--velocity", choices=VELOCITIES, default="log",
                    help="the velocity: the log's (default) or q differentiated through a "
                         f"zero-phase {VELOCITY_CUTOFF:g} Hz filter (position): no lag")
+    p.add_argument("--consistent", action="store_true",
+                   help="also the physically consistent fit: every link's pseudo-inertia "
+                        "positive semidefinite, pulled toward the URDF (needs the identify "
+                        "extra: cvxpy, clarabel)")
     p.add_argument("--held-torque", action="store_true",
                    help="the logged torque is a command held between samples (a simulator's or "
                         "a drive's), not a sampled measurement")
@@ -104,8 +108,13 @@ def report(results: list[Identification], baselines: list[tuple[str, Any, Any]],
              "the joints (classic form: zero-phase filtered torque):", ""]
     table = [(name, float(np.mean(tr)), None if ho is None else float(np.mean(ho)))
              for name, tr, ho in baselines]
-    table += [(f"least squares, {r.form} form", float(r.rms_train.mean()),
-               None if r.rms_holdout is None else float(r.rms_holdout.mean())) for r in results]
+    for r in results:
+        table.append((f"least squares, {r.form} form", float(r.rms_train.mean()),
+                      None if r.rms_holdout is None else float(r.rms_holdout.mean())))
+        if r.consistent is not None:
+            c = r.consistent
+            table.append((f"physically consistent, {r.form} form", float(np.mean(c["rms_train"])),
+                          None if c["rms_holdout"] is None else float(np.mean(c["rms_holdout"]))))
     lines += _table(table) + [""]
     for r in results:
         lines += [f"## {r.form} form", "",
@@ -115,6 +124,16 @@ def report(results: list[Identification], baselines: list[tuple[str, Any, Any]],
         for j, name in enumerate(r.joint_names):
             hold = "-" if r.rms_holdout is None else f"{r.rms_holdout[j]:.4f}"
             lines.append(f"| {name} | {r.joint_sigma[j]:.4f} | {r.rms_train[j]:.4f} | {hold} |")
+        if r.inconsistent:
+            lines += ["", "Physically inconsistent (a pseudo-inertia not positive semidefinite in "
+                      "the full parameters that give this estimate, nearest the "
+                      + ("consistent fit's" if r.consistent is not None else "URDF's") + "): "
+                      + ", ".join(f"the body of {r.bodies[i]}" for i in r.inconsistent) + "."]
+        if r.consistent is not None:
+            pi = r.consistent["pi"]
+            lines += ["", "The consistent fit's masses [kg] (URDF's in brackets): "
+                      + ", ".join(f"{b} {pi[10 * i]:.3f} ({r.urdf_pi[10 * i]:.3f})"
+                                  for i, b in enumerate(r.bodies)) + "."]
         lines += ["", "| parameter | value | sigma | URDF |", "|---|---|---|---|"]
         lines += [f"| {nm} | {v:.6g} | {s:.3g} | {u:.6g} |"
                   for nm, v, s, u in zip(r.names, r.theta, r.sigma, r.theta_prior, strict=True)]
@@ -143,6 +162,7 @@ def main(argv: list[str] | None = None) -> int:
             for i, form in enumerate(forms):
                 results.append(fit(robot, dyn, train, check, form, args.alpha, args.cutoff, prep,
                                    velocity=args.velocity, held=args.held_torque,
+                                   physical=args.consistent,
                                    progress=lambda f, i=i: bar((i + f) / (len(forms) + 1))))
             # the URDF's own model, as loaded and with its friction fitted
             urdf = robot.parametrisation().theta_true

@@ -39,6 +39,7 @@ from ..errors import InvalidArgumentError
 from ..model.dynamics import Dynamics
 from ..model.state import Robot
 from ..util.arguments import positive
+from .consistent import consistent_fit, inconsistent_bodies, preimage
 from .logs import VELOCITIES, JointLog, Preparation, velocity_from_positions
 
 __all__ = ["ALPHA", "CUTOFF", "FORMS", "Identification", "evaluate", "fit", "rows"]
@@ -164,9 +165,11 @@ def _correlation(res: NDArray[np.float64]) -> float:
 
 
 def _scaled_lstsq(A: NDArray, b: NDArray, w: NDArray, theta0: NDArray, n: int
-                  ) -> tuple[NDArray, NDArray, int, float, NDArray]:
-    """theta, its covariance, the rank, the scaled condition number, the residuals of A theta = b.
+                  ) -> tuple[NDArray, NDArray, int, float, NDArray, tuple[NDArray, NDArray]]:
+    """The weighted least-squares solution of A theta = b, and what the report needs of it.
 
+    Returns theta, its covariance, the rank, the scaled condition number, the residuals, and
+    the weighted rows reduced by QR (R, c with ||A_w theta - b_w||^2 = ||R theta - c||^2 + k).
     Rows (samples x n joints) weighted by ``w``; columns scaled to unit norm; the directions
     below RANK_RTOL keep theta0's component; the covariance accounts for the residual's
     correlation from sample to sample (:func:`_correlation`).
@@ -187,7 +190,7 @@ def _scaled_lstsq(A: NDArray, b: NDArray, w: NDArray, theta0: NDArray, n: int
     Vr = Vt[:r].T / s[:r]
     cov = s2 * (Vr @ Vr.T) / np.outer(scale, scale)
     cond = float(s[0] / s[r - 1])
-    return xs / scale, cov, r, cond, (b - A @ (xs / scale))
+    return xs / scale, cov, r, cond, (b - A @ (xs / scale)), (R * scale, Q.T @ bw)
 
 
 @dataclass
@@ -203,6 +206,12 @@ class Identification:
         rms_train, rms_holdout: per joint relative RMS ||tau - Y theta|| / ||tau|| (form (b)).
         preparation: what was done to the log; seconds: how long the identification took
             (the rows and the fit, not the measurement on the training and held-out data).
+        consistent: the physically consistent fit (``physical=True``): its base parameters
+            ``theta``, full parameters ``pi`` and their relative RMS; None if not asked.
+        inconsistent: the bodies (indices into ``bodies``, named by their joints) whose
+            pseudo-inertia is not positive semidefinite in the full parameters that give
+            ``theta`` nearest the consistent fit's (the URDF's without one): where the
+            unconstrained estimate is not physical.
 
     """
 
@@ -221,6 +230,10 @@ class Identification:
     preparation: Preparation | None = None
     options: dict[str, Any] = field(default_factory=dict)
     seconds: float = 0.0
+    consistent: dict[str, Any] | None = None
+    inconsistent: list[int] = field(default_factory=list)
+    bodies: list[str] = field(default_factory=list)
+    urdf_pi: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
 
     def to_json(self) -> dict[str, Any]:
         """Everything as plain JSON (the parameters by name, in the robot's base order)."""
@@ -239,6 +252,15 @@ class Identification:
                                  else float(self.rms_holdout.mean())),
             "preparation": None if self.preparation is None else self.preparation.describe(),
             "seconds": self.seconds,
+            "inconsistent_bodies": [self.bodies[i] for i in self.inconsistent],
+            "consistent": None if self.consistent is None else {
+                "status": self.consistent["status"],
+                "min_pseudo_inertia_eigenvalue": self.consistent["min_eigenvalue"],
+                "base": dict(zip(self.names, map(float, self.consistent["theta"]), strict=True)),
+                "full": [float(v) for v in self.consistent["pi"]],
+                "rms_train_mean": float(np.mean(self.consistent["rms_train"])),
+                "rms_holdout_mean": (None if self.consistent["rms_holdout"] is None
+                                     else float(np.mean(self.consistent["rms_holdout"])))},
         }
 
 
@@ -257,7 +279,7 @@ def evaluate(check: Rows, theta: NDArray[np.float64]) -> NDArray[np.float64]:
 def fit(robot: Robot, dynamics: Dynamics, train: JointLog, check: JointLog | None = None,
         form: str = "filtered", alpha: float = ALPHA, cutoff: float = CUTOFF,
         preparation: Preparation | None = None, fixed: NDArray[np.bool_] | None = None,
-        held: bool = False, velocity: str = "log",
+        held: bool = False, velocity: str = "log", physical: bool = False,
         progress: Callable[[float], None] | None = None) -> Identification:
     """Identify ``robot``'s base parameters on ``train``; measure them on ``check`` (module doc).
 
@@ -265,7 +287,8 @@ def fit(robot: Robot, dynamics: Dynamics, train: JointLog, check: JointLog | Non
     friction only). ``held``: the torque is held between samples (:func:`rows`).
     ``velocity``: ``"log"`` (the logged dq) or ``"position"`` (q differentiated through a
     zero-phase filter, :func:`~clic.identify.logs.velocity_from_positions`: no lag).
-    ``progress``: called with the fraction done.
+    ``physical``: also the physically consistent fit (:mod:`clic.identify.consistent`; needs
+    the ``identify`` extra). ``progress``: called with the fraction done.
     """
     start = time.perf_counter()
     if train.joint_names != tuple(robot.joint_names):
@@ -293,13 +316,19 @@ def fit(robot: Robot, dynamics: Dynamics, train: JointLog, check: JointLog | Non
     A_free = A[:, free]
     w = np.ones(N * n)
     for _ in range(2):  # unweighted, then weighted by each joint's residual
-        x, cov, rank, cond, res = _scaled_lstsq(A_free, b_free, w, prior[free], n)
+        x, cov, rank, cond, res, reduced = _scaled_lstsq(A_free, b_free, w, prior[free], n)
         sigma_j = np.sqrt(np.mean(res.reshape(N, n) ** 2, axis=0))
         w = np.tile(1.0 / np.maximum(sigma_j, 1e-12 * max(sigma_j.max(), 1e-300)), N)
     theta = prior.copy()
     theta[free] = x
     sig = np.zeros(p)
     sig[free] = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    consistent: dict[str, Any] | None = None
+    if physical:
+        if fixed is not None:
+            raise InvalidArgumentError("the consistent fit fits every parameter: give no fixed=")
+        pi, info = consistent_fit(robot, *reduced)
+        consistent = {"theta": robot.base.B @ pi, "pi": pi, **info}
     seconds = time.perf_counter() - start  # the identification; what follows measures it
     # every model is measured in the classic form (the filtered torque of the log)
     train_b = R if form == "classic" else rows(dynamics, train, "classic", alpha, cutoff, held,
@@ -308,6 +337,11 @@ def fit(robot: Robot, dynamics: Dynamics, train: JointLog, check: JointLog | Non
                                               stage(0.75, 1.0))
     if progress is not None:
         progress(1.0)
+    if consistent is not None:
+        consistent["rms_train"] = evaluate(train_b, consistent["theta"])
+        consistent["rms_holdout"] = None if check_b is None else evaluate(check_b,
+                                                                          consistent["theta"])
+    bodies = robot.model.njoints - 1
     return Identification(
         robot.name, form, tuple(par.names), theta, sig, prior, rank, cond, sigma_j,
         evaluate(train_b, theta), None if check_b is None else evaluate(check_b, theta),
@@ -315,4 +349,7 @@ def fit(robot: Robot, dynamics: Dynamics, train: JointLog, check: JointLog | Non
         {"alpha": alpha, "cutoff_hz": cutoff, "samples_train": int(train.t.size),
          "samples_check": None if check is None else int(check.t.size),
          "fixed": int((~free).sum()), "held_torque": held, "velocity": velocity},
-        seconds)
+        seconds, consistent,
+        inconsistent_bodies(preimage(robot, theta, None if consistent is None
+                                     else consistent["pi"]), bodies),
+        [str(robot.model.names[i + 1]) for i in range(bodies)], np.asarray(robot.pi, dtype=float))
