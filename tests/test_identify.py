@@ -12,7 +12,7 @@ import pytest
 
 from clic import load_robot
 from clic.cli.identify import main as identify_main
-from clic.errors import InvalidArgumentError, UrdfError
+from clic.errors import InvalidArgumentError, ShapeError, UrdfError
 from clic.identify import JointLog, fit, prepare, read_log
 from clic.scenarios import get
 from clic.scenarios.generic import generic_scenario
@@ -199,6 +199,36 @@ def test_clic_identify_writes_the_parameters_and_the_report(panda_run, tmp_path)
     assert filtered["rms_holdout_mean"] < 0.05
     assert "held out" in (out / "identification.md").read_text()
     assert identify_main([str(tmp_path / "nothing.csv"), "--out", str(out)]) == 2
+
+
+def test_a_robot_loaded_with_its_identified_parameters(panda_run, tmp_path) -> None:
+    """clic-identify --consistent's file loads as the robot's parameters: its base parameters
+    are the consistent fit's, and parameters no real body could have are refused."""
+    pytest.importorskip("cvxpy")
+    sc, exact, _ = panda_run
+    robot = sc.load_robot()
+    s = exact.series
+    path = tmp_path / "log.npz"
+    np.savez(path, t=s["t"], q=s["q"], dq=s["dq"], tau=s["u"], tau_e=s["tau_e"],
+             joint_names=np.array(robot.joint_names))
+    out = tmp_path / "out"
+    kw = {"friction": "viscous+coulomb", "armature": True}
+    assert identify_main([str(path), "--friction", kw["friction"], "--armature", "--held-torque",
+                          "--consistent", "--form", "filtered", "--out", str(out),
+                          "--no-figure"]) == 0
+    file = out / "identification.json"
+    fit_ = json.loads(file.read_text())["forms"]["filtered"]["consistent"]
+    mine = load_robot("panda", **kw, parameters=file)
+    assert np.allclose(mine.theta, list(fit_["base"].values()), rtol=1e-9, atol=1e-12)
+    assert _relative(mine.theta, s["theta_plant"][-1]) < EXACT_LOG * 10
+    with pytest.raises(InvalidArgumentError, match="another robot"):
+        load_robot("panda", parameters=file)  # no Coulomb, no armature columns
+    bad = np.array(fit_["full"])
+    bad[4] = -1.0  # Ixx of the first body
+    with pytest.raises(UrdfError, match="positive|triangle"):
+        load_robot("panda", **kw, parameters=bad)
+    with pytest.raises(ShapeError, match="parameters given"):
+        load_robot("panda", **kw, parameters=bad[:-1])
 
 
 def test_the_consistent_fit_is_physical_and_explains_the_data(panda_run) -> None:

@@ -258,6 +258,7 @@ class Identification:
                 "min_pseudo_inertia_eigenvalue": self.consistent["min_eigenvalue"],
                 "base": dict(zip(self.names, map(float, self.consistent["theta"]), strict=True)),
                 "full": [float(v) for v in self.consistent["pi"]],
+                "full_names": list(self.consistent["full_names"]),
                 "rms_train_mean": float(np.mean(self.consistent["rms_train"])),
                 "rms_holdout_mean": (None if self.consistent["rms_holdout"] is None
                                      else float(np.mean(self.consistent["rms_holdout"])))},
@@ -328,7 +329,8 @@ def fit(robot: Robot, dynamics: Dynamics, train: JointLog, check: JointLog | Non
         if fixed is not None:
             raise InvalidArgumentError("the consistent fit fits every parameter: give no fixed=")
         pi, info = consistent_fit(robot, *reduced)
-        consistent = {"theta": robot.base.B @ pi, "pi": pi, **info}
+        consistent = {"theta": robot.base.B @ pi, "pi": pi,
+                      "full_names": list(robot.full_parameter_names), **info}
     seconds = time.perf_counter() - start  # the identification; what follows measures it
     # every model is measured in the classic form (the filtered torque of the log)
     train_b = R if form == "classic" else rows(dynamics, train, "classic", alpha, cutoff, held,

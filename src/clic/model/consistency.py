@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from ..errors import UrdfError
 from .urdf import UrdfDocument
 
-__all__ = ["READER_TOL", "ReaderComparison", "check_massless", "check_physical",
+__all__ = ["READER_TOL", "ReaderComparison", "check_body", "check_massless", "check_physical",
            "check_readers", "compare_readers", "read_reference"]
 
 #: relative disagreement between two readers of the same decimal numbers (rounding only)
@@ -102,10 +102,15 @@ def check_physical(doc: UrdfDocument, reference, check_inertia: bool = True) -> 
                             "Pinocchio cannot represent (check_inertia=False does not help); "
                             "fix the URDF")
         if check_inertia:
-            _check_body(where, link.name, mass, inertia)
+            check_body(where, link.name, mass, inertia)
 
 
-def _check_body(where: str, link: str, mass: float, inertia: NDArray[np.float64]) -> None:
+def check_body(where: str, link: str, mass: float, inertia: NDArray[np.float64]) -> None:
+    """Refuse a body no real body could be.
+
+    That is an inertia about the centre of mass that is not positive semidefinite or violates
+    the triangle inequality, or rotational inertia without mass.
+    """
     moments = np.sort(np.linalg.eigvalsh(0.5 * (inertia + inertia.T)))
     scale = max(float(moments[-1]), 0.0)
     if moments[0] < -INERTIA_RTOL * scale or (scale == 0.0 and moments[0] < 0):

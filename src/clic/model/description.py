@@ -22,14 +22,23 @@ from __future__ import annotations
 
 import os
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
-from ..errors import AssemblyError, FloatingBaseWarning, FrameNotFoundError, InvalidArgumentError, UrdfError
+from ..errors import (
+    AssemblyError,
+    FloatingBaseWarning,
+    FrameNotFoundError,
+    InvalidArgumentError,
+    NonFiniteError,
+    ShapeError,
+    UrdfError,
+)
 from .closure import Assembly, ClosureSet, continuation
-from .consistency import check_massless, check_physical, check_readers, read_reference
+from .consistency import check_body, check_massless, check_physical, check_readers, read_reference
 from .joint_terms import COULOMB_VELOCITY, PREFIX, JointTerms
 from .regressor import BaseParameters, compute_base_parameters
 from .state import Robot
@@ -58,6 +67,7 @@ def load_robot(
     armature: bool = False,
     coulomb_velocity: float = COULOMB_VELOCITY,
     without: list[str] | None = None,
+    parameters: ArrayLike | str | os.PathLike[str] | None = None,
 ) -> Robot:
     """Load a robot by name (``"five_bar"``, ``"panda"``, ``"ur5"``, ...) or URDF path.
 
@@ -76,16 +86,22 @@ def load_robot(
         coulomb_velocity: [rad/s] v_c of the Coulomb term's tanh(v / v_c).
         without: links removed with everything below them (a tool or hand that is not
             mounted, e.g. ``["panda_hand"]``; :func:`~clic.model.urdf.without_links`).
+        parameters: the robot's own full parameters instead of the URDF's
+            (:meth:`RobotModel.with_parameters`): ``full_parameter_names``-ordered values, or
+            the path of ``clic-identify --consistent``'s identification.json.
 
     Raises:
         UrdfNotFoundError, UrdfError, ClosureError: see :class:`Robot`.
         UnknownNameError, InvalidArgumentError: for a friction or armature not understood.
 
     """
-    return RobotModel(resolve_robot(name_or_path), locked_joints=locked_joints,
+    desc = RobotModel(resolve_robot(name_or_path), locked_joints=locked_joints,
                       check_inertia=check_inertia,
                       terms=JointTerms(friction, armature, coulomb_velocity),
-                      without=without).create_state()
+                      without=without)
+    if parameters is not None:
+        desc = desc.with_parameters(parameters)
+    return desc.create_state()
 
 
 class RobotModel:
@@ -145,6 +161,7 @@ class RobotModel:
         model: pin.Model | None = None,
         terms: JointTerms | None = None,
         without: list[str] | tuple[str, ...] | None = None,
+        offset: ArrayLike | None = None,
     ) -> None:
         self.terms = terms if terms is not None else JointTerms()
         if not isinstance(self.terms, JointTerms):
@@ -196,7 +213,8 @@ class RobotModel:
         terms = self.terms
         self.damping = np.array(model.damping, dtype=float) * terms.has("viscous")
         self.coulomb = np.array(model.friction, dtype=float) * terms.has("coulomb")
-        self.offset = np.zeros(self.nv)
+        self.offset = (np.zeros(self.nv) if offset is None
+                       else np.asarray(offset, dtype=float) * terms.has("offset"))
         if not changed:  # a URDF has no armature (Pinocchio's CRBA and RNEA would add it)
             self.model.armature[:] = 0.0
         self.armature = np.array(model.armature, dtype=float)
@@ -246,6 +264,83 @@ class RobotModel:
         return cls(description.source, locked_joints=list(description.locked_joints),
                    check_inertia=description.check_inertia, model=model, terms=description.terms,
                    without=description.without)
+
+    def with_parameters(self, parameters: ArrayLike | str | os.PathLike[str]) -> RobotModel:
+        """A description of the same robot with its full parameters ``parameters``.
+
+        ``parameters``: values in :attr:`full_parameter_names`' order (10 per body in
+        Pinocchio's order, then the friction terms, then armature), or the path of
+        ``clic-identify --consistent``'s identification.json (its consistent fit, made on a
+        robot loaded as this one: same ``without``, friction and armature).
+
+        Raises:
+            ShapeError: for the wrong number of values (names what is expected).
+            UrdfError: for a body that no real body could be (its inertia not positive
+                semidefinite, or violating the triangle inequality).
+            InvalidArgumentError: for a file without a consistent fit, or made on another robot.
+
+        """
+        if isinstance(parameters, (str, os.PathLike)):
+            pi = self._identified_parameters(Path(parameters))
+        else:
+            pi = np.asarray(parameters, dtype=float).reshape(-1)
+        if pi.shape != self.pi.shape:
+            raise ShapeError(f"{self.name}: {pi.size} parameters given, {self.pi.size} expected "
+                             f"({', '.join(self.full_parameter_names[:3])}, ...: "
+                             "robot.full_parameter_names)")
+        if not np.all(np.isfinite(pi)):
+            raise NonFiniteError(f"{self.name}: the parameters hold non-finite values")
+        model = self.model.copy()
+        bodies = self.model.njoints - 1
+        for j, body in enumerate(self._body_names()):
+            p = pi[10 * j:10 * j + 10]
+            if p[0] <= 0:
+                raise UrdfError(f"{self.name}: body {body!r} would have the mass {p[0]:g} kg; "
+                                "give physically consistent parameters (clic-identify "
+                                "--consistent)")
+            inertia = pin.Inertia.FromDynamicParameters(p)
+            check_body(f"{self.name} with the given parameters", body, float(p[0]),
+                        np.array(inertia.inertia))
+            model.inertias[j + 1] = inertia
+        fj, k = self.friction_joints, 10 * bodies
+        offset = np.zeros(self.nv)
+        for kind in self.terms.kinds:
+            values = pi[k:k + fj.size]
+            k += fj.size
+            if kind == "viscous":
+                model.damping[fj] = values
+            elif kind == "coulomb":
+                model.friction[fj] = values
+            else:
+                offset[fj] = values
+        if self.terms.armature:
+            model.armature[fj] = pi[k:k + fj.size]
+        return RobotModel(self.source, locked_joints=list(self.locked_joints),
+                          check_inertia=self.check_inertia, model=model, terms=self.terms,
+                          without=self.without, offset=offset)
+
+    def _identified_parameters(self, path: Path) -> NDArray[np.float64]:
+        import json
+
+        try:
+            doc = json.loads(path.read_text())
+        except (OSError, ValueError) as exc:
+            raise InvalidArgumentError(f"parameters={str(path)!r}: not a readable JSON file "
+                                       f"({exc})") from None
+        forms = doc.get("forms", {}) if isinstance(doc, dict) else {}
+        found = [f for f in forms.values() if isinstance(f, dict) and f.get("consistent")]
+        if not found:
+            raise InvalidArgumentError(f"{path}: no physically consistent fit in the file; run "
+                                       "clic-identify with --consistent")
+        fit = found[0]["consistent"]
+        names = fit.get("full_names", [])
+        if list(names) != list(self.full_parameter_names):
+            raise InvalidArgumentError(
+                f"{path}: identified on another robot or with other joint terms "
+                f"({len(names)} full parameters, {self.name} loaded here has "
+                f"{len(self.full_parameter_names)}): load it as clic-identify did (same "
+                f"without=, friction= and armature=; the file says {doc.get('robot')})")
+        return np.asarray(fit["full"], dtype=float)
 
     def __setattr__(self, name: str, value: object) -> None:
         if self.__dict__.get("_frozen"):
