@@ -252,3 +252,47 @@ def test_the_consistent_fit_is_physical_and_explains_the_data(panda_run) -> None
     names = dict(zip(res.names, c["theta"], strict=True))
     assert names["Ia_panda_joint4"] == pytest.approx(0.1, rel=0.05)
     assert res.to_json()["consistent"]["status"] == "optimal"
+
+
+@pytest.mark.parametrize("version", [1, 2])
+def test_ros_bags_map_joint_states_by_name(tmp_path, version: int) -> None:
+    """A sensor_msgs/JointState topic of a ROS 1 and a ROS 2 bag, its joints in another order
+    than the robot's, written with rosbags."""
+    pytest.importorskip("rosbags")
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS1_NOETIC if version == 1 else Stores.ROS2_HUMBLE)
+    types = store.types
+    state, header, stamp = (types[k] for k in ("sensor_msgs/msg/JointState",
+                                               "std_msgs/msg/Header", "builtin_interfaces/msg/Time"))
+    t = np.arange(20) * 1e-3
+    q = np.outer(t, [1.0, -2.0])
+
+    def message(k: int):  # the bag's order is (b, a)
+        head = dict(stamp=stamp(sec=0, nanosec=int(round(t[k] * 1e9))), frame_id="")
+        if version == 1:
+            head["seq"] = k
+        return state(header=header(**head), name=["b", "a"], position=q[k, ::-1].copy(),
+                     velocity=np.array([2.0, 1.0]), effort=np.array([4.0, 3.0]))
+
+    if version == 1:
+        from rosbags.rosbag1 import Writer
+
+        path = tmp_path / "log.bag"
+        writer, serialize = Writer(path), store.serialize_ros1
+    else:
+        from rosbags.rosbag2 import Writer
+
+        path = tmp_path / "bag"
+        writer, serialize = Writer(path, version=9), store.serialize_cdr
+    with writer as w:
+        conn = w.add_connection("/joint_states", state.__msgtype__, typestore=store)
+        for k in range(t.size):
+            w.write(conn, int(round(t[k] * 1e9)) + 1, serialize(message(k), state.__msgtype__))
+    log = read_log(path, ["a", "b"])
+    assert np.allclose(log.t, t, atol=1e-12) and np.allclose(log.q, q, atol=1e-15)
+    assert np.array_equal(log.dq[0], [1.0, 2.0]) and np.array_equal(log.tau[0], [3.0, 4.0])
+    with pytest.raises(InvalidArgumentError, match=r"no joints \['c'\]"):
+        read_log(path, ["a", "c"])
+    with pytest.raises(InvalidArgumentError, match="no JointState topic '/other'"):
+        read_log(path, ["a", "b"], topic="/other")

@@ -1,7 +1,8 @@
 """Identify a robot's base parameters, friction and armature from a log of t, q, dq and tau.
 
 The log is a CSV file (t, q.<joint>, dq.<joint>, tau.<joint>), an NPZ file (t, q, dq, tau,
-joint_names) or a folder of four text files with one number per line (time, positions,
+joint_names), a ROS 1 or ROS 2 bag (a sensor_msgs/JointState topic, --topic; the identify
+extra) or a folder of four text files with one number per line (time, positions,
 velocities, torques; the Franka log of Gaz et al., RA-L 2019, is one: see
 docs/identification.md for where to get it). Repeated samples are dropped and the rest is
 resampled uniformly (the report says what was done). Both forms are fitted: CLIC's filtered
@@ -49,7 +50,9 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="clic-identify", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter,
                                 epilog=__doc__.split("\n\n", 1)[1])
-    p.add_argument("log", help="the log: a .csv, a .npz or a folder of text files")
+    p.add_argument("log", help="the log: a .csv, a .npz, a ROS bag or a folder of text files")
+    p.add_argument("--topic", default=None,
+                   help="a ROS bag's sensor_msgs/JointState topic (default: its only one)")
     p.add_argument("--robot", default="panda", help="robot name or URDF path (default panda)")
     p.add_argument("--without", nargs="+", default=[], metavar="LINK",
                    help="links removed with everything they carry (a tool or hand that was not "
@@ -86,8 +89,9 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def _load(path: str, robot: Any, rate: float | None) -> tuple[JointLog, Preparation]:
-    log = read_log(path, robot.joint_names).ordered(robot.joint_names)
+def _load(path: str, robot: Any, rate: float | None, topic: str | None = None
+          ) -> tuple[JointLog, Preparation]:
+    log = read_log(path, robot.joint_names, topic).ordered(robot.joint_names)
     return prepare(log, rate, robot.lower, robot.upper)
 
 
@@ -150,9 +154,9 @@ def main(argv: list[str] | None = None) -> int:
         robot = load_robot(args.robot, friction=args.friction, armature=args.armature,
                            without=args.without)
         dyn = resolve(args.backend).dynamics(robot)
-        log, prep = _load(args.log, robot, args.rate)
+        log, prep = _load(args.log, robot, args.rate, args.topic)
         if args.validate:
-            train, (check, _) = log, _load(args.validate, robot, args.rate)
+            train, (check, _) = log, _load(args.validate, robot, args.rate, args.topic)
         else:
             cut = int(round(log.t.size * (1.0 - args.holdout)))
             train, check = log.part(0, cut), log.part(cut, log.t.size)

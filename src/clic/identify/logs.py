@@ -9,7 +9,9 @@ interaction torque tau_e), one row per sample, with the joints named. It is read
   ``joint_names``;
 * a folder of four text files with one number per line, n per sample, row-major
   (:func:`read_columns`: ``*time*``, ``*position*``, ``*velocit*``, ``*torque*``), the form of
-  the Franka log of Gaz et al. (RA-L 2019).
+  the Franka log of Gaz et al. (RA-L 2019);
+* a ROS 1 or ROS 2 bag (:func:`read_rosbag`, the ``identify`` extra's ``rosbags``): a
+  ``sensor_msgs/JointState`` topic, its joints mapped by name.
 
 :func:`prepare` makes a real log usable: it drops repeated samples (a logger that writes the
 same state twice), refuses a time that goes back, NaN or a value in the wrong units, and
@@ -26,11 +28,11 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import InvalidArgumentError, ShapeError
+from ..errors import InvalidArgumentError, OptionalDependencyError, ShapeError
 from ..util.arguments import positive
 
 __all__ = ["VELOCITIES", "VELOCITY_CUTOFF", "JointLog", "Preparation", "prepare", "read_columns",
-           "read_csv", "read_log", "read_npz", "velocity_from_positions"]
+           "read_csv", "read_log", "read_npz", "read_rosbag", "velocity_from_positions"]
 
 #: [rad] a joint position beyond this is not in radians (degrees, or encoder counts)
 MAX_ANGLE = 4.0 * np.pi
@@ -326,16 +328,85 @@ def read_columns(folder: str | os.PathLike[str], joint_names: list[str]) -> Join
     return JointLog(t, q, dq, tau, tuple(joint_names), None, str(d))
 
 
-def read_log(path: str | os.PathLike[str], joint_names: list[str] | None = None) -> JointLog:
-    """A log by its form: a ``.csv`` or ``.npz`` file, or a folder of text files.
+#: the message type a bag's joint log has
+JOINT_STATE = "sensor_msgs/msg/JointState"
 
-    ``joint_names`` names a folder's columns (the robot's joints); CSV and NPZ name their own.
+
+def _is_bag(p: Path) -> bool:
+    return p.suffix.lower() == ".bag" or (p.is_dir() and (p / "metadata.yaml").is_file())
+
+
+def read_rosbag(path: str | os.PathLike[str], joint_names: list[str],
+                topic: str | None = None) -> JointLog:
+    """A ``sensor_msgs/JointState`` topic of a ROS 1 (.bag) or ROS 2 (folder) bag.
+
+    t is the messages' header stamp; each message's joints are mapped by name onto
+    ``joint_names`` (the robot's), and its position, velocity and effort become q, dq, tau.
+    ``topic``: the topic's name (None: the bag's only JointState topic).
+
+    Raises:
+        OptionalDependencyError: without ``rosbags`` (the ``identify`` extra).
+        InvalidArgumentError: for no such topic, several JointState topics and no ``topic``, a
+            message without a joint of the robot, or without velocity or effort.
+
+    """
+    try:
+        from rosbags.highlevel import AnyReader
+    except ImportError:
+        raise OptionalDependencyError("reading ROS bags needs rosbags: pip install -e "
+                                      "\".[identify]\"") from None
+    p = Path(path)
+    rows: list[tuple[float, NDArray, NDArray, NDArray]] = []
+    with AnyReader([p]) as reader:
+        states = [c for c in reader.connections if c.msgtype == JOINT_STATE]
+        names = sorted({c.topic for c in states})
+        if topic is None:
+            if len(names) != 1:
+                raise InvalidArgumentError(f"{p}: {len(names)} JointState topics ({names}): "
+                                           "choose one (topic=)")
+            topic = names[0]
+        chosen = [c for c in states if c.topic == topic]
+        if not chosen:
+            raise InvalidArgumentError(f"{p}: no JointState topic {topic!r}; it has {names}")
+        for conn, _, raw in reader.messages(connections=chosen):
+            msg = reader.deserialize(raw, conn.msgtype)
+            have = list(msg.name)
+            missing = [j for j in joint_names if j not in have]
+            if missing:
+                raise InvalidArgumentError(f"{p}: a message on {topic} has no joints {missing} "
+                                           f"(it has {have})")
+            idx = [have.index(j) for j in joint_names]
+            pos, vel, eff = (np.asarray(a, dtype=float) for a in
+                             (msg.position, msg.velocity, msg.effort))
+            if vel.size != len(have) or eff.size != len(have):
+                raise InvalidArgumentError(f"{p}: the messages on {topic} carry no velocity or "
+                                           "no effort for every joint: identification needs both")
+            stamp = msg.header.stamp
+            rows.append((stamp.sec + 1e-9 * stamp.nanosec, pos[idx], vel[idx], eff[idx]))
+    if not rows:
+        raise InvalidArgumentError(f"{p}: the topic {topic} has no messages")
+    rows.sort(key=lambda r: r[0])
+    t = np.array([r[0] for r in rows])
+    return JointLog(t - t[0], np.array([r[1] for r in rows]), np.array([r[2] for r in rows]),
+                    np.array([r[3] for r in rows]), tuple(joint_names), None, f"{p}:{topic}")
+
+
+def read_log(path: str | os.PathLike[str], joint_names: list[str] | None = None,
+             topic: str | None = None) -> JointLog:
+    """A log by its form: ``.csv``, ``.npz``, a ROS bag, or a folder of text files.
+
+    ``joint_names`` names a folder's columns and a bag's joints (the robot's); CSV and NPZ
+    name their own. ``topic``: a bag's JointState topic.
 
     Raises:
         InvalidArgumentError: for a path that is none of these.
 
     """
     p = Path(path).expanduser()
+    if _is_bag(p):
+        if joint_names is None:
+            raise InvalidArgumentError(f"{p}: give the robot's joint names to map a bag's onto")
+        return read_rosbag(p, joint_names, topic)
     if p.is_dir():
         if joint_names is None:
             raise InvalidArgumentError(f"{p}: a folder of text files has no joint names: give "
@@ -348,5 +419,5 @@ def read_log(path: str | os.PathLike[str], joint_names: list[str] | None = None)
         return read_csv(p)
     if suffix == ".npz":
         return read_npz(p)
-    raise InvalidArgumentError(f"{p}: unknown log form {suffix!r}; give a .csv, a .npz or a "
-                               "folder of text files (ROS bags: not read yet)")
+    raise InvalidArgumentError(f"{p}: unknown log form {suffix!r}; give a .csv, a .npz, a ROS "
+                               "bag or a folder of text files")
