@@ -276,3 +276,51 @@ def test_backends_agree_on_the_five_bar_cartesian_reference() -> None:
     assert b.params["backend"]["loop"] == "native"
     for key in ("q", "q_r", "dq_r", "u"):
         assert np.abs(a.series[key] - b.series[key]).max() < PARITY_IDEAL, key
+
+
+def test_axes_given_out_of_order_keep_their_gains() -> None:
+    """Md, Bd, Kd follow the axes they were given with, whatever the order."""
+    a = CartesianImpedance("P", ("y", "x"), [1.0, 2.0], [3.0, 4.0], [100.0, 200.0])
+    assert a.axes == ("x", "y")
+    assert np.array_equal(np.diag(a.kd), [200.0, 100.0])
+    assert np.array_equal(np.diag(a.md), [2.0, 1.0])
+    robot = load_robot("five_bar")
+    b = cartesian_target(robot, "P", FIVE_BAR_HOME, [200.0, 300.0], axes=("y", "x"))
+    c = cartesian_target(robot, "P", FIVE_BAR_HOME, [200.0, 300.0], axes=("x", "y"))
+    assert np.allclose(b.md, c.md, rtol=EXACT) and np.allclose(b.kd, c.kd, rtol=EXACT)
+    with pytest.raises(InvalidArgumentError, match="distinct names"):
+        cartesian_target(robot, "P", FIVE_BAR_HOME, 100.0, axes=("x", "w"))
+
+
+def test_more_task_axes_than_joints_is_refused() -> None:
+    target = CartesianImpedance("P", ("x", "y", "z"), 1.0, 1.0, 1.0)
+    with pytest.raises(ShapeError, match="3 task axes.*2 joints"):
+        CartesianReference(load_robot("five_bar"), target, 1e-3)
+
+
+def _pose_start():
+    """The Panda's pose target at a posture 0.18 rad off the desired, moving."""
+    sc = get("panda_surface")
+    robot = sc.load_robot()
+    q = sc.q0 + np.array([0.1, -0.05, 0.1, 0.05, 0.1, -0.1, 0.1])
+    dq = np.array([0.2, -0.1, 0.3, 0.1, -0.2, 0.3, 0.4])
+    d = Desired(sc.q0, np.full(7, 0.1), np.full(7, -0.2))
+    return sc, robot, q, dq, d
+
+
+def test_the_reference_starts_at_the_robot_with_an_orientation_offset() -> None:
+    sc, robot, q, dq, d = _pose_start()
+    ref = CartesianReference(robot.create_state(), sc.cartesian, 1e-3)
+    ref.update(d, np.zeros(7), q, dq, True)
+    assert np.abs(ref.q_r - q).max() == 0.0
+    assert np.abs(ref.dq_r - dq).max() < EXACT
+
+
+def test_task_error_is_zero_on_the_target_with_an_orientation_offset() -> None:
+    """A frame moving as the target's own reference (f_e = 0): e = 0 with the rotation too."""
+    sc, robot, q, dq, d = _pose_start()
+    ref = CartesianReference(robot.create_state(), sc.cartesian, 1e-3)
+    ref.update(d, np.zeros(7), q, dq, True)
+    err = TaskError(robot.create_state(), sc.cartesian)
+    e = err.error(ref.q_r, ref.dq_r, ref.ddq_r, d.q, d.dq, d.ddq, np.zeros(7))
+    assert np.abs(e).max() < 1e-8

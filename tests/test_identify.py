@@ -296,3 +296,36 @@ def test_ros_bags_map_joint_states_by_name(tmp_path, version: int) -> None:
         read_log(path, ["a", "c"])
     with pytest.raises(InvalidArgumentError, match="no JointState topic '/other'"):
         read_log(path, ["a", "b"], topic="/other")
+
+
+def test_a_log_on_the_clock_of_the_epoch_is_read_as_any() -> None:
+    t = 1.7e9 + np.arange(2000) * 1e-3
+    q = np.sin(np.outer(t - t[0], [1.0, 2.0]))
+    out, prep = prepare(JointLog(t, q, q, q, ("a", "b")))
+    assert prep.repeats_dropped == 0 and out.t.size == 2000 and prep.rate_hz == 1000.0
+
+
+def test_a_gap_cuts_the_log_instead_of_being_interpolated() -> None:
+    """An exact log of the double pendulum (no URDF joint limits) with a 0.4 s gap: cut into two
+    segments, each identified on its own, the parameters as without the gap."""
+    sc = generic_scenario("double_pendulum", duration=8.0)
+    r = run(sc, "clic")
+    robot = sc.load_robot()
+    full = _log(r, robot, measured=False)
+    gap = (full.t > 3.0) & (full.t < 3.4)
+    holed = JointLog(full.t[~gap], full.q[~gap], full.dq[~gap], full.tau[~gap],
+                     full.joint_names, full.tau_e[~gap])
+    log, prep = prepare(holed, lower=robot.lower, upper=robot.upper)
+    assert len(log.breaks) == 1 and "2 segments" in prep.describe()
+    truth = r.series["theta_plant"][-1]
+    res = fit(robot, resolve("auto").dynamics(robot), log, None, "filtered", held=True)
+    assert _relative(res.theta, truth) < EXACT_LOG
+
+
+def test_fit_refuses_nan_by_name() -> None:
+    robot = load_robot("double_pendulum")
+    t = np.arange(500) * 1e-3
+    q = np.zeros((500, 2))
+    q[7, 1] = np.nan
+    with pytest.raises(InvalidArgumentError, match="q holds NaN"):
+        fit(robot, robot, JointLog(t, q, q, q, tuple(robot.joint_names)))

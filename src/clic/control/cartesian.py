@@ -44,7 +44,7 @@ from .impedance import discretise
 from .trajectory import Desired
 
 __all__ = ["AXES", "CartesianImpedance", "CartesianReference", "TaskError", "cartesian_constants",
-           "cartesian_target",
+           "cartesian_target", "check_target", "deviation",
            "critical_damping", "damped_inverse", "lag_damping", "natural_frequency"]
 
 #: the task axes, in the order of a world-aligned frame Jacobian's rows
@@ -112,7 +112,8 @@ def damped_inverse(J: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:
     pseudo-inverse, J^-1 for a square J) and grows to MAX_DAMPING^2 as it goes to zero.
     """
     U, s, Vt = np.linalg.svd(J, full_matrices=False)
-    s_min = float(s[-1]) if s.size else 0.0
+    # more task axes than joints: the missing singular values are zero
+    s_min = float(s[-1]) if s.size and J.shape[0] <= J.shape[1] else 0.0
     lam2 = 0.0 if s_min >= SINGULAR_BAND else MAX_DAMPING**2 * (1.0 - (s_min / SINGULAR_BAND) ** 2)
     return (Vt.T * (s / (s**2 + lam2))) @ U.T, lam2
 
@@ -123,9 +124,11 @@ class CartesianImpedance:
 
     Args:
         frame: the frame whose motion the target shapes (its origin is where f_e acts).
-        axes: the task axes, names of :data:`AXES`; the rotations all three or none.
+        axes: the task axes, names of :data:`AXES`; the rotations all three or none. They are
+            kept in AXES' order (the Jacobian's rows), and Md, Bd, Kd with them.
         Md, Bd, Kd: desired inertia [kg, kg m^2], damping [N s/m, N m s/rad] and stiffness
-            [N/m, N m/rad] of the task axes: scalars, diagonals or symmetric matrices.
+            [N/m, N m/rad] of the task axes, in the order of ``axes``: scalars, diagonals or
+            symmetric matrices.
         posture_stiffness: [1/s^2] k_n of the null-space posture term (damping 2 sqrt(k_n)).
         home: the posture the null space is pulled toward (None: the desired joint motion).
 
@@ -151,12 +154,13 @@ class CartesianImpedance:
         if rot and len(rot) != 3:
             raise InvalidArgumentError(f"task axes {list(axes)}: the orientation is a task of "
                                        "all three rotations (rx, ry, rz) or none")
-        axes = tuple(a for a in AXES if a in axes)  # the Jacobian's row order
         m = len(axes)
+        # Md, Bd, Kd are given in the order of ``axes``; they are kept in the Jacobian's
+        perm = np.argsort([AXES.index(a) for a in axes], kind="stable")
         object.__setattr__(self, "frame", str(frame))
-        object.__setattr__(self, "axes", axes)
+        object.__setattr__(self, "axes", tuple(axes[i] for i in perm))
         for name, value in (("md", Md), ("bd", Bd), ("kd", Kd)):
-            object.__setattr__(self, name, _spd(name.capitalize(), value, m))
+            object.__setattr__(self, name, _spd(name.capitalize(), value, m)[np.ix_(perm, perm)])
         object.__setattr__(self, "posture_stiffness",
                            positive("posture_stiffness", posture_stiffness, allow_zero=True))
         object.__setattr__(self, "home", None if home is None
@@ -202,7 +206,12 @@ def task_axes(robot: Robot, frame: str, q: NDArray[np.float64], axes: str | Sequ
               ) -> tuple[str, ...]:
     """``"position"`` (the world axes the frame moves along), ``"pose"`` (also the rotations)."""
     if not isinstance(axes, str):
-        return tuple(axes)
+        names = tuple(axes)
+        bad = [a for a in names if a not in AXES]
+        if bad or not names or len(set(names)) != len(names):
+            raise InvalidArgumentError(f"task axes {list(names)}: give distinct names of "
+                                       f"{', '.join(AXES)}, 'position' or 'pose'")
+        return tuple(a for a in AXES if a in names)  # the Jacobian's row order
     if axes not in ("position", "pose"):
         raise InvalidArgumentError(f"axes={axes!r}: use 'position', 'pose' or a list of {AXES}")
     J = robot.frame_jacobian(q, frame)
@@ -234,7 +243,7 @@ def cartesian_target(robot: Robot, frame: str, q: ArrayLike, stiffness: ArrayLik
     """A target with the robot's own Cartesian inertia at ``q`` and critical damping.
 
     Md = Lambda(q) = (J M^-1 J^T)^-1 on the task rows, Kd = ``stiffness`` (per axis or a
-    matrix), Bd = :func:`critical_damping` (Md, Kd, zeta); with ``contact`` = (k [N/m],
+    matrix, in AXES' order), Bd = :func:`critical_damping` (Md, Kd, zeta); with ``contact`` = (k [N/m],
     normal) and the measurement's ``lag`` [s], plus :func:`lag_damping` (k lag along the
     normal), so that the target keeps its damping against that surface under that lag.
 
@@ -313,6 +322,27 @@ class _Kinematics:
         return np.linalg.solve(J @ J.T + lam2 * np.eye(J.shape[0]), J @ tau_e)
 
 
+def deviation(kin: _Kinematics, now: Task, d: Task
+              ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """(z, z', z''): a frame's motion ``now`` as the target's deviation from the desired ``d``.
+
+    The inverse of :meth:`CartesianReference._reference_task`: positions subtract; the
+    rotation z_w = log(R R_d^T), z_w' = Jl^-1 (w - Exp(z_w) w_d) and z_w'' = Jl^-1 (alpha -
+    Exp(z_w) alpha_d - (Jl z_w') x Exp(z_w) w_d) (the term dJl/dt z_w' left out, as there).
+    """
+    k = kin.lin.size
+    z, dz, ddz = (now.p - d.p)[kin.lin], now.v[:k] - d.v[:k], now.a[:k] - d.a[:k]
+    if not kin.rot:
+        return z, dz, ddz
+    zw = pin.log3(now.R @ d.R.T)
+    E = pin.exp3(zw)
+    Jl = pin.Jexp3(zw).T
+    w_d = E @ d.v[k:]
+    dzw = np.linalg.solve(Jl, now.v[k:] - w_d)
+    ddzw = np.linalg.solve(Jl, now.a[k:] - E @ d.a[k:] - np.cross(Jl @ dzw, w_d))
+    return (np.concatenate([z, zw]), np.concatenate([dz, dzw]), np.concatenate([ddz, ddzw]))
+
+
 class CartesianReference:
     """The joint reference (q_r, dq_r, ddq_r) of a Cartesian target (module docstring).
 
@@ -324,9 +354,7 @@ class CartesianReference:
     """
 
     def __init__(self, robot: Robot, target: CartesianImpedance, dt: float) -> None:
-        if target.home is not None and target.home.shape != (robot.n,):
-            raise ShapeError(f"the target's home posture has {target.home.size} joints but "
-                             f"{robot.name} has {robot.n}")
+        check_target(robot, target)
         self.robot, self.target, self.dt = robot, target, positive("dt", dt)
         self.n, self.m = robot.n, target.m
         self.kin = _Kinematics(robot, target)
@@ -350,8 +378,8 @@ class CartesianReference:
         d = kin.task(desired.q, desired.dq, desired.ddq)
         if first:
             q_pred, dq_pred = q.copy(), dq.copy()
-            now = kin.task(q, dq, np.zeros(self.n))
-            self.z = np.concatenate([self._deviation(now.p, now.R, d), now.v - d.v])
+            z, dz, _ = deviation(kin, kin.task(q, dq, np.zeros(self.n)), d)
+            self.z = np.concatenate([z, dz])
         else:
             dt = self.dt
             q_pred = self.q_r + dt * self.dq_r + 0.5 * dt * dt * self.ddq_r
@@ -369,11 +397,6 @@ class CartesianReference:
         bias = self.robot.frame_bias(q_r, dq_r, self.target.frame)[kin.rows]
         self.q_r, self.dq_r = q_r, dq_r
         self.ddq_r = Jp @ (a_r - bias) + N @ self._posture(desired, q_r, dq_r)
-
-    def _deviation(self, p: NDArray, R: NDArray, d: Task) -> NDArray[np.float64]:
-        """The deviation z of a pose (p, R) from the desired: positions, then log(R R_d^T)."""
-        e = (p - d.p)[self.kin.lin]
-        return np.concatenate([e, pin.log3(R @ d.R.T)]) if self.kin.rot else e
 
     def _reference_task(self, d: Task, z: NDArray, dz: NDArray, ddz: NDArray) -> Task:
         """x_r = x_d + z: positions add; R_r = Exp(z_w) R_d, w_r = Jl z_w' + Exp(z_w) w_d."""
@@ -417,12 +440,25 @@ class CartesianReference:
         return self.z[:self.m].copy(), self.z[self.m:].copy()
 
 
-def cartesian_constants(K: object, robot: Robot, target: CartesianImpedance, dt: float
-                        ) -> object:
-    """The kernel's CartesianConstants of ``target`` on ``robot`` at period dt (``K``: the kernel)."""
+def check_target(robot: Robot, target: CartesianImpedance) -> None:
+    """Refuse a target ``robot`` cannot follow (more task axes than joints, a wrong home).
+
+    Raises:
+        ShapeError: naming the axes or the posture.
+
+    """
+    if target.m > robot.n:
+        raise ShapeError(f"the target has {target.m} task axes {list(target.axes)} but "
+                         f"{robot.name} has {robot.n} joints: drop axes (at most {robot.n})")
     if target.home is not None and target.home.shape != (robot.n,):
         raise ShapeError(f"the target's home posture has {target.home.size} joints but "
                          f"{robot.name} has {robot.n}")
+
+
+def cartesian_constants(K: object, robot: Robot, target: CartesianImpedance, dt: float
+                        ) -> object:
+    """The kernel's CartesianConstants of ``target`` on ``robot`` at period dt (``K``: the kernel)."""
+    check_target(robot, target)
     ref = discretise(target.A, dt)
     kn = target.posture_stiffness
     return K.CartesianConstants(  # type: ignore[attr-defined]
@@ -436,8 +472,10 @@ def cartesian_constants(K: object, robot: Robot, target: CartesianImpedance, dt:
 class TaskError:
     """The Cartesian impedance error of a run, mapped to the joints (what the logs call e).
 
-    e_x = Md (a_d - a) + Bd (v_d - v) + Kd (x_d - x) + f_e on the task axes, and e = J^T e_x
-    [N m]: zero when the frame follows the target exactly. Has the joint target's signature
+    e_x = f_e - (Md z'' + Bd z' + Kd z) on the task axes, the frame's motion taken as the
+    target's deviation z from the desired (:func:`deviation`; for positions that is
+    Md (a_d - a) + Bd (v_d - v) + Kd (x_d - x) + f_e), and e = J^T e_x [N m]: zero when the
+    frame follows the target exactly. Has the joint target's signature
     (:meth:`clic.control.impedance.ImpedanceModel.error`), so the simulator logs it as e.
 
     Args:
@@ -457,7 +495,6 @@ class TaskError:
             return np.array([self.error(*row) for row in zip(q, dq, ddq, qd, dqd, ddqd, tau_e,
                                                              strict=True)]).reshape(np.shape(q))
         kin, t = self.kin, self.target
-        now, d = kin.task(q, dq, ddq), kin.task(qd, dqd, ddqd)
-        e_x = (t.md @ (d.a - now.a) + t.bd @ (d.v - now.v)
-               + t.kd @ kin.difference(d.p, d.R, q) + kin.force(q, tau_e))
+        z, dz, ddz = deviation(kin, kin.task(q, dq, ddq), kin.task(qd, dqd, ddqd))
+        e_x = kin.force(q, tau_e) - (t.md @ ddz + t.bd @ dz + t.kd @ z)
         return kin.jacobian(q).T @ e_x

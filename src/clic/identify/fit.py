@@ -42,7 +42,8 @@ from ..util.arguments import positive
 from .consistent import consistent_fit, inconsistent_bodies, preimage
 from .logs import VELOCITIES, JointLog, Preparation, velocity_from_positions
 
-__all__ = ["ALPHA", "CUTOFF", "FORMS", "Identification", "evaluate", "fit", "rows"]
+__all__ = ["ALPHA", "CUTOFF", "FORMS", "Identification", "ShortLogError", "evaluate", "fit",
+           "rows"]
 
 #: the forms of the rows
 FORMS = ("filtered", "classic")
@@ -80,6 +81,42 @@ def _butter(x: NDArray[np.float64], cutoff: float, rate: float) -> NDArray[np.fl
 def rows(dynamics: Dynamics, log: JointLog, form: str = "filtered", alpha: float = ALPHA,
          cutoff: float = CUTOFF, held: bool = False,
          progress: Callable[[float], None] | None = None) -> Rows:
+    """The rows of one form on a log, segment by segment (module docstring, :func:`_rows`).
+
+    A log cut at its gaps (``JointLog.breaks``) gets each segment's rows on their own: the
+    filters restart, the zero-phase filter's edges are left out of each.
+
+    Raises:
+        InvalidArgumentError: for an unknown form, or no segment long enough for it.
+
+    """
+    if form not in FORMS:
+        raise InvalidArgumentError(f"form={form!r}: use one of {', '.join(FORMS)}")
+    segments = log.segments()
+    if len(segments) == 1:
+        return _rows(dynamics, segments[0], form, alpha, cutoff, held, progress)
+    total = sum(seg.t.size for seg in segments)
+    done, out = 0, []
+    for seg in segments:
+        part = (None if progress is None  # noqa: E731
+                else (lambda f, d=done, w=seg.t.size: progress((d + f * w) / total)))
+        try:
+            out.append(_rows(dynamics, seg, form, alpha, cutoff, held, part))
+        except ShortLogError:
+            pass  # a segment too short for this form gives no rows
+        done += seg.t.size
+    if not out:
+        raise InvalidArgumentError(f"{log.source}: no segment is long enough for the {form} form")
+    return Rows(np.concatenate([r.Y for r in out]), np.concatenate([r.y for r in out]),
+                np.concatenate([r.t for r in out]))
+
+
+class ShortLogError(InvalidArgumentError):
+    """A log (or a segment of one) too short for a form."""
+
+
+def _rows(dynamics: Dynamics, log: JointLog, form: str, alpha: float, cutoff: float,
+          held: bool, progress: Callable[[float], None] | None) -> Rows:
     """The rows of one form on a uniformly sampled log (module docstring).
 
     ``dynamics``: the robot's model per sample (a :class:`~clic.model.state.Robot` or its
@@ -88,8 +125,6 @@ def rows(dynamics: Dynamics, log: JointLog, form: str = "filtered", alpha: float
     hold), not a sampled measurement: the filtered form then filters it exactly as held, and
     the classic form takes the mean of the torques on either side of each sample.
     """
-    if form not in FORMS:
-        raise InvalidArgumentError(f"form={form!r}: use one of {', '.join(FORMS)}")
     dt = float(np.median(np.diff(log.t)))
     rate = 1.0 / dt
     N, n = log.t.size, log.n
@@ -101,9 +136,9 @@ def rows(dynamics: Dynamics, log: JointLog, form: str = "filtered", alpha: float
             raise InvalidArgumentError(f"cutoff={cutoff} Hz is above the log's Nyquist "
                                        f"frequency ({0.5 * rate:g} Hz)")
         edge = int(np.ceil(EDGE * rate))
-        if N <= 2 * edge + 10:
-            raise InvalidArgumentError(f"{log.source}: {N} samples is too short for the classic "
-                                       f"form (it leaves out {EDGE} s at each end)")
+        if N <= max(2 * edge + 10, 3 * (BUTTER_ORDER + 1) * 2):
+            raise ShortLogError(f"{log.source}: {N} samples is too short for the classic form "
+                                f"(it leaves out {EDGE} s at each end)")
         if held:  # the torque acting at t_k: half the period before, half after
             ext = np.concatenate([ext[:1], 0.5 * (ext[1:] + ext[:-1])])
         q, dq, tau = (_butter(x, cutoff, rate) for x in (log.q, log.dq, ext))
@@ -147,8 +182,8 @@ def rows(dynamics: Dynamics, log: JointLog, form: str = "filtered", alpha: float
         y = lowpass(ext, np.zeros(n))
     keep = log.t - log.t[0] >= TRANSIENT / alpha
     if keep.sum() < 10:
-        raise InvalidArgumentError(f"{log.source}: shorter than the filtered form's start "
-                                   f"({TRANSIENT / alpha:g} s): lower its transient with alpha")
+        raise ShortLogError(f"{log.source}: shorter than the filtered form's start "
+                            f"({TRANSIENT / alpha:g} s): raise alpha, or give a longer log")
     return Rows(W[keep], y[keep], log.t[keep])
 
 
@@ -292,6 +327,11 @@ def fit(robot: Robot, dynamics: Dynamics, train: JointLog, check: JointLog | Non
     the ``identify`` extra). ``progress``: called with the fraction done.
     """
     start = time.perf_counter()
+    if physical and fixed is not None:
+        raise InvalidArgumentError("the consistent fit fits every parameter: give no fixed=")
+    for log in (train, check):
+        if log is not None:
+            log.check_finite()
     if train.joint_names != tuple(robot.joint_names):
         train = train.ordered(list(robot.joint_names))
     if check is not None and check.joint_names != tuple(robot.joint_names):
@@ -326,8 +366,6 @@ def fit(robot: Robot, dynamics: Dynamics, train: JointLog, check: JointLog | Non
     sig[free] = np.sqrt(np.maximum(np.diag(cov), 0.0))
     consistent: dict[str, Any] | None = None
     if physical:
-        if fixed is not None:
-            raise InvalidArgumentError("the consistent fit fits every parameter: give no fixed=")
         pi, info = consistent_fit(robot, *reduced)
         consistent = {"theta": robot.base.B @ pi, "pi": pi,
                       "full_names": list(robot.full_parameter_names), **info}

@@ -36,8 +36,12 @@ __all__ = ["VELOCITIES", "VELOCITY_CUTOFF", "JointLog", "Preparation", "prepare"
 
 #: [rad] a joint position beyond this is not in radians (degrees, or encoder counts)
 MAX_ANGLE = 4.0 * np.pi
-#: relative tolerance of "the same time" between two samples
+#: relative tolerance (of the log's span) of "the same time" between two samples
 SAME_TIME = 1e-9
+#: [steps] a gap longer than this is not interpolated over: the log is cut into segments
+MAX_GAP = 20
+#: [samples] a segment shorter than this is dropped
+MIN_SEGMENT = 100
 #: the most samples a log may hold (about 2 h at 1 kHz)
 MAX_SAMPLES = 10_000_000
 #: where the velocity comes from: the log's, or q differentiated (zero-phase)
@@ -56,6 +60,8 @@ class JointLog:
         joint_names: the n joints, in the columns' order.
         tau_e: (N, n) interaction torque, or None (the robot moved freely).
         source: where the log came from (for the report).
+        breaks: the samples that start a new segment (after a gap :func:`prepare` would not
+            interpolate over): the rows of identification are built per segment.
 
     """
 
@@ -66,6 +72,7 @@ class JointLog:
     joint_names: tuple[str, ...]
     tau_e: NDArray[np.float64] | None = None
     source: str = "<memory>"
+    breaks: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         t = np.asarray(self.t, dtype=float).reshape(-1)
@@ -87,6 +94,31 @@ class JointLog:
             raise ShapeError(f"{self.source}: the log has {t.size} sample(s): give at least two")
         if t.size > MAX_SAMPLES:
             raise ShapeError(f"{self.source}: {t.size} samples; clic reads up to {MAX_SAMPLES}")
+        object.__setattr__(self, "breaks", tuple(sorted(int(b) for b in self.breaks
+                                                        if 0 < int(b) < t.size)))
+
+    def segments(self) -> list[JointLog]:
+        """The log's segments (between its breaks), each uniformly sampled."""
+        edges = [0, *self.breaks, self.t.size]
+        return [self.part(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b - a >= 2]
+
+    def check_finite(self) -> None:
+        """Refuse NaN or inf anywhere (names the array and the first sample).
+
+        Raises:
+            InvalidArgumentError: naming the array, the sample and the fix.
+
+        """
+        for name in ("t", "q", "dq", "tau", "tau_e"):
+            arr = getattr(self, name)
+            if arr is None:
+                continue
+            bad = ~np.isfinite(arr)
+            if bad.any():
+                row = int(np.argwhere(bad)[0][0])
+                raise InvalidArgumentError(f"{self.source}: {name} holds NaN or inf (first at "
+                                           f"sample {row}, t = {self.t[row]!r}); remove or fill "
+                                           "those rows")
 
     @property
     def n(self) -> int:
@@ -114,13 +146,14 @@ class JointLog:
         idx = [self.joint_names.index(j) for j in joint_names]
         pick = (lambda a: None if a is None else a[:, idx])  # noqa: E731
         return JointLog(self.t, self.q[:, idx], self.dq[:, idx], self.tau[:, idx],
-                        tuple(joint_names), pick(self.tau_e), self.source)
+                        tuple(joint_names), pick(self.tau_e), self.source, self.breaks)
 
     def part(self, start: int, stop: int) -> JointLog:
         """Samples start..stop-1."""
         sl = slice(start, stop)
         return JointLog(self.t[sl], self.q[sl], self.dq[sl], self.tau[sl], self.joint_names,
-                        None if self.tau_e is None else self.tau_e[sl], self.source)
+                        None if self.tau_e is None else self.tau_e[sl], self.source,
+                        tuple(b - start for b in self.breaks if start < b < stop))
 
 
 @dataclass
@@ -146,17 +179,14 @@ class Preparation:
                 + "".join(f"; {note}" for note in self.notes))
 
 
+def _same_time(log: JointLog) -> float:
+    """[s] steps at most this long do not advance (relative to the log's span, not its clock)."""
+    return SAME_TIME * max(1.0, float(np.ptp(log.t)))
+
+
 def _check_values(log: JointLog, lower: NDArray | None, upper: NDArray | None) -> None:
-    for name in ("t", "q", "dq", "tau", "tau_e"):
-        arr = getattr(log, name)
-        if arr is None:
-            continue
-        bad = ~np.isfinite(arr)
-        if bad.any():
-            row = int(np.argwhere(bad)[0][0])
-            raise InvalidArgumentError(f"{log.source}: {name} holds NaN or inf (first at sample "
-                                       f"{row}, t = {log.t[row]!r}); remove or fill those rows")
-    back = np.flatnonzero(np.diff(log.t) < -SAME_TIME * max(1.0, abs(float(log.t[-1]))))
+    log.check_finite()
+    back = np.flatnonzero(np.diff(log.t) < -_same_time(log))
     if back.size:
         k = int(back[0])
         raise InvalidArgumentError(f"{log.source}: time goes back at sample {k + 1} "
@@ -164,9 +194,9 @@ def _check_values(log: JointLog, lower: NDArray | None, upper: NDArray | None) -
                                    "or split it where the logger restarted")
     big = np.abs(log.q).max(axis=0) > MAX_ANGLE
     if lower is not None and upper is not None:
-        span = np.maximum(upper - lower, 0.0)
-        finite = np.isfinite(span)
-        big |= finite & ((log.q.min(axis=0) < lower - span) | (log.q.max(axis=0) > upper + span))
+        span = upper - lower
+        limited = np.isfinite(span) & (span > 0)  # a URDF without limits gives lower = upper
+        big |= limited & ((log.q.min(axis=0) < lower - span) | (log.q.max(axis=0) > upper + span))
     if big.any():
         j = int(np.flatnonzero(big)[0])
         raise InvalidArgumentError(
@@ -182,7 +212,9 @@ def prepare(log: JointLog, rate_hz: float | None = None, lower: NDArray | None =
     A repeated sample is one whose time does not advance or whose q, dq and tau all equal the
     previous sample's (a logger that wrote the same state twice). The rest is resampled by
     linear interpolation onto t0 + k / rate_hz (``rate_hz`` None: the median step's rate,
-    rounded to a whole Hz).
+    rounded to a whole Hz); a gap longer than MAX_GAP steps is not interpolated over (its
+    samples would not obey the dynamics): the log is cut there into segments (``breaks``),
+    and a segment shorter than MIN_SEGMENT samples is dropped.
 
     Raises:
         InvalidArgumentError: for NaN, a time that goes back, positions out of their range by
@@ -192,33 +224,50 @@ def prepare(log: JointLog, rate_hz: float | None = None, lower: NDArray | None =
     """
     _check_values(log, lower, upper)
     t = log.t
-    same_t = np.diff(t) <= SAME_TIME * max(1.0, abs(float(t[-1])))
+    same_t = np.diff(t) <= _same_time(log)
     same_x = ((np.diff(log.q, axis=0) == 0).all(axis=1) & (np.diff(log.dq, axis=0) == 0).all(axis=1)
               & (np.diff(log.tau, axis=0) == 0).all(axis=1))
     keep = np.concatenate([[True], ~(same_t | same_x)])
-    kept = log.part(0, t.size) if keep.all() else JointLog(
-        t[keep], log.q[keep], log.dq[keep], log.tau[keep], log.joint_names,
-        None if log.tau_e is None else log.tau_e[keep], log.source)
-    if kept.t.size < 10:
-        raise InvalidArgumentError(f"{log.source}: {kept.t.size} distinct samples; identification "
-                                   "needs a log of at least a few seconds")
+    if keep.sum() < 10:
+        raise InvalidArgumentError(
+            f"{log.source}: {int(keep.sum())} distinct samples (its times do not advance: "
+            f"{t[0]!r} to {t[-1]!r} s); identification needs a log of at least a few seconds")
+    pick = (lambda a: None if a is None else a[keep])  # noqa: E731
+    kept = JointLog(t[keep], log.q[keep], log.dq[keep], log.tau[keep], log.joint_names,
+                    pick(log.tau_e), log.source)
     steps = np.diff(kept.t)
     median = float(np.median(steps))
     rate = float(round(1.0 / median)) if rate_hz is None else positive("rate_hz", rate_hz)
-    grid = kept.t[0] + np.arange(int(np.floor(kept.duration * rate)) + 1) / rate
-
-    def on_grid(a: NDArray | None) -> NDArray | None:
-        if a is None:
-            return None
-        return np.stack([np.interp(grid, kept.t, a[:, j]) for j in range(a.shape[1])], axis=1)
-
-    out = JointLog(grid, on_grid(kept.q), on_grid(kept.dq), on_grid(kept.tau), log.joint_names,
-                   on_grid(kept.tau_e), log.source)
+    # a gap of more than MAX_GAP steps is not interpolated over: the log is cut there
+    cuts = np.flatnonzero(steps > MAX_GAP / rate) + 1
+    edges = [0, *cuts.tolist(), kept.t.size]
+    parts, breaks, dropped = [], [], 0
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        seg = kept.part(a, b)
+        grid = seg.t[0] + np.arange(int(np.floor(seg.duration * rate + 1e-9)) + 1) / rate
+        if grid.size < MIN_SEGMENT:
+            dropped += b - a
+            continue
+        on = (lambda x, seg=seg, grid=grid: None if x is None else np.stack(  # noqa: E731
+            [np.interp(grid, seg.t, x[:, j]) for j in range(x.shape[1])], axis=1))
+        breaks.append(sum(p[0].size for p in parts))
+        parts.append((grid, on(seg.q), on(seg.dq), on(seg.tau), on(seg.tau_e)))
+    if not parts:
+        raise InvalidArgumentError(f"{log.source}: no stretch of {MIN_SEGMENT} samples without "
+                                   f"a gap of more than {MAX_GAP} steps")
+    cat = (lambda i: None if parts[0][i] is None  # noqa: E731
+           else np.concatenate([p[i] for p in parts]))
+    out = JointLog(cat(0), cat(1), cat(2), cat(3), log.joint_names, cat(4), log.source,
+                   tuple(breaks[1:]))
     notes = []
-    if steps.max() > 5.0 / rate:
+    if len(parts) > 1 or dropped:
+        notes.append(f"cut into {len(parts)} segments at gaps longer than {MAX_GAP} steps "
+                     f"(each identified on its own)"
+                     + (f", {dropped} samples of too-short segments dropped" if dropped else ""))
+    elif steps.max() > 1.5 / rate:
         notes.append(f"the longest gap ({1e3 * steps.max():.2f} ms) is interpolated over")
     return out, Preparation(t.size, int((~keep).sum()), float(steps.min()), float(steps.max()),
-                            median, rate, grid.size, notes)
+                            median, rate, out.t.size, notes)
 
 
 def velocity_from_positions(log: JointLog, cutoff: float = VELOCITY_CUTOFF) -> JointLog:
@@ -254,10 +303,17 @@ def read_csv(path: str | os.PathLike[str]) -> JointLog:
             header = [h.strip() for h in next(reader)]
         except StopIteration:
             raise InvalidArgumentError(f"{p}: the CSV file is empty") from None
-        try:
-            rows = np.array([[float(x) for x in row] for row in reader if row], dtype=float)
-        except ValueError as exc:
-            raise InvalidArgumentError(f"{p}: a value is not a number ({exc})") from None
+        lines = [row for row in reader if row]
+    if not lines:
+        raise InvalidArgumentError(f"{p}: the CSV file has a header but no data")
+    ragged = [i + 2 for i, row in enumerate(lines) if len(row) != len(header)]
+    if ragged:
+        raise InvalidArgumentError(f"{p}: line {ragged[0]} has {len(lines[ragged[0] - 2])} "
+                                   f"values, the header {len(header)} columns")
+    try:
+        rows = np.array([[float(x) for x in row] for row in lines], dtype=float)
+    except ValueError as exc:
+        raise InvalidArgumentError(f"{p}: a value is not a number ({exc})") from None
     if "t" not in header:
         raise InvalidArgumentError(f"{p}: no column 't' (the sample times [s]); the header is "
                                    f"{header}")
@@ -269,11 +325,12 @@ def read_csv(path: str | os.PathLike[str]) -> JointLog:
     if missing:
         raise InvalidArgumentError(f"{p}: missing columns {missing} (each joint needs q., dq. "
                                    "and tau.)")
-    if rows.ndim != 2 or rows.shape[1] != len(header):
-        raise InvalidArgumentError(f"{p}: rows of unequal length (the header has {len(header)} "
-                                   "columns)")
     get = (lambda k: rows[:, [col[f"{k}.{j}"] for j in joints]])  # noqa: E731
-    tau_e = get("tau_e") if all(f"tau_e.{j}" in col for j in joints) else None
+    some_e = [j for j in joints if f"tau_e.{j}" in col]
+    if some_e and len(some_e) != len(joints):
+        raise InvalidArgumentError(f"{p}: tau_e columns for {some_e} only: give tau_e.<joint> for "
+                                   "every joint, or none")
+    tau_e = get("tau_e") if some_e else None
     return JointLog(rows[:, col["t"]], get("q"), get("dq"), get("tau"), tuple(joints), tau_e,
                     str(p))
 
@@ -340,7 +397,8 @@ def read_rosbag(path: str | os.PathLike[str], joint_names: list[str],
                 topic: str | None = None) -> JointLog:
     """A ``sensor_msgs/JointState`` topic of a ROS 1 (.bag) or ROS 2 (folder) bag.
 
-    t is the messages' header stamp; each message's joints are mapped by name onto
+    t is the messages' header stamp (the bag's record time where the stamps are all the same:
+    a publisher that leaves them unset); each message's joints are mapped by name onto
     ``joint_names`` (the robot's), and its position, velocity and effort become q, dq, tau.
     ``topic``: the topic's name (None: the bag's only JointState topic).
 
@@ -356,7 +414,7 @@ def read_rosbag(path: str | os.PathLike[str], joint_names: list[str],
         raise OptionalDependencyError("reading ROS bags needs rosbags: pip install -e "
                                       "\".[identify]\"") from None
     p = Path(path)
-    rows: list[tuple[float, NDArray, NDArray, NDArray]] = []
+    rows: list[tuple[float, NDArray, NDArray, NDArray, float]] = []
     with AnyReader([p]) as reader:
         states = [c for c in reader.connections if c.msgtype == JOINT_STATE]
         names = sorted({c.topic for c in states})
@@ -368,7 +426,7 @@ def read_rosbag(path: str | os.PathLike[str], joint_names: list[str],
         chosen = [c for c in states if c.topic == topic]
         if not chosen:
             raise InvalidArgumentError(f"{p}: no JointState topic {topic!r}; it has {names}")
-        for conn, _, raw in reader.messages(connections=chosen):
+        for conn, recorded, raw in reader.messages(connections=chosen):
             msg = reader.deserialize(raw, conn.msgtype)
             have = list(msg.name)
             missing = [j for j in joint_names if j not in have]
@@ -382,9 +440,13 @@ def read_rosbag(path: str | os.PathLike[str], joint_names: list[str],
                 raise InvalidArgumentError(f"{p}: the messages on {topic} carry no velocity or "
                                            "no effort for every joint: identification needs both")
             stamp = msg.header.stamp
-            rows.append((stamp.sec + 1e-9 * stamp.nanosec, pos[idx], vel[idx], eff[idx]))
+            rows.append((stamp.sec + 1e-9 * stamp.nanosec, pos[idx], vel[idx], eff[idx],
+                         1e-9 * recorded))
     if not rows:
         raise InvalidArgumentError(f"{p}: the topic {topic} has no messages")
+    stamps = np.array([r[0] for r in rows])
+    if np.ptp(stamps) == 0.0:  # a publisher that leaves the header unset: the bag's times
+        rows = [(r[4], *r[1:4], r[4]) for r in rows]
     rows.sort(key=lambda r: r[0])
     t = np.array([r[0] for r in rows])
     return JointLog(t - t[0], np.array([r[1] for r in rows]), np.array([r[2] for r in rows]),

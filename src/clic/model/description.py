@@ -263,7 +263,7 @@ class RobotModel:
         """
         return cls(description.source, locked_joints=list(description.locked_joints),
                    check_inertia=description.check_inertia, model=model, terms=description.terms,
-                   without=description.without)
+                   without=description.without, offset=description.offset)
 
     def with_parameters(self, parameters: ArrayLike | str | os.PathLike[str]) -> RobotModel:
         """A description of the same robot with its full parameters ``parameters``.
@@ -333,6 +333,9 @@ class RobotModel:
             raise InvalidArgumentError(f"{path}: no physically consistent fit in the file; run "
                                        "clic-identify with --consistent")
         fit = found[0]["consistent"]
+        if fit.get("status") != "optimal":
+            raise InvalidArgumentError(f"{path}: the consistent fit ended {fit.get('status')!r}, "
+                                       "not 'optimal': its parameters may be inaccurate")
         names = fit.get("full_names", [])
         if list(names) != list(self.full_parameter_names):
             raise InvalidArgumentError(

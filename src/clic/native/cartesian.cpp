@@ -14,14 +14,17 @@ using M3 = Eigen::Matrix3d;
 CartesianRef::CartesianRef(Robot* robot, CartesianConstants constants)
     : r(robot), k(std::move(constants)), n(robot->n), m((int)k.rows.size()) {
   lin = 0;
-  for (int row : k.rows) {
-    if (row < 0 || row > 5) throw std::invalid_argument("kernel Cartesian reference: a task row outside 0..5");
+  for (size_t i = 0; i < k.rows.size(); ++i) {
+    const int row = k.rows[i];
+    if (row < 0 || row > 5 || (i && row <= k.rows[i - 1]))
+      throw std::invalid_argument("kernel Cartesian reference: task rows must rise within 0..5");
     if (row < 3) ++lin;
   }
   rot = m - lin == 3;
   if (m < 1 || (m - lin != 0 && !rot) || k.Phi.rows() != 2 * m || k.Phi.cols() != 2 * m ||
       k.G0.rows() != 2 * m || k.G0.cols() != m || k.G1.rows() != 2 * m || k.G1.cols() != m ||
       k.Mi.rows() != m || k.Mi.cols() != m || k.kd.rows() != m || k.bd.rows() != m ||
+      k.kd.cols() != m || k.bd.cols() != m || m > n ||
       (k.home.size() != 0 && k.home.size() != n) || k.ik_iterations < 0)
     throw std::invalid_argument("kernel Cartesian reference: constants of the wrong size");
   r->M.check_frame(k.fid);
@@ -65,7 +68,8 @@ Vector6 CartesianRef::bias(const Vec& q, const Vec& dq) {
 double CartesianRef::damped_inverse(const Mat& J, Mat& Jp) const {
   Eigen::JacobiSVD<Mat> svd(J, Eigen::ComputeThinU | Eigen::ComputeThinV);
   const Vec& s = svd.singularValues();
-  const double s_min = s.size() ? s[s.size() - 1] : 0.0;
+  // more task axes than joints: the missing singular values are zero
+  const double s_min = s.size() && J.rows() <= J.cols() ? s[s.size() - 1] : 0.0;
   const double lam2 = s_min >= k.band ? 0.0
       : k.max_damping * k.max_damping * (1.0 - (s_min / k.band) * (s_min / k.band));
   const Vec w = s.array() / (s.array().square() + lam2);
@@ -112,9 +116,17 @@ void CartesianRef::update(const Vec& qd, const Vec& dqd, const Vec& ddqd, const 
     q_pred = q; dq_pred = dq;
     V3 p0; M3 R0; Vec v0, a0;
     task(q, dq, Vec::Zero(n), p0, R0, v0, a0);
+    // deviation(): positions subtract; z_w = log(R Rd^T), z_w' = Jl^-1 (w - Exp(z_w) w_d)
     for (int i = 0; i < lin; ++i) z[i] = p0[k.rows[i]] - pd[k.rows[i]];
-    if (rot) z.segment<3>(lin) = pinocchio::log3(M3(R0 * Rd.transpose()));
-    z.tail(m) = v0 - vd;
+    z.segment(m, lin) = v0.head(lin) - vd.head(lin);
+    if (rot) {
+      const V3 zw = pinocchio::log3(M3(R0 * Rd.transpose()));
+      M3 Jr;
+      pinocchio::Jexp3(zw, Jr);
+      const V3 w_d = pinocchio::exp3(zw) * vd.segment<3>(lin);
+      z.segment<3>(lin) = zw;
+      z.segment<3>(m + lin) = Jr.transpose().partialPivLu().solve(V3(v0.segment<3>(lin) - w_d));
+    }
   } else {
     const double dt = k.dt;
     q_pred = q_r + dt * dq_r + 0.5 * dt * dt * ddq_r;
