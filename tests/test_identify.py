@@ -14,6 +14,7 @@ from clic import load_robot
 from clic.cli.identify import main as identify_main
 from clic.errors import InvalidArgumentError, ShapeError, UrdfError
 from clic.identify import JointLog, fit, prepare, read_log
+from clic.identify.logs import velocity_from_positions
 from clic.scenarios import get
 from clic.scenarios.generic import generic_scenario
 from clic.sim.backend import resolve
@@ -32,6 +33,14 @@ def _log(result, robot, measured: bool = True) -> JointLog:
     s = result.series
     q, dq = (s["q_meas"], s["dq_meas"]) if measured else (s["q"], s["dq"])
     return JointLog(s["t"], q, dq, s["u"], tuple(robot.joint_names), s["tau_e"], "simulated")
+
+
+def _npz(result, robot, path):
+    """An exact run's log written as an NPZ file (the applied torque, tau_e); its path."""
+    s = result.series
+    np.savez(path, t=s["t"], q=s["q"], dq=s["dq"], tau=s["u"], tau_e=s["tau_e"],
+             joint_names=np.array(robot.joint_names))
+    return path
 
 
 def _split(log: JointLog, holdout: float = 0.3) -> tuple[JointLog, JointLog]:
@@ -184,10 +193,7 @@ def test_a_robot_without_its_hand() -> None:
 def test_clic_identify_writes_the_parameters_and_the_report(panda_run, tmp_path) -> None:
     sc, exact, _ = panda_run
     robot = sc.load_robot()
-    s = exact.series
-    path = tmp_path / "log.npz"
-    np.savez(path, t=s["t"], q=s["q"], dq=s["dq"], tau=s["u"], tau_e=s["tau_e"],
-             joint_names=np.array(robot.joint_names))
+    path = _npz(exact, robot, tmp_path / "log.npz")
     out = tmp_path / "out"
     assert identify_main([str(path), "--robot", "panda", "--friction", "viscous+coulomb",
                           "--armature", "--held-torque", "--out", str(out),
@@ -208,9 +214,7 @@ def test_a_robot_loaded_with_its_identified_parameters(panda_run, tmp_path) -> N
     sc, exact, _ = panda_run
     robot = sc.load_robot()
     s = exact.series
-    path = tmp_path / "log.npz"
-    np.savez(path, t=s["t"], q=s["q"], dq=s["dq"], tau=s["u"], tau_e=s["tau_e"],
-             joint_names=np.array(robot.joint_names))
+    path = _npz(exact, robot, tmp_path / "log.npz")
     out = tmp_path / "out"
     kw = {"friction": "viscous+coulomb", "armature": True}
     assert identify_main([str(path), "--friction", kw["friction"], "--armature", "--held-torque",
@@ -317,6 +321,7 @@ def test_a_gap_cuts_the_log_instead_of_being_interpolated() -> None:
                      full.joint_names, full.tau_e[~gap])
     log, prep = prepare(holed, lower=robot.lower, upper=robot.upper)
     assert len(log.breaks) == 1 and "2 segments" in prep.describe()
+    assert velocity_from_positions(log).breaks == log.breaks  # never differentiated across it
     truth = r.series["theta_plant"][-1]
     res = fit(robot, resolve("auto").dynamics(robot), log, None, "filtered", held=True)
     assert _relative(res.theta, truth) < EXACT_LOG

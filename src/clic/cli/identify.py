@@ -161,24 +161,26 @@ def main(argv: list[str] | None = None) -> int:
             cut = int(round(log.t.size * (1.0 - args.holdout)))
             train, check = log.part(0, cut), log.part(cut, log.t.size)
         forms = FORMS if args.form == "both" else (args.form,)
+        # every model is measured on the same classic-form rows: built once
+        seen = ((velocity_from_positions(train), velocity_from_positions(check))
+                if args.velocity == "position" else (train, check))
+        train_rows, check_rows = (rows(dyn, log_, "classic", args.alpha, args.cutoff,
+                                       args.held_torque) for log_ in seen)
+        measured = (train_rows, check_rows)
         results = []
         with progress_bar("identify") as bar:
             for i, form in enumerate(forms):
                 results.append(fit(robot, dyn, train, check, form, args.alpha, args.cutoff, prep,
                                    velocity=args.velocity, held=args.held_torque,
-                                   physical=args.consistent,
+                                   physical=args.consistent, evaluation=measured,
                                    progress=lambda f, i=i: bar((i + f) / (len(forms) + 1))))
             # the URDF's own model, as loaded and with its friction fitted
             urdf = robot.parametrisation().theta_true
-            if args.velocity == "position":  # the baselines see the same velocity
-                train, check = velocity_from_positions(train), velocity_from_positions(check)
-            check_rows = rows(dyn, check, "classic", args.alpha, args.cutoff, args.held_torque)
-            train_rows = rows(dyn, train, "classic", args.alpha, args.cutoff, args.held_torque)
             joint_terms = tuple(f"{prefix}_" for prefix in PREFIX.values())
             inertial = np.array([not name.startswith(joint_terms)
                                  for name in robot.parametrisation().names])
-            friction_fit = fit(robot, dyn, train, check, "classic", args.alpha, args.cutoff,
-                               prep, fixed=inertial, held=args.held_torque,  # (velocity done)
+            friction_fit = fit(robot, dyn, *seen, "classic", args.alpha, args.cutoff, prep,
+                               fixed=inertial, held=args.held_torque, evaluation=measured,
                                progress=lambda f: bar((len(forms) + f) / (len(forms) + 1)))
         what = f"the URDF ({robot.name}" + (f" without {', '.join(args.without)}"
                                            if args.without else "") + ")"
@@ -189,10 +191,9 @@ def main(argv: list[str] | None = None) -> int:
             whole_dyn = resolve(args.backend).dynamics(whole)
             theta = whole.parametrisation().theta_true
             baselines.insert(0, (f"the URDF ({whole.name}) as loaded",
-                                 evaluate(rows(whole_dyn, train, "classic", cutoff=args.cutoff,
-                                               held=args.held_torque), theta),
-                                 evaluate(rows(whole_dyn, check, "classic", cutoff=args.cutoff,
-                                               held=args.held_torque), theta)))
+                                 *(evaluate(rows(whole_dyn, log_, "classic", args.alpha,
+                                                 args.cutoff, args.held_torque), theta)
+                                   for log_ in seen)))
         text = report(results, baselines, prep, str(args.log))
         doc = {"log": str(args.log), "preparation": prep.describe(),
                "robot": {"name": robot.name, "without": args.without, "friction": args.friction,

@@ -42,8 +42,8 @@ from ..util.arguments import positive
 from .consistent import consistent_fit, inconsistent_bodies, preimage
 from .logs import VELOCITIES, JointLog, Preparation, velocity_from_positions
 
-__all__ = ["ALPHA", "CUTOFF", "FORMS", "Identification", "ShortLogError", "evaluate", "fit",
-           "rows"]
+__all__ = ["ALPHA", "CUTOFF", "FORMS", "Identification", "Rows", "ShortLogError", "evaluate",
+           "fit", "rows"]
 
 #: the forms of the rows
 FORMS = ("filtered", "classic")
@@ -316,6 +316,7 @@ def fit(robot: Robot, dynamics: Dynamics, train: JointLog, check: JointLog | Non
         form: str = "filtered", alpha: float = ALPHA, cutoff: float = CUTOFF,
         preparation: Preparation | None = None, fixed: NDArray[np.bool_] | None = None,
         held: bool = False, velocity: str = "log", physical: bool = False,
+        evaluation: tuple[Rows, Rows | None] | None = None,
         progress: Callable[[float], None] | None = None) -> Identification:
     """Identify ``robot``'s base parameters on ``train``; measure them on ``check`` (module doc).
 
@@ -324,7 +325,9 @@ def fit(robot: Robot, dynamics: Dynamics, train: JointLog, check: JointLog | Non
     ``velocity``: ``"log"`` (the logged dq) or ``"position"`` (q differentiated through a
     zero-phase filter, :func:`~clic.identify.logs.velocity_from_positions`: no lag).
     ``physical``: also the physically consistent fit (:mod:`clic.identify.consistent`; needs
-    the ``identify`` extra). ``progress``: called with the fraction done.
+    the ``identify`` extra). ``evaluation``: the classic-form rows of ``train`` and ``check``
+    (after ``velocity``), when the caller has them already (several fits measured on the same
+    log); None: built here. ``progress``: called with the fraction done.
     """
     start = time.perf_counter()
     if physical and fixed is not None:
@@ -371,10 +374,13 @@ def fit(robot: Robot, dynamics: Dynamics, train: JointLog, check: JointLog | Non
                       "full_names": list(robot.full_parameter_names), **info}
     seconds = time.perf_counter() - start  # the identification; what follows measures it
     # every model is measured in the classic form (the filtered torque of the log)
-    train_b = R if form == "classic" else rows(dynamics, train, "classic", alpha, cutoff, held,
-                                               stage(0.45, 0.75))
-    check_b = None if check is None else rows(dynamics, check, "classic", alpha, cutoff, held,
-                                              stage(0.75, 1.0))
+    if evaluation is not None:
+        train_b, check_b = evaluation
+    else:
+        train_b = R if form == "classic" else rows(dynamics, train, "classic", alpha, cutoff,
+                                                   held, stage(0.45, 0.75))
+        check_b = None if check is None else rows(dynamics, check, "classic", alpha, cutoff,
+                                                  held, stage(0.75, 1.0))
     if progress is not None:
         progress(1.0)
     if consistent is not None:

@@ -97,6 +97,15 @@ class JointLog:
         object.__setattr__(self, "breaks", tuple(sorted(int(b) for b in self.breaks
                                                         if 0 < int(b) < t.size)))
 
+    def resampled(self, grid: NDArray[np.float64]) -> JointLog:
+        """The log interpolated linearly at the times ``grid`` (one segment's)."""
+        def on(x: NDArray | None) -> NDArray | None:
+            return None if x is None else np.stack(
+                [np.interp(grid, self.t, x[:, j]) for j in range(x.shape[1])], axis=1)
+
+        return JointLog(grid, on(self.q), on(self.dq), on(self.tau), self.joint_names,
+                        on(self.tau_e), self.source)
+
     def segments(self) -> list[JointLog]:
         """The log's segments (between its breaks), each uniformly sampled."""
         edges = [0, *self.breaks, self.t.size]
@@ -241,24 +250,19 @@ def prepare(log: JointLog, rate_hz: float | None = None, lower: NDArray | None =
     # a gap of more than MAX_GAP steps is not interpolated over: the log is cut there
     cuts = np.flatnonzero(steps > MAX_GAP / rate) + 1
     edges = [0, *cuts.tolist(), kept.t.size]
-    parts, breaks, dropped = [], [], 0
+    parts: list[JointLog] = []
+    dropped = 0
     for a, b in zip(edges[:-1], edges[1:], strict=True):
         seg = kept.part(a, b)
         grid = seg.t[0] + np.arange(int(np.floor(seg.duration * rate + 1e-9)) + 1) / rate
         if grid.size < MIN_SEGMENT:
             dropped += b - a
             continue
-        on = (lambda x, seg=seg, grid=grid: None if x is None else np.stack(  # noqa: E731
-            [np.interp(grid, seg.t, x[:, j]) for j in range(x.shape[1])], axis=1))
-        breaks.append(sum(p[0].size for p in parts))
-        parts.append((grid, on(seg.q), on(seg.dq), on(seg.tau), on(seg.tau_e)))
+        parts.append(seg.resampled(grid))
     if not parts:
         raise InvalidArgumentError(f"{log.source}: no stretch of {MIN_SEGMENT} samples without "
                                    f"a gap of more than {MAX_GAP} steps")
-    cat = (lambda i: None if parts[0][i] is None  # noqa: E731
-           else np.concatenate([p[i] for p in parts]))
-    out = JointLog(cat(0), cat(1), cat(2), cat(3), log.joint_names, cat(4), log.source,
-                   tuple(breaks[1:]))
+    out = _joined(parts)
     notes = []
     if len(parts) > 1 or dropped:
         notes.append(f"cut into {len(parts)} segments at gaps longer than {MAX_GAP} steps "
@@ -284,9 +288,23 @@ def velocity_from_positions(log: JointLog, cutoff: float = VELOCITY_CUTOFF) -> J
         raise InvalidArgumentError(f"the velocity cut-off {cutoff} Hz is above the log's Nyquist "
                                    f"frequency ({0.5 / dt:g} Hz)")
     b, a = scipy.signal.butter(4, cutoff * 2.0 * dt)
-    q = scipy.signal.filtfilt(b, a, log.q, axis=0)
-    return JointLog(log.t, log.q, np.gradient(q, dt, axis=0), log.tau, log.joint_names, log.tau_e,
-                    log.source)
+
+    def one(seg: JointLog) -> JointLog:
+        q = scipy.signal.filtfilt(b, a, seg.q, axis=0)
+        return JointLog(seg.t, seg.q, np.gradient(q, dt, axis=0), seg.tau, seg.joint_names,
+                        seg.tau_e, seg.source)
+
+    return _joined([one(seg) for seg in log.segments()])  # never across a gap
+
+
+def _joined(parts: list[JointLog]) -> JointLog:
+    """The segments one after the other, each a segment of the result (its ``breaks``)."""
+    first = parts[0]
+    cat = (lambda name: None if getattr(first, name) is None  # noqa: E731
+           else np.concatenate([getattr(p, name) for p in parts]))
+    starts = np.cumsum([p.t.size for p in parts])[:-1]
+    return JointLog(cat("t"), cat("q"), cat("dq"), cat("tau"), first.joint_names, cat("tau_e"),
+                    first.source, tuple(int(k) for k in starts))
 
 
 def read_csv(path: str | os.PathLike[str]) -> JointLog:

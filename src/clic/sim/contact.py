@@ -30,6 +30,7 @@ Re-learning (after a change of the plant at ``t_change``):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -75,27 +76,41 @@ def implied_force(robot: Robot, frame: str, wall: Wall,
         J, f = force(q)
         return impedance.kd * (q - q_d) - J.T @ f
 
-    # start: the minimum of the potential 1/2 (q - q_d)^T Kd (q - q_d) + k delta^(e+1)/(e+1)
-    # (the equilibrium at rest; BFGS does not stall where the contact law kinks), then the
-    # root with the whole law (friction and damping at the sliding velocity)
-    e = wall.exponent
-
     def energy(q: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
         J = robot.frame_jacobian(q, frame)[:3]
-        delta = max(0.0, float(wall.penetration(robot.frame_position(q, frame))))
+        value, push = _wall_potential(wall, robot.frame_position(q, frame))
         spring = impedance.kd * (q - q_d)
-        value = 0.5 * float((q - q_d) @ spring) + wall.stiffness * delta ** (e + 1) / (e + 1)
-        return value, spring - J.T @ (wall.stiffness * delta**e * wall.normal)
+        return 0.5 * float((q - q_d) @ spring) + value, spring - J.T @ push
 
-    rest = scipy.optimize.minimize(energy, q_d, jac=True, method="BFGS", options={"gtol": 1e-12})
     tol = EQUILIBRIUM_TOL * max(1.0, float(np.abs(impedance.kd * q_d).max()))
-    for start in (rest.x, q_d):
-        sol = scipy.optimize.root(residual, start, method="hybr", options={"xtol": 1e-12})
+    return float(force(_equilibrium(energy, residual, q_d, tol, 1e-12))[1] @ wall.normal)
+
+
+def _wall_potential(wall: Wall, x: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
+    """The wall's potential k delta^(e+1)/(e+1) at the point x, and its force at rest there."""
+    e = wall.exponent
+    delta = max(0.0, float(wall.penetration(x)))
+    return wall.stiffness * delta ** (e + 1) / (e + 1), wall.stiffness * delta**e * wall.normal
+
+
+def _equilibrium(energy: Callable, residual: Callable, start: NDArray[np.float64], tol: float,
+                 xtol: float) -> NDArray[np.float64]:
+    """The root of ``residual``, started from the minimum of ``energy``, else from ``start``.
+
+    ``residual`` holds the whole contact law (friction and damping at the sliding velocity);
+    ``energy`` is the potential whose minimum is the equilibrium at rest (BFGS does not stall
+    where the contact law kinks).
+
+    Raises:
+        ShapeError: if neither start reaches a residual of ``tol``.
+
+    """
+    rest = scipy.optimize.minimize(energy, start, jac=True, method="BFGS", options={"gtol": 1e-12})
+    for x0 in (rest.x, start):
+        sol = scipy.optimize.root(residual, x0, method="hybr", options={"xtol": xtol})
         if np.abs(sol.fun).max() <= tol:
-            break
-    else:
-        raise ShapeError(f"the equilibrium with the wall was not found ({sol.message})")
-    return float(force(sol.x)[1] @ wall.normal)
+            return np.asarray(sol.x, dtype=float)
+    raise ShapeError(f"the equilibrium with the wall was not found ({sol.message})")
 
 
 def _task_force(robot: Robot, frame: str, wall: Wall, target: CartesianImpedance,
@@ -109,7 +124,6 @@ def _task_force(robot: Robot, frame: str, wall: Wall, target: CartesianImpedance
     v_d = robot.frame_jacobian(q_d, frame)[:3] @ dq_d
     C = np.linalg.inv(target.kd)[:lin.size, :lin.size]  # displacement per unit force
     Ci = np.linalg.inv(C)
-    e = wall.exponent
 
     def at(y: NDArray[np.float64]) -> NDArray[np.float64]:
         x = p_d.copy()
@@ -117,24 +131,16 @@ def _task_force(robot: Robot, frame: str, wall: Wall, target: CartesianImpedance
         return x
 
     def energy(y: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
-        x, d = at(y), y - p_d[lin]
-        delta = max(0.0, float(wall.penetration(x)))
-        value = 0.5 * float(d @ Ci @ d) + wall.stiffness * delta ** (e + 1) / (e + 1)
-        return value, Ci @ d - (wall.stiffness * delta**e * wall.normal)[lin]
+        d = y - p_d[lin]
+        value, push = _wall_potential(wall, at(y))
+        return 0.5 * float(d @ Ci @ d) + value, Ci @ d - push[lin]
 
     def residual(y: NDArray[np.float64]) -> NDArray[np.float64]:
         return y - p_d[lin] - C @ wall.contact_force(at(y), v_d)[lin]
 
-    rest = scipy.optimize.minimize(energy, p_d[lin], jac=True, method="BFGS",
-                                   options={"gtol": 1e-12})
     tol = EQUILIBRIUM_TOL * max(1.0, float(np.abs(p_d).max()))
-    for start in (rest.x, p_d[lin]):
-        sol = scipy.optimize.root(residual, start, method="hybr", options={"xtol": 1e-13})
-        if np.abs(sol.fun).max() <= tol:
-            break
-    else:
-        raise ShapeError(f"the equilibrium with the wall was not found ({sol.message})")
-    return float(wall.contact_force(at(sol.x), v_d) @ wall.normal)
+    y = _equilibrium(energy, residual, p_d[lin], tol, 1e-13)
+    return float(wall.contact_force(at(y), v_d) @ wall.normal)
 
 
 def contact_metrics(result: Result, environment: Environment, robot: Robot,
