@@ -21,7 +21,17 @@ from typing import Any
 
 import numpy as np
 
-from ..identify.fit import ALPHA, CUTOFF, FORMS, HOLDOUT, Identification, evaluate, fit, rows
+from ..identify.fit import (
+    ALPHA,
+    CUTOFF,
+    FORMS,
+    HOLDOUT,
+    Identification,
+    evaluate,
+    fit,
+    relative_rms,
+    rows,
+)
 from ..identify.logs import (
     VELOCITIES,
     VELOCITY_CUTOFF,
@@ -31,6 +41,7 @@ from ..identify.logs import (
     read_log,
     velocity_from_positions,
 )
+from ..identify.published import MODELS, load_published
 from ..model.description import load_robot
 from ..model.joint_terms import PREFIX
 from ..sim.backend import resolve
@@ -78,6 +89,12 @@ def parser() -> argparse.ArgumentParser:
                    help="also the physically consistent fit: every link's pseudo-inertia "
                         "positive semidefinite, pulled toward the URDF (needs the identify "
                         "extra: cvxpy, clarabel)")
+    p.add_argument("--compare", action="append", default=[], metavar="MODEL",
+                   help="also measure a published model: a name ("
+                        f"{', '.join(MODELS)}: Gaz et al., RA-L 2019, the Panda without its hand, "
+                        "with its sigmoid friction) or a JSON file of per-link mass, centre of "
+                        "mass and inertia with a friction law (clic.identify.published); "
+                        "repeatable")
     p.add_argument("--held-torque", action="store_true",
                    help="the logged torque is a command held between samples (a simulator's or "
                         "a drive's), not a sampled measurement")
@@ -153,6 +170,9 @@ def main(argv: list[str] | None = None) -> int:
         out = check_output_dir(args.out)
         robot = load_robot(args.robot, friction=args.friction, armature=args.armature,
                            without=args.without)
+        published = [load_published(m) for m in args.compare]
+        for model in published:  # refused before the log is read
+            model.full_parameters(robot)
         dyn = resolve(args.backend).dynamics(robot)
         log, prep = _load(args.log, robot, args.rate, args.topic)
         if args.validate:
@@ -186,6 +206,11 @@ def main(argv: list[str] | None = None) -> int:
                                            if args.without else "") + ")"
         baselines = [(f"{what} as loaded", evaluate(train_rows, urdf), evaluate(check_rows, urdf)),
                      (f"{what}, friction fitted", friction_fit.rms_train, friction_fit.rms_holdout)]
+        for model in published:
+            baselines.append((f"{model.name}" + (f" with its {model.law} friction" if model.law
+                                                 else ""),
+                              *(relative_rms(r.y, model.predict(robot, r))
+                                for r in (train_rows, check_rows))))
         if args.without:  # the robot as it loads by default, with what was not mounted
             whole = load_robot(args.robot)
             whole_dyn = resolve(args.backend).dynamics(whole)
@@ -210,6 +235,8 @@ def main(argv: list[str] | None = None) -> int:
 
             preds = {f"{r.form} form": check_rows.Y @ r.theta for r in results}
             preds[f"{what} as loaded"] = check_rows.Y @ urdf
+            for model in published:
+                preds[model.name] = model.predict(robot, check_rows)
             path = identification_figure(check_rows.t, check_rows.y, preds, robot.joint_names,
                                          Path(out) / "identification.png")
             print(f"wrote {path}")

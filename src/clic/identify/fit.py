@@ -66,11 +66,17 @@ MAX_RHO = 0.9999
 
 @dataclass
 class Rows:
-    """Regressor rows (N, n, p) and torques (N, n) of the samples used."""
+    """Regressor rows (N, n, p) and torques (N, n) of the samples used.
+
+    ``dq``: the velocity the classic form's rows were built at (its zero-phase filtered dq), for
+    a model whose friction is not in the regressor (:mod:`clic.identify.published`); None for
+    the filtered form, whose rows are filtered through time.
+    """
 
     Y: NDArray[np.float64]
     y: NDArray[np.float64]
     t: NDArray[np.float64]
+    dq: NDArray[np.float64] | None = None
 
 
 def _butter(x: NDArray[np.float64], cutoff: float, rate: float) -> NDArray[np.float64]:
@@ -108,7 +114,8 @@ def rows(dynamics: Dynamics, log: JointLog, form: str = "filtered", alpha: float
     if not out:
         raise InvalidArgumentError(f"{log.source}: no segment is long enough for the {form} form")
     return Rows(np.concatenate([r.Y for r in out]), np.concatenate([r.y for r in out]),
-                np.concatenate([r.t for r in out]))
+                np.concatenate([r.t for r in out]),
+                None if out[0].dq is None else np.concatenate([r.dq for r in out]))
 
 
 class ShortLogError(InvalidArgumentError):
@@ -152,7 +159,7 @@ def _rows(dynamics: Dynamics, log: JointLog, form: str, alpha: float, cutoff: fl
             Y[i] = Yk
             if progress is not None and i % step == 0:
                 progress(i / keep.size)
-        return Rows(Y, tau[keep], log.t[keep])
+        return Rows(Y, tau[keep], log.t[keep], dq[keep])
     alpha = positive("alpha", alpha)
     Yp = Z = np.empty(0)
     for k in range(N):
