@@ -21,6 +21,7 @@ from clic.sim.backend import resolve
 from clic.sim.run import run
 from clic.sim.scenario import with_realism
 from clic.world.plant import PlantChanges
+from tolerances import EXACT
 
 #: relative parameter error of an exact log (no noise), the filtered form: its rows are exact,
 #: W theta = y (measured 4e-5 on the Panda, 2e-6 on the five-bar)
@@ -205,6 +206,16 @@ def test_clic_identify_writes_the_parameters_and_the_report(panda_run, tmp_path)
     assert filtered["rms_holdout_mean"] < 0.05
     assert "held out" in (out / "identification.md").read_text()
     assert identify_main([str(tmp_path / "nothing.csv"), "--out", str(out)]) == 2
+    # the consistent fit written as a URDF loads as the robot its JSON gives
+    assert identify_main([str(path), "--robot", "panda", "--friction", "viscous+coulomb",
+                          "--held-torque", "--form", "classic", "--consistent", "--urdf",
+                          "--out", str(out), "--no-figure"]) == 0
+    from_json = load_robot("panda", friction="viscous+coulomb",
+                           parameters=out / "identification.json")
+    from_urdf = load_robot(out / "identified_classic.urdf", friction="viscous+coulomb")
+    q = from_json.q_ref + 0.2
+    np.testing.assert_allclose(from_urdf.mass_matrix(q), from_json.mass_matrix(q), atol=EXACT)
+    np.testing.assert_allclose(from_urdf.gravity(q), from_json.gravity(q), atol=EXACT)
 
 
 def test_a_robot_loaded_with_its_identified_parameters(panda_run, tmp_path) -> None:

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InvalidArgumentError
 from ..identify.fit import (
     ALPHA,
     CUTOFF,
@@ -44,6 +45,7 @@ from ..identify.logs import (
 from ..identify.published import MODELS, load_published
 from ..model.description import load_robot
 from ..model.joint_terms import PREFIX
+from ..model.urdf_export import write_urdf
 from ..sim.backend import resolve
 from ..util.files import check_output_dir, write_text
 from . import add_backend, positive, progress_bar, run_main
@@ -95,6 +97,11 @@ def parser() -> argparse.ArgumentParser:
                         "with its sigmoid friction) or a JSON file of per-link mass, centre of "
                         "mass and inertia with a friction law (clic.identify.published); "
                         "repeatable")
+    p.add_argument("--urdf", action="store_true",
+                   help="with --consistent: also write each form's consistent fit as a URDF "
+                        "(identified_<form>.urdf: each body's inertia on its joint's child "
+                        "link, damping and Coulomb friction in <dynamics>; a URDF has no offset "
+                        "or armature, which are dropped and named)")
     p.add_argument("--held-torque", action="store_true",
                    help="the logged torque is a command held between samples (a simulator's or "
                         "a drive's), not a sampled measurement")
@@ -167,6 +174,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
 
     def body() -> int:
+        if args.urdf and not args.consistent:
+            raise InvalidArgumentError("--urdf writes the consistent fit's links: add "
+                                       "--consistent (a least-squares fit gives base parameters "
+                                       "only, which no set of links need give)")
         out = check_output_dir(args.out)
         robot = load_robot(args.robot, friction=args.friction, armature=args.armature,
                            without=args.without)
@@ -227,6 +238,17 @@ def main(argv: list[str] | None = None) -> int:
                               "rms_holdout": np.asarray(ho).tolist()}
                              for name, tr, ho in baselines],
                "forms": {r.form: r.to_json() for r in results}}
+        for r in results if args.urdf else []:
+            identified = load_robot(args.robot, friction=args.friction, armature=args.armature,
+                                    without=args.without, parameters=r.consistent["pi"])
+            path = write_urdf(identified.description, Path(out) / f"identified_{r.form}.urdf",
+                              drop=True)
+            lost = [name for name, v in (("offsets", identified.description.offset),
+                                         ("armature", identified.description.armature))
+                    if np.any(np.asarray(v) != 0)]
+            print(f"wrote {path}" + (f" (without the {' and '.join(lost)}, which a URDF cannot "
+                                     "hold: load_robot(..., parameters=identification.json) "
+                                     "keeps them)" if lost else ""))
         write_text(Path(out) / "identification.json", json.dumps(doc, indent=1) + "\n")
         write_text(Path(out) / "identification.md", text + "\n")
         print(text.split("\n## ")[0])

@@ -33,6 +33,7 @@ from ..util.files import read_regular
 __all__ = [
     "CONSTRAINT_TYPES",
     "ConstraintSpec",
+    "SAFE_PARSER",
     "RobotSource",
     "UrdfDocument",
     "example_robot_data_dir",
@@ -187,7 +188,8 @@ def resolve_robot(name_or_path: str | os.PathLike[str]) -> RobotSource:
     )
 
 
-_PARSER = etree.XMLParser(
+#: the parser of every URDF text: no DTD, no entities, no network
+SAFE_PARSER = etree.XMLParser(
     resolve_entities=False, no_network=True, load_dtd=False, dtd_validation=False, huge_tree=False
 )
 
@@ -270,7 +272,7 @@ def parse_urdf(source: str | os.PathLike[str], *, is_xml: bool = False) -> UrdfD
     if b"<!DOCTYPE" in upper or b"<!ENTITY" in upper:
         raise UrdfError(dtd)
     try:
-        root = etree.fromstring(raw, _PARSER)
+        root = etree.fromstring(raw, SAFE_PARSER)
     except etree.XMLSyntaxError as exc:
         raise UrdfError(f"{label}: malformed XML ({exc}); fix the file") from None
     info = root.getroottree().docinfo
@@ -344,7 +346,7 @@ def without_links(doc: UrdfDocument, links: list[str] | tuple[str, ...]) -> Urdf
     if unknown:
         raise UrdfError(f"{label}: without={list(links)}: no link {unknown}; the links are "
                         f"{', '.join(doc.links)}")
-    root = etree.fromstring(doc.xml.encode(), _PARSER)
+    root = etree.fromstring(doc.xml.encode(), SAFE_PARSER)
     below: dict[str, list[str]] = {}
     for el in root.findall("joint"):
         parent, child = el.find("parent"), el.find("child")
