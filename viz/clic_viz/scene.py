@@ -16,8 +16,8 @@ import pinocchio as pin
 from lxml import etree
 from numpy.typing import NDArray
 
-from clic.errors import UrdfError
 from clic.model.state import Robot
+from clic.model.urdf import mesh_roots, resolve_mesh
 
 from ._deps import require
 from .meshes import binary_mesh, mesh_arrays, simplified
@@ -30,37 +30,11 @@ HIDDEN = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, -100.0], [0, 0, 0
 
 
 def _mesh_roots(robot: Robot) -> list[Path]:
-    """The folders meshes may come from: the URDF's own folder and the package folders."""
-    roots = [Path(d).resolve() for d in robot.source.package_dirs]
-    if robot.doc.path is not None:
-        roots.insert(0, Path(robot.doc.path).resolve().parent)
-    return roots
+    return mesh_roots(robot.source.package_dirs, robot.doc.path)
 
 
 def _resolve_mesh(name: str, robot: Robot, roots: list[Path], link: str) -> Path:
-    """The file a ``<mesh filename>`` names, inside the allowed folders, or a UrdfError."""
-    base = Path(robot.doc.path).resolve().parent if robot.doc.path is not None else None
-    if name.startswith("package://"):
-        rest = name[len("package://"):]
-        candidates = [Path(d) / rest for d in robot.source.package_dirs]
-    elif name.startswith("file://"):
-        candidates = [Path(name[len("file://"):])]
-    elif Path(name).is_absolute() or base is None:
-        candidates = [Path(name)]
-    else:
-        candidates = [base / name]
-    found = [c.resolve() for c in candidates if c.is_file()]
-    if not found:
-        looked = ", ".join(str(c) for c in candidates) or "no package folder"
-        raise UrdfError(f"link {link!r}: mesh {name!r} does not exist (looked for {looked}); fix "
-                        "the path or install the package that holds it")
-    for real in found:
-        if any(real.is_relative_to(root) for root in roots):
-            return real
-    raise UrdfError(
-        f"link {link!r}: mesh {name!r} resolves to {found[0]}, outside the URDF's folder and the "
-        f"package folders ({', '.join(map(str, roots)) or 'none'}); clic reads meshes only from "
-        "there (a saved page would embed the file)")
+    return resolve_mesh(name, robot.source.package_dirs, robot.doc.path, link, roots)
 
 
 def resolved_urdf(robot: Robot) -> str:

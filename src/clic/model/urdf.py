@@ -38,7 +38,9 @@ __all__ = [
     "UrdfDocument",
     "example_robot_data_dir",
     "known_robots",
+    "mesh_roots",
     "parse_urdf",
+    "resolve_mesh",
     "resolve_robot",
 ]
 
@@ -389,6 +391,47 @@ def without_links(doc: UrdfDocument, links: list[str] | tuple[str, ...]) -> Urdf
 
 #: movable joints a chain from the root body needs to count as a limb (a leg, an arm)
 LIMB_JOINTS = 2
+
+
+def mesh_roots(package_dirs: tuple[str, ...] | list[str], urdf_path: Path | None) -> list[Path]:
+    """The folders meshes may come from: the URDF's own folder and the package folders."""
+    roots = [Path(d).resolve() for d in package_dirs]
+    if urdf_path is not None:
+        roots.insert(0, Path(urdf_path).resolve().parent)
+    return roots
+
+
+def resolve_mesh(name: str, package_dirs: tuple[str, ...] | list[str], urdf_path: Path | None,
+                 link: str, roots: list[Path] | None = None) -> Path:
+    """The file a ``<mesh filename>`` names, inside the allowed folders, or a UrdfError.
+
+    ``package://`` names are looked for in ``package_dirs``, relative names beside the URDF
+    (``urdf_path``); the file found must lie in :func:`mesh_roots` (or ``roots``): a
+    ``../../../etc/...`` or a symlink out is refused.
+    """
+    roots = mesh_roots(package_dirs, urdf_path) if roots is None else roots
+    base = Path(urdf_path).resolve().parent if urdf_path is not None else None
+    if name.startswith("package://"):
+        rest = name[len("package://"):]
+        candidates = [Path(d) / rest for d in package_dirs]
+    elif name.startswith("file://"):
+        candidates = [Path(name[len("file://"):])]
+    elif Path(name).is_absolute() or base is None:
+        candidates = [Path(name)]
+    else:
+        candidates = [base / name]
+    found = [c.resolve() for c in candidates if c.is_file()]
+    if not found:
+        looked = ", ".join(str(c) for c in candidates) or "no package folder"
+        raise UrdfError(f"link {link!r}: mesh {name!r} does not exist (looked for {looked}); fix "
+                        "the path or install the package that holds it")
+    for real in found:
+        if any(real.is_relative_to(root) for root in roots):
+            return real
+    raise UrdfError(
+        f"link {link!r}: mesh {name!r} resolves to {found[0]}, outside the URDF's folder and the "
+        f"package folders ({', '.join(map(str, roots)) or 'none'}); clic reads meshes only from "
+        "there (a saved page would embed the file)")
 
 
 def floating_base_reason(root: etree._Element, path: Path | None, closed: bool = False

@@ -8,7 +8,6 @@ from typing import Any
 import numpy as np
 
 from ..util.arguments import positive
-from ..world.plant import Plant
 from .backend import Backend, resolve
 from .controllers import make_controller
 from .scenario import Scenario
@@ -34,7 +33,7 @@ def run(scenario: Scenario, controller: str, rate_hz: float = 1000.0,
     duration = scenario.duration if duration is None else positive("duration", duration)
     dt = 1.0 / rate_hz
     backend = resolve(backend)  # once, for the controller, the plant and the loop
-    plant, model = Plant(scenario.load_robot(), scenario.changes), scenario.load_robot()
+    plant, model = scenario.make_plant(), scenario.load_robot()
     ctrl = make_controller(controller, scenario, model, dt, backend, **overrides)
     sim = Simulator(plant, ctrl, scenario.target(), scenario.force, scenario.frame, dt, substeps,
                     backend=backend, log_every=log_every, sensors=scenario.sensors,

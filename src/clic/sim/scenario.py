@@ -22,15 +22,20 @@ from ..errors import UnknownNameError
 from ..model.description import load_robot
 from ..model.regressor import Parametrisation
 from ..model.state import Robot
+from ..mujoco.model import JointValues
 from ..world.drives import Actuators
-from ..world.plant import PlantChanges
+from ..world.plant import Plant, PlantChanges
 from ..world.profiles import ForceProfile
 from ..world.realism import REALISM, Realism
 from ..world.sensors import Sensors
+from ..world.stepped import SteppedPlant
 from .guard import DivergenceGuard
 from .simulator import DEFAULT_GUARD
 
-__all__ = ["Scenario", "with_realism"]
+__all__ = ["ENGINES", "Scenario", "with_engine", "with_realism"]
+
+#: what may simulate a scenario's plant
+ENGINES = ("clic", "mujoco")
 
 
 @dataclass
@@ -60,6 +65,10 @@ class Scenario:
         cartesian: a Cartesian target (:class:`~clic.control.cartesian.CartesianImpedance`)
             the CLIC variants take their reference from (None: the joint target
             ``impedance``); its impedance error is what the runs log as e.
+        engine: what simulates the plant: ``"clic"`` (its own RK4 of its model) or
+            ``"mujoco"`` (:class:`~clic.mujoco.plant.MujocoPlant`, the ``mujoco`` extra);
+            engine_joints: the MuJoCo plant's joint values
+            (:class:`~clic.mujoco.model.JointValues`, None: the plant's).
 
     """
 
@@ -82,6 +91,21 @@ class Scenario:
     changes: PlantChanges | None = None
     guard: DivergenceGuard | None = DEFAULT_GUARD
     cartesian: CartesianImpedance | None = None
+    engine: str = "clic"
+    engine_joints: JointValues | None = None
+
+    def __post_init__(self) -> None:
+        if self.engine not in ENGINES:
+            raise UnknownNameError(f"engine={self.engine!r}: use one of {', '.join(ENGINES)}")
+
+    def make_plant(self) -> Plant | SteppedPlant:
+        """The plant of a run: clic's own, or the one MuJoCo steps (``engine``)."""
+        plant = Plant(self.load_robot(), self.changes)
+        if self.engine == "mujoco":
+            from ..mujoco.plant import MujocoPlant
+
+            return MujocoPlant(plant, joints=self.engine_joints)
+        return plant
 
     def load_robot(self) -> Robot:
         """A fresh robot instance (plant and controller each get their own)."""
@@ -134,3 +158,12 @@ def with_realism(scenario: Scenario, **settings: object) -> Scenario:
     sens, act, changes = Realism(**settings).apply(  # type: ignore[arg-type]
         scenario.sensors, scenario.actuators, scenario.changes)
     return dataclasses.replace(scenario, sensors=sens, actuators=act, changes=changes)
+
+
+def with_engine(scenario: Scenario, engine: str, joints: JointValues | None = None) -> Scenario:
+    """``scenario`` with its plant simulated by ``engine`` (one of :data:`ENGINES`).
+
+    ``joints``: the MuJoCo plant's joint values (None keeps the scenario's).
+    """
+    return dataclasses.replace(scenario, engine=engine,
+                               engine_joints=scenario.engine_joints if joints is None else joints)

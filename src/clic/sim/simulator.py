@@ -50,6 +50,7 @@ from ..world.environments import KERNEL_ENVIRONMENTS, Environment, as_environmen
 from ..world.plant import Plant, PlantTruth
 from ..world.profiles import ForceProfile
 from ..world.sensors import MeasurementChain, Sensors
+from ..world.stepped import SteppedPlant
 from .backend import Backend, resolve
 from .diagnosis import RK4_STEP, likely_cause
 from .guard import DivergenceGuard, GuardBounds, ran_away
@@ -72,7 +73,10 @@ class Simulator:
 
     Args:
         plant: the true robot: a :class:`~clic.model.state.Robot` (a separate instance from the
-            controller's model) or a :class:`~clic.world.plant.Plant` (payload, friction, ...).
+            controller's model), a :class:`~clic.world.plant.Plant` (payload, friction, ...),
+            or a :class:`~clic.world.stepped.SteppedPlant` another engine steps
+            (``clic.mujoco.MujocoPlant``: the loop is then the Python one, with the compiled
+            controller tick).
         controller: the controller; its impedance defines the logged impedance error.
         impedance: target impedance (for the error (5)).
         force: the environment (:mod:`clic.world.environments`: a Wall, Spring, PrescribedForce or a sum),
@@ -96,13 +100,16 @@ class Simulator:
 
     """
 
-    def __init__(self, plant: Robot, controller: Controller, impedance: ImpedanceModel,
+    def __init__(self, plant: Robot | Plant | SteppedPlant, controller: Controller, impedance: ImpedanceModel,
                  force: ForceProfile | None = None, frame: str | None = None, dt: float = 1e-3,
                  substeps: int | None = None, torque_limit: ArrayLike | None = None,
                  backend: str | Backend = "auto", log_every: int = 1,
                  guard: DivergenceGuard | None = DEFAULT_GUARD, sensors: Sensors | None = None,
                  actuators: Actuators | None = None) -> None:
-        self.true_plant = Plant.of(plant)
+        #: the plant another engine steps (None: clic's own RK4 of true_plant)
+        self.stepped: SteppedPlant | None = plant if isinstance(plant, SteppedPlant) else None
+        self.true_plant = Plant.of(self.stepped.twin if self.stepped is not None
+                                   else plant)  # type: ignore[arg-type]
         plant = self.true_plant.first
         self.plant, self.controller, self.impedance = plant, controller, impedance
         self.dt = positive("dt", dt)
@@ -162,6 +169,8 @@ class Simulator:
     @property
     def compiled_loop(self) -> bool:
         """Whether run() goes through the compiled loop (a compiled plant and a NativeCLIC)."""
+        if self.stepped is not None:
+            return False
         return self.backend.loop(self.controller, self.kernel_environment) == "native"
 
     @property
@@ -325,6 +334,9 @@ class Simulator:
         self._q0 = q.copy()
         self.substeps = self._substeps or self.stable_substeps(q)
         duration = positive("duration", duration)
+        if self.stepped is not None:
+            self.stepped.bind(self.environment, self.frame, self.dt, self.substeps)
+            self.stepped.reset(q, dq)
         p = self.truth.theta.shape[1]
         # t, 13 n-vectors of the state, references and measurements, 4 of the telemetry, 12
         # numbers of the force frame, theta_hat, e_p and theta_plant, lambda_min and rearms
@@ -355,13 +367,18 @@ class Simulator:
         # what acted, for a controller that learns from it (a user's may not take it)
         report_applied = getattr(ctrl, "torque_applied", None)
         switches = dict(self.switch_ticks())
+        stepped = self.stepped
         for k in range(ticks):
             t = k * self.dt
             if k in switches:
                 self._use(switches[k])
             bad_input = False
             try:
-                tau_e, f_e, p, v = self.interaction(t, q, dq, frame_needed=True)
+                if stepped is not None:  # what the other engine's robot feels
+                    seen = stepped.observe(t, u_prev)
+                    tau_e, f_e, p, v = seen.tau_e, seen.f_e, seen.p, seen.v
+                else:
+                    tau_e, f_e, p, v = self.interaction(t, q, dq, frame_needed=True)
                 if sensing is not None:
                     q_m, dq_m, f_m = sensing.measure(k, q, dq, f_e)
                     tau_m = (self._sensor_robot.frame_jacobian(q_m, self.frame_id)[:3].T @ f_m
@@ -383,8 +400,11 @@ class Simulator:
                     report_applied(u)
                 # the acceleration just before this torque update (u of the previous period
                 # still held), so that e includes what the sample-and-hold costs
-                ddq = self._fd(q, dq, (u if u_prev is None else u_prev) + tau_e
-                               + self.true_plant.coulomb_torque(dq))
+                if stepped is not None:
+                    ddq = seen.ddq if u_prev is not None else stepped.observe(t, u).ddq
+                else:
+                    ddq = self._fd(q, dq, (u if u_prev is None else u_prev) + tau_e
+                                   + self.true_plant.coulomb_torque(dq))
             except ClicError as exc:
                 raise self.failure(t, str(exc), diverged=ran_away(exc) and not bad_input) from exc
             u_prev = u
@@ -403,7 +423,9 @@ class Simulator:
             if k == ticks - 1:
                 break
             try:
-                for j in range(self.substeps):
+                if stepped is not None:
+                    q, dq = stepped.step(t, u)
+                for j in range(self.substeps if stepped is None else 0):
                     q, dq = self._rk4(t + j * h, q, dq, u, h)
             except ClicError as exc:
                 raise self.failure(t, f"the plant failed during the period: {exc}",
@@ -427,7 +449,9 @@ class Simulator:
                   "impedance": {"Md": imp.md.tolist(), "Bd": imp.bd.tolist(), "Kd": imp.kd.tolist()},
                   "parameter_names": list(par.names) if par is not None else [],
                   # where each part ran (clic.sim.backend)
-                  "backend": {"plant": self.backend.name, "controller": self.backend.part(ctrl),
+                  "backend": {"plant": (self.stepped.engine if self.stepped is not None
+                                        else self.backend.name),
+                              "controller": self.backend.part(ctrl),
                               "loop": "native" if self.compiled_loop else "python"},
                   "ticks": ticks, "log_every": self.log_every,
                   "metrics": recorder.metrics.result(T_e),
@@ -439,6 +463,7 @@ class Simulator:
                   "environment": repr(self.environment) if self.environment is not None else None,
                   "sensors": repr(self.sensors) if self.sensors is not None else None,
                   "actuators": repr(self.actuators), "plant_changes": repr(self.true_plant.changes),
+                  "plant": repr(self.stepped) if self.stepped is not None else None,
                   "plant_events": self.true_plant.events,
                   "wall_time_s": time.perf_counter() - wall}
         return Result(series, np.array(series["theta_plant"][-1], dtype=float), params)

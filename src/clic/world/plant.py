@@ -24,6 +24,7 @@ base; :meth:`Plant.theta_in` expresses it in the controller's base.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -95,6 +96,8 @@ class PlantChanges:
         coulomb: [N m] Coulomb friction level per actuated joint (scalar or n values).
         coulomb_velocity: [rad/s] v_c of tanh(dq / v_c) (> 0).
         armature: [kg m^2] per actuated joint (scalar or n values).
+        damping: [N m s/rad] viscous friction per actuated joint, in place of the URDF's
+            ``<dynamics damping>`` (scalar or n values; None: the URDF's).
         inertia_scale: joint name -> factor (> 0) on the inertial parameters of the body that
             joint moves (its link and the fixed links merged into it): mass and rotational
             inertia scaled, centre of mass kept.
@@ -106,10 +109,11 @@ class PlantChanges:
     coulomb_velocity: float = COULOMB_VELOCITY
     armature: ArrayLike | None = None
     inertia_scale: dict[str, float] = field(default_factory=dict)
+    damping: ArrayLike | None = None
 
     def __post_init__(self) -> None:
         positive("coulomb_velocity", self.coulomb_velocity)
-        for name in ("coulomb", "armature"):
+        for name in ("coulomb", "armature", "damping"):
             value = getattr(self, name)
             if value is not None:
                 arr = real_array(name, value)
@@ -135,13 +139,16 @@ class PlantChanges:
         if self.coulomb is not None:
             parts.append(f"Coulomb friction {np.array2string(np.asarray(self.coulomb), precision=3)}"
                          " N m")
+        if self.damping is not None:
+            parts.append(f"damping {np.array2string(np.asarray(self.damping), precision=3)} "
+                         "N m s/rad")
         return ", ".join(parts) or "none"
 
     @property
     def any(self) -> bool:
         """Whether anything differs from the URDF."""
         return (self.payload is not None or self.coulomb is not None or self.armature is not None
-                or bool(self.inertia_scale))
+                or self.damping is not None or bool(self.inertia_scale))
 
 
 def _changed_model(base: RobotModel, changes: PlantChanges, with_payload: bool) -> pin.Model:
@@ -158,6 +165,9 @@ def _changed_model(base: RobotModel, changes: PlantChanges, with_payload: bool) 
     if changes.armature is not None:
         arm = positive_gain("armature", changes.armature, base.n, allow_zero=True)
         model.armature[base.independent] = arm
+    if changes.damping is not None:
+        model.damping[base.independent] = positive_gain("damping", changes.damping, base.n,
+                                                        allow_zero=True)
     if with_payload and changes.payload is not None:
         pl = changes.payload
         fid = base.frame_id(pl.frame)
@@ -190,7 +200,8 @@ class Plant:
                         else positive_gain("coulomb", changes.coulomb, n, allow_zero=True))
         self.coulomb_velocity = float(changes.coulomb_velocity)
         without = with_ = robot
-        if changes.any and (changes.armature is not None or changes.inertia_scale):
+        if changes.any and (changes.armature is not None or changes.damping is not None
+                            or changes.inertia_scale):
             without = self._changed(robot, False)
         pl = changes.payload
         if pl is not None:
@@ -224,6 +235,17 @@ class Plant:
                 f"{robot.name}: the plant's changes ({self.changes.summary()}; the URDF's links "
                 f"weigh {mass:.4g} kg) give an inertia matrix double precision cannot invert "
                 f"({spread}): check their units and size") from None
+
+    def with_joint_values(self, armature: ArrayLike | None = None,
+                          damping: ArrayLike | None = None) -> Plant:
+        """The same plant with other armature and damping on the actuated joints.
+
+        None keeps this plant's value.
+        """
+        ch = self.changes
+        return Plant(self.urdf, dataclasses.replace(
+            ch, armature=ch.armature if armature is None else armature,
+            damping=ch.damping if damping is None else damping))
 
     @classmethod
     def of(cls, plant: Robot | Plant) -> Plant:

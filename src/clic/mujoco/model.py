@@ -1,0 +1,351 @@
+"""A MuJoCo model of a clic robot: its URDF read by MuJoCo, edited through ``mujoco.MjSpec``.
+
+:func:`build_model` makes the MuJoCo model of a :class:`~clic.world.plant.Plant`'s robot:
+
+* **the links**: the robot's URDF with its own parameters (:mod:`clic.model.urdf_export`: the
+  plant's inertias, links removed by ``without=`` gone, locked joints fixed), read by MuJoCo's
+  URDF importer with every link kept as a body (``fusestatic="false"``) and no geometry (the
+  dynamics come from the ``<inertial>`` elements, not from meshes);
+* **the joints**, mapped by name: their armature, viscous damping and dry friction
+  (``frictionloss``, MuJoCo's own Coulomb friction, a constraint) are the plant's
+  (:class:`JointValues` overrides them), their limits off as in clic's plant, gravity the
+  model's;
+* **the loops**: each ``<constraint>`` becomes an equality between two sites at its cut
+  points, ``connect`` for a revolute or spherical cut, ``weld`` for a fixed one, near-hard
+  (:data:`LOOP_SOLREF`, :data:`LOOP_SOLIMP`);
+* **no actuator**: the torque is applied through ``qfrc_applied`` on the independent joints;
+* **the environment** (:class:`Contact`): a sphere of :data:`PROBE_RADIUS` at the force frame,
+  the one geom that collides, and a plane per wall, shifted by the radius so that contact starts
+  where clic's wall starts it (the frame on the surface).
+
+The contact (docs/mujoco.md): MuJoCo's soft constraint with impedance d gives, along the
+normal, m a = (1 - d) F - d m (b v + k d r) with aref = -b v - k d r and k = -solref[0] / d^2,
+b = -solref[1] / d (the direct form). With a small constant d (:data:`CONTACT_IMPEDANCE`) it is a
+penalty spring, f = -(K r + B v) - d F, when solref = (-K w, -B w), w the inverse weight MuJoCo
+gives the probe's body: the wall's stiffness K [N/m] and damping B [N s/m], as in clic.
+The tangential rows are MuJoCo's (its cone, mu the wall's), not clic's regularised Coulomb.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+from lxml import etree
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import InvalidArgumentError, OptionalDependencyError, UnknownNameError
+from ..model.state import Robot
+from ..model.urdf import SAFE_PARSER
+from ..model.urdf_export import identified_urdf
+from ..util.arguments import positive, positive_gain
+from ..world.environments import Environment, PrescribedForce, Spring, Wall
+
+__all__ = ["CONTACT_IMPEDANCE", "INTEGRATOR", "LOOP_SOLIMP", "LOOP_SOLREF", "MENAGERIE_PANDA", "PROBE_RADIUS",
+           "BuiltModel", "JointValues", "build_model", "require"]
+
+#: MuJoCo's integrator by default: RK4, as clic's own plant
+INTEGRATOR = "RK4"
+#: [m] the radius of the sphere at the force frame that touches the world's walls
+PROBE_RADIUS = 0.005
+#: the name of the massless body (and its site) MuJoCo's model gets at the force frame
+PROBE_BODY = "clic_frame"
+#: MuJoCo's impedance d of the contact: small, so that its soft constraint is a penalty spring
+#: in N/m (module docstring); the part of the applied force it takes, d F, stays below 0.1 %
+CONTACT_IMPEDANCE = 1e-3
+#: the loops' equalities: a time constant of two steps (MuJoCo's least, refsafe) and an
+#: impedance near 1 (near-hard)
+LOOP_SOLREF = (0.0, 1.0)  # 0: twice the timestep, filled in at build time
+LOOP_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
+
+
+def require() -> ModuleType:
+    """The ``mujoco`` module, or an OptionalDependencyError naming the extra."""
+    try:
+        import mujoco
+    except ImportError:
+        raise OptionalDependencyError(
+            "MuJoCo is not installed: pip install -e \".[mujoco]\" (or pip install mujoco)"
+        ) from None
+    return mujoco
+
+
+@dataclass(frozen=True)
+class JointValues:
+    """Joint values of the MuJoCo plant that replace the plant's (None: the plant's own).
+
+    Attributes:
+        armature: [kg m^2] per independent joint (scalar or n values).
+        damping: [N m s/rad] viscous, per independent joint.
+        frictionloss: [N m] MuJoCo's dry friction, per independent joint.
+        source: where the numbers come from (for the docs and the run's parameters).
+
+    """
+
+    armature: ArrayLike | None = None
+    damping: ArrayLike | None = None
+    frictionloss: ArrayLike | None = None
+    source: str = ""
+
+
+#: MuJoCo Menagerie's Panda (google-deepmind/mujoco_menagerie, franka_emika_panda/panda.xml,
+#: Apache-2.0): armature 0.1 kg m^2 and damping 1 N m s/rad on every arm joint (its default
+#: class "panda"); the numbers only, set on clic's own Panda URDF
+MENAGERIE_PANDA = JointValues(armature=0.1, damping=1.0,
+                              source="MuJoCo Menagerie's franka_emika_panda/panda.xml "
+                                     "(armature 0.1, damping 1 on every arm joint)")
+
+
+@dataclass
+class BuiltModel:
+    """A compiled MuJoCo model of a robot and how its coordinates map onto clic's.
+
+    Attributes:
+        model: the ``mujoco.MjModel``.
+        xml: the MJCF it compiles from (``MjSpec.to_xml``), for inspection.
+        qpos, dof: per tree joint of the robot (Pinocchio's order), its address in qpos and qvel.
+        independent: qvel addresses of the robot's independent joints; independent_qpos their
+            qpos addresses.
+        probe_body: the MuJoCo body carrying the force frame (-1: no frame).
+        probe_geom: the probe sphere's geom (-1: no contact), probe_site its site.
+        wall_geoms: the planes of the walls, in the environment's order.
+        prescribed: the environment's forces of time only (applied through xfrc_applied).
+
+    """
+
+    model: Any
+    xml: str
+    qpos: NDArray[np.intp]
+    dof: NDArray[np.intp]
+    independent: NDArray[np.intp]
+    independent_qpos: NDArray[np.intp]
+    probe_body: int = -1
+    probe_site: int = -1
+    probe_geom: int = -1
+    wall_geoms: tuple[int, ...] = ()
+    prescribed: tuple[PrescribedForce, ...] = ()
+
+
+def _mujoco_urdf(robot: Robot) -> str:
+    """The robot's URDF for MuJoCo's importer: its own parameters, no geometry, no extensions."""
+    root = etree.fromstring(identified_urdf(robot.description, drop=True).encode(), SAFE_PARSER)
+    for tag in ("constraint", "transmission", "gazebo"):
+        for el in root.findall(tag):
+            root.remove(el)
+    for link in root.findall("link"):
+        for tag in ("visual", "collision"):
+            for el in link.findall(tag):
+                link.remove(el)
+    mj = etree.SubElement(root, "mujoco")
+    etree.SubElement(mj, "compiler", fusestatic="false", discardvisual="true",
+                     strippath="false", balanceinertia="false", inertiafromgeom="false",
+                     autolimits="true")
+    return etree.tostring(root, encoding="unicode")
+
+
+def _quat_from_z(normal: NDArray[np.float64]) -> NDArray[np.float64]:
+    """A MuJoCo quaternion (w, x, y, z) turning +z onto ``normal``."""
+    z = np.array([0.0, 0.0, 1.0])
+    rot = pin.Quaternion.FromTwoVectors(z, normal)
+    return np.array([rot.w, rot.x, rot.y, rot.z])
+
+
+def _frame_on_link(robot: Robot, frame: str) -> tuple[str, pin.SE3]:
+    """The URDF link carrying Pinocchio frame ``frame`` and the frame's pose on that link."""
+    model = robot.model
+    fid = robot.frame_id(frame)
+    f = model.frames[fid]
+    bodies = {fr.name: fr for fr in model.frames if fr.type == pin.FrameType.BODY}
+    if f.name in bodies:
+        return f.name, pin.SE3.Identity()
+    link = f
+    while link.name not in bodies and link.parentFrame != fid:
+        nxt = model.frames[link.parentFrame]
+        if nxt is link or link.parentFrame == 0 and link.name not in bodies:
+            break
+        link = nxt
+    if link.name not in bodies:  # a frame on the joint itself: its child link
+        child = [fr for fr in bodies.values() if fr.parentJoint == f.parentJoint]
+        if not child:
+            raise UnknownNameError(f"frame {frame!r} is on no link MuJoCo keeps as a body")
+        link = child[0]
+    return link.name, link.placement.actInv(f.placement)
+
+
+def _set_linear(joint: Any, attr: str, value: float) -> None:
+    """Set a joint's coefficient; MuJoCo 4's damping is a polynomial in |v| (the rest 0)."""
+    current = getattr(joint, attr)
+    if np.ndim(current):
+        coefficients = np.zeros(np.size(current))
+        coefficients[0] = value
+        setattr(joint, attr, coefficients)
+    else:
+        setattr(joint, attr, value)
+
+
+def build_model(robot: Robot, *, timestep: float, integrator: str = INTEGRATOR,
+                joints: JointValues | None = None, coulomb: NDArray[np.float64] | None = None,
+                environment: Environment | None = None, frame: str | None = None) -> BuiltModel:
+    """The MuJoCo model of ``robot`` (module docstring).
+
+    Args:
+        robot: the plant's robot (its inertias, damping and armature are the plant's).
+        timestep: [s] MuJoCo's step.
+        integrator: MuJoCo's integrator: ``"RK4"``, ``"Euler"``, ``"implicit"`` or
+            ``"implicitfast"``.
+        joints: joint values replacing the plant's (:data:`MENAGERIE_PANDA`).
+        coulomb: [N m] per independent joint, the plant's Coulomb friction level, set as
+            MuJoCo's ``frictionloss`` (None: the robot's own ``<dynamics friction>``).
+        environment: the world (walls become planes, prescribed forces are applied by the
+            plant; springs are refused: MuJoCo has no spring to a moving anchor here).
+        frame: the force frame (required with an environment).
+
+    Raises:
+        OptionalDependencyError: without MuJoCo.
+        InvalidArgumentError: for an unknown integrator, an environment without a frame, a
+            spring, or a joint MuJoCo does not have.
+
+    """
+    mujoco = require()
+    timestep = positive("timestep", timestep)
+    integrators = {"RK4": mujoco.mjtIntegrator.mjINT_RK4,
+                   "Euler": mujoco.mjtIntegrator.mjINT_EULER,
+                   "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+                   "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}
+    if integrator not in integrators:
+        raise InvalidArgumentError(f"integrator={integrator!r}: use one of "
+                                   f"{', '.join(integrators)}")
+    if environment is not None and frame is None:
+        raise InvalidArgumentError("an environment acts at a frame: pass frame=...")
+    spec = mujoco.MjSpec.from_string(_mujoco_urdf(robot))
+    spec.option.timestep = timestep
+    spec.option.integrator = integrators[integrator]
+    spec.option.gravity = np.asarray(robot.model.gravity.linear, dtype=float)
+    desc, pm = robot.description, robot.model
+    n = robot.n
+    values = joints or JointValues()
+    tree_v = {pm.names[j]: pm.joints[j].idx_v for j in range(1, pm.njoints)}
+    independent_names = list(robot.joint_names)
+
+    def per_joint(name: str, value: ArrayLike | None) -> NDArray[np.float64] | None:
+        return None if value is None else positive_gain(name, value, n, allow_zero=True)
+
+    arm = per_joint("armature", values.armature)
+    damp = per_joint("damping", values.damping)
+    loss = per_joint("frictionloss", values.frictionloss)
+    if loss is None and coulomb is not None:
+        loss = np.asarray(coulomb, dtype=float)
+    found = set()
+    for joint in spec.joints:
+        v = tree_v.get(joint.name)
+        if v is None:
+            continue
+        found.add(joint.name)
+        joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
+        own = {"armature": desc.armature[v], "damping": desc.damping[v],
+               "frictionloss": desc.coulomb[v]}
+        if joint.name in independent_names:
+            i = independent_names.index(joint.name)
+            for attr, override in (("armature", arm), ("damping", damp),
+                                   ("frictionloss", loss)):
+                if override is not None:
+                    own[attr] = override[i]
+        for attr, value in own.items():
+            _set_linear(joint, attr, float(value))
+    missing = sorted(set(tree_v) - found)
+    if missing:
+        raise InvalidArgumentError(f"{robot.name}: MuJoCo's model has no joint {missing}")
+    solref = (2.0 * timestep, LOOP_SOLREF[1])
+    for c in desc.doc.constraints:
+        for side, link, xyz, rpy in (("a", c.parent, c.parent_xyz, c.parent_rpy),
+                                     ("b", c.child, c.child_xyz, c.child_rpy)):
+            body = spec.body(link)
+            if body is None:
+                raise InvalidArgumentError(f"{robot.name}: constraint {c.name!r} is on link "
+                                           f"{link!r}, which MuJoCo's model does not have")
+            rot = pin.Quaternion(pin.rpy.rpyToMatrix(*np.asarray(rpy, dtype=float)))
+            body.add_site(name=f"{c.name}_{side}", pos=np.asarray(xyz, dtype=float),
+                          quat=[rot.w, rot.x, rot.y, rot.z])
+        kind = mujoco.mjtEq.mjEQ_WELD if c.type == "fixed" else mujoco.mjtEq.mjEQ_CONNECT
+        spec.add_equality(name=c.name, type=kind, objtype=mujoco.mjtObj.mjOBJ_SITE,
+                          name1=f"{c.name}_a", name2=f"{c.name}_b", solref=list(solref),
+                          solimp=list(LOOP_SOLIMP))
+    walls: list[Wall] = []
+    prescribed: list[PrescribedForce] = []
+    for part in (environment.parts if environment is not None else ()):
+        if isinstance(part, Wall):
+            walls.append(part)
+        elif isinstance(part, PrescribedForce):
+            prescribed.append(part)
+        elif isinstance(part, Spring):
+            raise InvalidArgumentError("a Spring has no MuJoCo counterpart here: use clic's own "
+                                       "plant for it, or a Wall")
+        else:
+            raise InvalidArgumentError(f"{type(part).__name__} has no MuJoCo counterpart: the "
+                                       "MuJoCo plant takes walls and prescribed forces")
+    probe_link = None
+    if frame is not None:
+        # a massless body at the frame: MuJoCo applies xfrc_applied at a body's centre of mass,
+        # which for it is the frame's point, at every stage of its integrator
+        link, pose = _frame_on_link(robot, frame)
+        rot = pin.Quaternion(pose.rotation)
+        probe = spec.body(link).add_body(name=PROBE_BODY, pos=np.asarray(pose.translation,
+                                                                          dtype=float),
+                                         quat=[rot.w, rot.x, rot.y, rot.z], mass=0.0)
+        probe.add_site(name=PROBE_BODY)
+        probe_link = PROBE_BODY
+        if walls:
+            probe.add_geom(name="clic_probe", type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                           size=[PROBE_RADIUS, 0, 0], contype=2, conaffinity=0, mass=0.0,
+                           density=0.0)
+    for k, wall in enumerate(walls):
+        normal = np.asarray(wall.normal, dtype=float)
+        normal = normal / np.linalg.norm(normal)
+        spec.worldbody.add_geom(name=f"clic_wall_{k}", type=mujoco.mjtGeom.mjGEOM_PLANE,
+                                size=[0, 0, 0.01],
+                                pos=np.asarray(wall.point, dtype=float) - PROBE_RADIUS * normal,
+                                quat=_quat_from_z(normal), contype=0, conaffinity=2)
+    mjmodel = spec.compile()
+    if walls:
+        # the direct solref in N/m through the probe body's inverse weight (module docstring)
+        probe_body = mjmodel.body(probe_link).id
+        w = float(mjmodel.body_invweight0[probe_body, 0])
+        d = CONTACT_IMPEDANCE
+        for k, wall in enumerate(walls):
+            gid = mjmodel.geom(f"clic_wall_{k}").id
+            mjmodel.geom_solref[gid] = [-wall.stiffness * w, -wall.damping * w]
+            mjmodel.geom_solimp[gid] = [d, d, 0.001, 0.5, 2.0]
+            mjmodel.geom_condim[gid] = 3 if wall.mu > 0 else 1
+            mjmodel.geom_friction[gid] = [wall.mu, 0.005, 0.0001]
+        pid = mjmodel.geom("clic_probe").id
+        mjmodel.geom_solref[pid] = mjmodel.geom_solref[mjmodel.geom("clic_wall_0").id]
+        mjmodel.geom_solimp[pid] = [d, d, 0.001, 0.5, 2.0]
+        mjmodel.geom_condim[pid] = 1
+        mjmodel.geom_friction[pid] = [0.0, 0.005, 0.0001]
+        # geom-pair parameters mix by max (condim, friction) and a weighted mean (solref),
+        # with equal solmix the mean of the two, which are equal: the wall's
+    joint_ids = {mjmodel.joint(i).name: i for i in range(mjmodel.njnt)}
+    names = [pm.names[j] for j in range(1, pm.njoints)]
+    qpos = np.array([mjmodel.jnt_qposadr[joint_ids[nm]] for nm in names], dtype=np.intp)
+    dof = np.array([mjmodel.jnt_dofadr[joint_ids[nm]] for nm in names], dtype=np.intp)
+    independent = np.array([mjmodel.jnt_dofadr[joint_ids[nm]] for nm in independent_names],
+                           dtype=np.intp)
+    independent_qpos = np.array([mjmodel.jnt_qposadr[joint_ids[nm]] for nm in independent_names],
+                                dtype=np.intp)
+    return BuiltModel(
+        model=mjmodel, xml=spec.to_xml(), qpos=qpos, dof=dof, independent=independent,
+        independent_qpos=independent_qpos,
+        probe_body=mjmodel.body(probe_link).id if probe_link is not None else -1,
+        probe_site=mjmodel.site(PROBE_BODY).id if probe_link is not None else -1,
+        probe_geom=mjmodel.geom("clic_probe").id if walls else -1,
+        wall_geoms=tuple(mjmodel.geom(f"clic_wall_{k}").id for k in range(len(walls))),
+        prescribed=tuple(prescribed))
+
+
+def relative_gap(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
+    """The validation rows' measure: max |a - b| / max(1, max |b|)."""
+    return float(np.max(np.abs(a - b)) / max(1.0, float(np.max(np.abs(b)))))
+

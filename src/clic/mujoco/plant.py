@@ -1,0 +1,199 @@
+"""A plant MuJoCo steps: CLIC on a robot simulated by an engine clic did not write.
+
+:class:`MujocoPlant` meets the :class:`~clic.world.stepped.SteppedPlant` protocol, so the
+:class:`~clic.sim.simulator.Simulator` takes it in place of its own plant::
+
+    plant = MujocoPlant(Plant(load_robot("panda")), joints=MENAGERIE_PANDA)
+    Simulator(plant, controller, target, wall, "panda_hand_tcp").run(q0, dq0, 10.0)
+
+Per control tick the torque u is held over ``substeps`` MuJoCo steps, applied through
+``qfrc_applied`` on the independent joints (minus the plant's torque offset, which MuJoCo has no
+element for). What the robot feels (:meth:`MujocoPlant.observe`) is MuJoCo's: the contact
+forces on the probe at the force frame (:mod:`clic.mujoco.model`), read with
+``mj_contactForce`` and taken to the joints through MuJoCo's Jacobian at each contact point,
+plus the prescribed forces, which MuJoCo applies as ``xfrc_applied`` on a massless body at the
+frame, held over each MuJoCo step at their value at its middle. On a closed
+chain the tree's torque reaches the independent joints through S^T (the loop's forces do not:
+they are MuJoCo's equalities).
+
+MuJoCo resets a simulation whose acceleration is not finite and says so in a warning; the plant
+turns that into a :class:`~clic.errors.SimulationError` instead of going on from its reset state.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import InvalidArgumentError, SimulationError
+from ..model.state import Robot
+from ..world.environments import Environment
+from ..world.plant import Plant
+from ..world.stepped import Observation
+from .model import INTEGRATOR, BuiltModel, JointValues, build_model, require
+
+__all__ = ["MujocoPlant"]
+
+
+class MujocoPlant:
+    """A :class:`~clic.world.plant.Plant` simulated by MuJoCo (module docstring).
+
+    Args:
+        plant: clic's plant (a Robot, or a Plant with its changes: armature, Coulomb friction,
+            a payload attached from t = 0, scaled inertias). It is the twin the parameter
+            error is measured against; MuJoCo gets the same links and joints.
+        joints: joint values replacing the plant's in MuJoCo and in the twin
+            (:data:`~clic.mujoco.model.MENAGERIE_PANDA`).
+        integrator: MuJoCo's integrator (default RK4, as clic's own plant).
+
+    Raises:
+        OptionalDependencyError: without MuJoCo.
+        InvalidArgumentError: for a plant that changes during the run (a payload attached
+            after t = 0: attach it from the start, or use clic's own plant).
+
+    """
+
+    def __init__(self, plant: Robot | Plant, joints: JointValues | None = None,
+                 integrator: str = INTEGRATOR) -> None:
+        mujoco = require()
+        self._mj = mujoco
+        twin = Plant.of(plant)
+        if joints is not None:
+            twin = twin.with_joint_values(armature=joints.armature, damping=joints.damping)
+        if len(twin.phases) > 1:
+            raise InvalidArgumentError(
+                "the MuJoCo plant cannot change during a run (a payload attached at "
+                f"t = {twin.events[0]:g} s): attach it from t = 0, or use clic's own plant")
+        self.twin = twin
+        self.robot: Robot = twin.first
+        self.joints, self.integrator = joints, integrator
+        self.engine = f"mujoco {mujoco.__version__}"
+        self.built: BuiltModel | None = None
+        n = self.robot.n
+        desc = self.robot.description
+        indep = desc.independent
+        self._offset = np.asarray(desc.offset, dtype=float)[indep]
+        coulomb = np.asarray(desc.coulomb, dtype=float)[indep].copy()
+        if twin.coulomb is not None:
+            coulomb = coulomb + twin.coulomb
+        self._coulomb = coulomb
+        self._n = n
+        pm = self.robot.model
+        self._pin_q = np.array([pm.joints[j].idx_q for j in range(1, pm.njoints)], dtype=np.intp)
+        self._pin_v = np.array([pm.joints[j].idx_v for j in range(1, pm.njoints)], dtype=np.intp)
+
+    def __repr__(self) -> str:
+        extra = f", joints={self.joints.source or self.joints}" if self.joints else ""
+        return f"MujocoPlant({self.robot.name!r}, {self.engine}, {self.integrator}{extra})"
+
+    def bind(self, environment: Environment | None, frame: str | None, dt: float,
+             substeps: int) -> None:
+        """Build MuJoCo's model with the environment at ``frame``, dt / substeps per step."""
+        self.built = build_model(self.robot, timestep=dt / substeps, integrator=self.integrator,
+                                 coulomb=self._coulomb, environment=environment, frame=frame)
+        self.data = self._mj.MjData(self.built.model)
+        self.dt, self.substeps = float(dt), int(substeps)
+        nv = self.built.model.nv
+        self._jacp, self._jacr = np.zeros((3, nv)), np.zeros((3, nv))
+        self._force6 = np.zeros(6)
+
+    def _model(self) -> BuiltModel:
+        if self.built is None:
+            raise InvalidArgumentError("the MuJoCo plant is not bound to a world: the Simulator "
+                                       "binds it (or call bind(environment, frame, dt, "
+                                       "substeps))")
+        return self.built
+
+    def reset(self, q: NDArray[np.float64], dq: NDArray[np.float64]) -> None:
+        """Put MuJoCo at the independent state (q, dq), the passive joints solved by clic."""
+        b = self._model()
+        x = self.robot.full_configuration(q)
+        xd = self.robot.tangent_map(q) @ np.asarray(dq, dtype=float)
+        self.data.qpos[b.qpos] = x[self._pin_q]
+        self.data.qvel[b.dof] = xd[self._pin_v]
+        self.data.qacc_warmstart[:] = 0.0
+        self._mj.mj_forward(b.model, self.data)
+
+    def state(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The independent (q, dq) MuJoCo is at."""
+        b = self._model()
+        return self.data.qpos[b.independent_qpos].copy(), self.data.qvel[b.independent].copy()
+
+    def tree_state(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """MuJoCo's state in clic's tree coordinates (Pinocchio's order), passive joints too."""
+        b = self._model()
+        x = np.empty(self.robot.model.nq)
+        xd = np.empty(self.robot.model.nv)
+        x[self._pin_q] = self.data.qpos[b.qpos]
+        xd[self._pin_v] = self.data.qvel[b.dof]
+        return x, xd
+
+    def _prescribed(self, t: float) -> NDArray[np.float64]:
+        b = self._model()
+        f = np.zeros(3)
+        for part in b.prescribed:
+            f += np.asarray(part.force(t, np.zeros(3), np.zeros(3)), dtype=float)
+        return f
+
+    def _apply(self, t: float, u: NDArray[np.float64]) -> None:
+        b, d = self._model(), self.data
+        d.qfrc_applied[:] = 0.0
+        d.qfrc_applied[b.independent] = u - self._offset
+        if b.prescribed:  # at the massless body on the frame: its centre of mass is the point
+            d.xfrc_applied[b.probe_body, :3] = self._prescribed(t)
+
+    def _check(self, t: float) -> None:
+        mj = self._mj
+        for kind in ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL"):
+            warning = self.data.warning[int(getattr(mj.mjtWarning, kind))]
+            if warning.number > 0:
+                raise SimulationError(
+                    f"MuJoCo's state became non-finite ({kind[7:].lower()}, at its step "
+                    f"{warning.lastinfo}); MuJoCo would reset it", time=t)
+
+    def observe(self, t: float, u: NDArray[np.float64] | None) -> Observation:
+        """What the robot feels now (module docstring); ddq with u acting if u is given."""
+        b, d, mj = self._model(), self.data, self._mj
+        self._apply(t, np.zeros(self._n) if u is None else np.asarray(u, dtype=float))
+        mj.mj_forward(b.model, d)
+        self._check(t)
+        S = self.robot.tangent_map(self.state()[0]) if self.robot.closures is not None else None
+        tau_tree = np.zeros(b.model.nv)
+        f_e = np.zeros(3)
+        p = v = np.zeros(3)
+        if b.probe_site >= 0:
+            p = d.site_xpos[b.probe_site].copy()
+            mj.mj_jacSite(b.model, d, self._jacp, self._jacr, b.probe_site)
+            v = self._jacp @ d.qvel
+            if b.prescribed:
+                f = self._prescribed(t)
+                f_e = f_e + f
+                tau_tree += self._jacp.T @ f
+        for i in range(d.ncon):
+            con = d.contact[i]
+            if b.probe_geom not in (con.geom1, con.geom2) or con.efc_address < 0:
+                continue
+            mj.mj_contactForce(b.model, d, i, self._force6)
+            # the force of geom1 on geom2, in the contact frame (rows: normal, tangents)
+            f = con.frame.reshape(3, 3).T @ self._force6[:3]
+            on_probe = f if con.geom2 == b.probe_geom else -f
+            mj.mj_jac(b.model, d, self._jacp, self._jacr, con.pos, b.probe_body)
+            tau_tree += self._jacp.T @ on_probe
+            f_e = f_e + on_probe
+        tau_v = np.empty(self.robot.model.nv)
+        tau_v[self._pin_v] = tau_tree[b.dof]
+        tau_e = tau_v[self.robot.description.independent] if S is None else S.T @ tau_v
+        ddq = None if u is None else d.qacc[b.independent].copy()
+        return Observation(tau_e, f_e, p, v, ddq)
+
+    def step(self, t: float, u: NDArray[np.float64]) -> tuple[NDArray[np.float64],
+                                                             NDArray[np.float64]]:
+        """Hold u over one control period from t (``substeps`` MuJoCo steps)."""
+        b, d, mj = self._model(), self.data, self._mj
+        h = self.dt / self.substeps
+        u = np.asarray(u, dtype=float)
+        for j in range(self.substeps):
+            self._apply(t + (j + 0.5) * h, u)  # a force of time held at its midpoint value
+            mj.mj_step(b.model, d)
+        self._check(t)
+        return self.state()
