@@ -47,6 +47,8 @@ from ..world.environments import Environment, PrescribedForce, Spring, Wall
 __all__ = ["CONTACT_IMPEDANCE", "INTEGRATOR", "LOOP_SOLIMP", "LOOP_SOLREF", "MENAGERIE_PANDA", "PROBE_RADIUS",
            "BuiltModel", "JointValues", "build_model", "require"]
 
+#: the least principal moment MuJoCo gets, relative to the largest (:func:`_positive_moments`)
+MIN_MOMENT = 1e-9
 #: MuJoCo's integrator by default: RK4, as clic's own plant
 INTEGRATOR = "RK4"
 #: [m] the radius of the sphere at the force frame that touches the world's walls
@@ -139,11 +141,34 @@ def _mujoco_urdf(robot: Robot) -> str:
         for tag in ("visual", "collision"):
             for el in link.findall(tag):
                 link.remove(el)
+        inertia = link.find("inertial/inertia")
+        if inertia is not None:
+            _positive_moments(inertia)
     mj = etree.SubElement(root, "mujoco")
     etree.SubElement(mj, "compiler", fusestatic="false", discardvisual="true",
                      strippath="false", balanceinertia="false", inertiafromgeom="false",
                      autolimits="true")
     return etree.tostring(root, encoding="unicode")
+
+
+def _positive_moments(el: Any) -> None:
+    """Raise a principal moment of zero (a thin rod about its axis) to MIN_MOMENT of the largest.
+
+    MuJoCo refuses a body without positive principal moments; a rod's zero moment about its
+    own axis is what its URDF says. The floor changes nothing a test can see: the five-bar's
+    rods turn about z only.
+    """
+    keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+    xx, xy, xz, yy, yz, zz = (float(el.get(k, "0")) for k in keys)
+    tensor = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+    lam, vec = np.linalg.eigh(tensor)
+    floor = MIN_MOMENT * lam[-1]
+    if lam[-1] <= 0 or lam[0] >= floor:
+        return
+    tensor = tensor + sum((floor - lam[i]) * np.outer(vec[:, i], vec[:, i])
+                          for i in range(3) if lam[i] < floor)
+    for k, (i, j) in zip(keys, ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)), strict=True):
+        el.set(k, repr(float(tensor[i, j])))
 
 
 def _quat_from_z(normal: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -32,7 +32,10 @@ from ..world.plant import Plant
 from ..world.stepped import Observation
 from .model import INTEGRATOR, BuiltModel, JointValues, build_model, require
 
-__all__ = ["MujocoPlant"]
+__all__ = ["BRANCH_TOL", "MujocoPlant"]
+
+#: [rad] a passive joint this far from clic's assembly says MuJoCo left the assembly branch
+BRANCH_TOL = 0.01
 
 
 class MujocoPlant:
@@ -81,6 +84,10 @@ class MujocoPlant:
         pm = self.robot.model
         self._pin_q = np.array([pm.joints[j].idx_q for j in range(1, pm.njoints)], dtype=np.intp)
         self._pin_v = np.array([pm.joints[j].idx_v for j in range(1, pm.njoints)], dtype=np.intp)
+        self._passive = np.array([pm.joints[pm.getJointId(name)].idx_q
+                                  for name in self.robot.passive_names], dtype=np.intp)
+        #: the largest branch gap of the run and when it first passed BRANCH_TOL (closed chains)
+        self.branch: dict[str, float | None] = {"max_gap": 0.0, "left_at": None}
 
     def __repr__(self) -> str:
         extra = f", joints={self.joints.source or self.joints}" if self.joints else ""
@@ -113,6 +120,7 @@ class MujocoPlant:
         self.data.qvel[b.dof] = xd[self._pin_v]
         self.data.qacc_warmstart[:] = 0.0
         self._mj.mj_forward(b.model, self.data)
+        self.branch = {"max_gap": 0.0, "left_at": None}
 
     def state(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The independent (q, dq) MuJoCo is at."""
@@ -127,6 +135,17 @@ class MujocoPlant:
         x[self._pin_q] = self.data.qpos[b.qpos]
         xd[self._pin_v] = self.data.qvel[b.dof]
         return x, xd
+
+    def to_tree(self, values: NDArray[np.float64]) -> NDArray[np.float64]:
+        """A MuJoCo vector (nv,) or matrix (nv, nv) in clic's tree velocities (Pinocchio's order)."""
+        b = self._model()
+        values = np.asarray(values, dtype=float)
+        out = np.empty_like(values)
+        if values.ndim == 1:
+            out[self._pin_v] = values[b.dof]
+        else:
+            out[np.ix_(self._pin_v, self._pin_v)] = values[np.ix_(b.dof, b.dof)]
+        return out
 
     def _prescribed(self, t: float) -> NDArray[np.float64]:
         b = self._model()
@@ -180,8 +199,7 @@ class MujocoPlant:
             mj.mj_jac(b.model, d, self._jacp, self._jacr, con.pos, b.probe_body)
             tau_tree += self._jacp.T @ on_probe
             f_e = f_e + on_probe
-        tau_v = np.empty(self.robot.model.nv)
-        tau_v[self._pin_v] = tau_tree[b.dof]
+        tau_v = self.to_tree(tau_tree)
         tau_e = tau_v[self.robot.description.independent] if S is None else S.T @ tau_v
         ddq = None if u is None else d.qacc[b.independent].copy()
         return Observation(tau_e, f_e, p, v, ddq)
@@ -196,4 +214,38 @@ class MujocoPlant:
             self._apply(t + (j + 0.5) * h, u)  # a force of time held at its midpoint value
             mj.mj_step(b.model, d)
         self._check(t)
+        if self.robot.closures is not None:
+            gap = self.branch_gap()
+            if gap > self.branch["max_gap"]:
+                self.branch["max_gap"] = gap
+            if gap > BRANCH_TOL and self.branch["left_at"] is None:
+                self.branch["left_at"] = t + self.dt
         return self.state()
+
+    def branch_gap(self) -> float:
+        """[rad] max |x_MuJoCo - x_clic| over the passive joints, at MuJoCo's independent q.
+
+        x_clic is the assembly clic's closure solves on its own branch
+        (:meth:`~clic.model.state.Robot.full_configuration`): a gap beyond BRANCH_TOL says MuJoCo
+        has left that branch (constraint-based engines can, at a singular posture; 0 on a tree).
+        """
+        if self.robot.closures is None:
+            return 0.0
+        q, _ = self.state()
+        x_mj, _ = self.tree_state()
+        x = self.robot.full_configuration(q)
+        wrapped = (x_mj[self._passive] - x[self._passive] + np.pi) % (2 * np.pi) - np.pi
+        return float(np.max(np.abs(wrapped)))
+
+    def report(self) -> dict[str, object]:
+        """What the run's parameters keep of the engine.
+
+        Its name and integrator, the joint values' source and, on a closed chain, whether it
+        stayed on clic's assembly branch (``branch``: max_gap [rad], left_at [s] or None).
+        """
+        out: dict[str, object] = {"engine": self.engine, "integrator": self.integrator}
+        if self.joints is not None:
+            out["joints"] = self.joints.source or repr(self.joints)
+        if self.robot.closures is not None:
+            out["branch"] = dict(self.branch)
+        return out

@@ -463,7 +463,8 @@ class Simulator:
                   "environment": repr(self.environment) if self.environment is not None else None,
                   "sensors": repr(self.sensors) if self.sensors is not None else None,
                   "actuators": repr(self.actuators), "plant_changes": repr(self.true_plant.changes),
-                  "plant": repr(self.stepped) if self.stepped is not None else None,
+                  "plant": (self.stepped.report() if self.stepped is not None
+                            and hasattr(self.stepped, "report") else None),
                   "plant_events": self.true_plant.events,
                   "wall_time_s": time.perf_counter() - wall}
         return Result(series, np.array(series["theta_plant"][-1], dtype=float), params)
