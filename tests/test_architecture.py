@@ -94,7 +94,7 @@ def test_no_import_cycles():
 LAYERS = (
     ("clic", "clic.errors", "clic.util", "clic.native"),
     ("clic.model",),
-    ("clic.control", "clic.world", "clic.identify"),
+    ("clic.control", "clic.world", "clic.identify", "clic.mujoco"),
     ("clic.sim",),
     ("clic.scenarios",),
     ("clic.studies",),

@@ -315,3 +315,21 @@ def test_the_implied_force_is_the_press_force_the_scenario_asked_for():
     f = implied_force(sc.load_robot(), "P", sc.force, sc.impedance, pressed.q)
     assert f == pytest.approx(PRESS_FORCE, rel=0.05)
     assert f > 0
+
+
+def test_a_plant_with_other_joint_damping_counts_it_in_the_truth():
+    """PlantChanges.damping replaces the URDF's viscous damping: the plant's dynamics use it,
+    and the controller's kv parameters are measured against it."""
+    robot = load_robot("panda")
+    plant = Plant(robot, PlantChanges(damping=1.0, armature=0.1))
+    twin = plant.first
+    q, dq = robot.q_ref, np.linspace(-1.0, 1.0, robot.n)
+    np.testing.assert_allclose(twin.friction(q, dq), 1.0 * dq, atol=EXACT)
+    names = list(robot.full_parameter_names)
+    pi = plant.full_parameters_in(robot, 0.0)
+    kv = [pi[names.index(f"kv_{j}")] for j in robot.joint_names]
+    np.testing.assert_allclose(kv, 1.0, atol=EXACT)
+    assert plant.with_joint_values(damping=2.0).first.damping[0] == 2.0
+    assert "damping" in plant.changes.summary()
+    with pytest.raises(InvalidGainError, match="damping"):
+        PlantChanges(damping=-1.0)

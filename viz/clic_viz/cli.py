@@ -11,12 +11,14 @@ desired q_d (grey), and the path of P (orange). Use Meshcat's Animations panel t
 and scrub. The Meshcat server listens on 127.0.0.1 only and is shut down on exit (Ctrl-C).
 
 With --scenario NAME (clic.scenarios.SCENARIOS: the paper's cases, the five-bar at a
-wall, the Panda on a table, the Panda taking a payload) that scenario is run instead of the
+wall, the Panda on a table, the Panda taking a payload, and the Panda simulated by MuJoCo)
+that scenario is run instead of the
 --case / --robot one, for its own duration by default; its walls are drawn as translucent grey
 boards, and the force arrow then ends at the force frame (the wall pushes on it). The realism
 flags (--noise, --delay, --command-delay, --torque-limit, --rate-limit, --sensor-seed, --coulomb)
 override the scenario's settings (clic.with_realism); when the force sensor's
 reading differs from the true force, it is drawn as a thinner blue arrow beside the true one.
+--engine mujoco has MuJoCo simulate the plant of any of them (docs/mujoco.md).
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ from clic.scenarios.generic import generic_scenario
 from clic.scenarios.paper import paper_case
 from clic.sim.controllers import CONTROLLERS
 from clic.sim.run import run
-from clic.sim.scenario import with_realism
+from clic.sim.scenario import ENGINES, with_engine, with_realism
 from clic.util.files import check_output_file, write_text
 from clic.world.realism import REALISM, Realism
 
@@ -102,6 +104,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scenario", choices=_scenario_names(), default=None, metavar="NAME",
                    help="a named scenario instead of --case / --robot: "
                         + ", ".join(_scenario_names()) + " (its own duration by default)")
+    p.add_argument("--engine", choices=ENGINES, default=None,
+                   help="what simulates the plant: clic (its own RK4 of its model) or mujoco "
+                        "(MuJoCo, the mujoco extra: pip install -e \".[mujoco]\"); default: the "
+                        "scenario's")
     real = p.add_argument_group("realism (override the scenario's; default: keep them)")
     for f in fields(Realism):  # one option per realism setting (clic.world.realism)
         flag, kind = "--" + f.name.replace("_", "-"), f.metadata["kind"]
@@ -132,6 +138,8 @@ def _scenario(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     overrides = {name: getattr(args, name) for name in REALISM if getattr(args, name) is not None}
     if overrides:
         scenario = with_realism(scenario, **overrides)
+    if args.engine is not None:
+        scenario = with_engine(scenario, args.engine)
     return scenario
 
 
@@ -150,8 +158,9 @@ def _run(args: argparse.Namespace) -> int:
     check_meshes(robot)
     duration = args.duration or scenario.duration
     check_frames(duration, args.fps, args.speed)
+    engine = " (the plant simulated by MuJoCo)" if scenario.engine == "mujoco" else ""
     print(f"{scenario.name}: {CONTROLLERS[args.controller].description} at {args.rate:g} Hz, "
-          f"{duration:g} s on {scenario.robot}, force at {scenario.frame}")
+          f"{duration:g} s on {scenario.robot}{engine}, force at {scenario.frame}")
     with progress_bar("simulating") as bar:
         result = run(scenario, args.controller, args.rate, duration=duration, progress=bar,
                      log_every=args.log_every, backend=args.backend)

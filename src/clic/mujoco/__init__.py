@@ -9,7 +9,8 @@ package does not import MuJoCo: its functions raise an OptionalDependencyError n
 extra when it is missing.
 """
 
-from .model import MENAGERIE_PANDA, JointValues, build_model, require
+from .model import MENAGERIE_PANDA, JointValues, MujocoOptions, build_model, require
 from .plant import MujocoPlant
 
-__all__ = ["MENAGERIE_PANDA", "JointValues", "MujocoPlant", "build_model", "require"]
+__all__ = ["MENAGERIE_PANDA", "JointValues", "MujocoOptions", "MujocoPlant", "build_model",
+           "require"]

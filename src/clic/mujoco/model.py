@@ -44,13 +44,15 @@ from ..model.urdf_export import identified_urdf
 from ..util.arguments import positive, positive_gain
 from ..world.environments import Environment, PrescribedForce, Spring, Wall
 
-__all__ = ["CONTACT_IMPEDANCE", "INTEGRATOR", "LOOP_SOLIMP", "LOOP_SOLREF", "MENAGERIE_PANDA", "PROBE_RADIUS",
+__all__ = ["CONTACT_IMPEDANCE", "INTEGRATOR", "INTEGRATORS", "LOOP_SOLIMP", "LOOP_SOLREF",
+           "MENAGERIE_PANDA", "PROBE_RADIUS", "MujocoOptions",
            "BuiltModel", "JointValues", "build_model", "require"]
 
 #: the least principal moment MuJoCo gets, relative to the largest (:func:`_positive_moments`)
 MIN_MOMENT = 1e-9
-#: MuJoCo's integrator by default: RK4, as clic's own plant
+#: MuJoCo's integrator by default: RK4, as clic's own plant; the integrators it has
 INTEGRATOR = "RK4"
+INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
 #: [m] the radius of the sphere at the force frame that touches the world's walls
 PROBE_RADIUS = 0.005
 #: the name of the massless body (and its site) MuJoCo's model gets at the force frame
@@ -99,6 +101,31 @@ class JointValues:
 MENAGERIE_PANDA = JointValues(armature=0.1, damping=1.0,
                               source="MuJoCo Menagerie's franka_emika_panda/panda.xml "
                                      "(armature 0.1, damping 1 on every arm joint)")
+
+
+@dataclass(frozen=True)
+class MujocoOptions:
+    """How MuJoCo simulates a plant (docs/mujoco.md).
+
+    Attributes:
+        joints: joint values replacing the plant's (:data:`MENAGERIE_PANDA`; None: the plant's).
+        integrator: MuJoCo's integrator: ``"RK4"`` (clic's own plant's), ``"Euler"``,
+            ``"implicit"`` or ``"implicitfast"``.
+        friction_damping: [N s/m] the slope of MuJoCo's friction below sliding: its friction
+            rows are a damper up to the cone mu f_n (None: the wall's own damping).
+
+    """
+
+    joints: JointValues | None = None
+    integrator: str = INTEGRATOR
+    friction_damping: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.integrator not in INTEGRATORS:
+            raise InvalidArgumentError(f"integrator={self.integrator!r}: use one of "
+                                       f"{', '.join(INTEGRATORS)}")
+        if self.friction_damping is not None:
+            positive("friction_damping", self.friction_damping)
 
 
 @dataclass
@@ -211,17 +238,16 @@ def _set_linear(joint: Any, attr: str, value: float) -> None:
         setattr(joint, attr, value)
 
 
-def build_model(robot: Robot, *, timestep: float, integrator: str = INTEGRATOR,
-                joints: JointValues | None = None, coulomb: NDArray[np.float64] | None = None,
+def build_model(robot: Robot, *, timestep: float, options: MujocoOptions | None = None,
+                coulomb: NDArray[np.float64] | None = None,
                 environment: Environment | None = None, frame: str | None = None) -> BuiltModel:
     """The MuJoCo model of ``robot`` (module docstring).
 
     Args:
         robot: the plant's robot (its inertias, damping and armature are the plant's).
         timestep: [s] MuJoCo's step.
-        integrator: MuJoCo's integrator: ``"RK4"``, ``"Euler"``, ``"implicit"`` or
-            ``"implicitfast"``.
-        joints: joint values replacing the plant's (:data:`MENAGERIE_PANDA`).
+        options: the integrator, joint values replacing the plant's, the friction's slope
+            (:class:`MujocoOptions`; None: the defaults).
         coulomb: [N m] per independent joint, the plant's Coulomb friction level, set as
             MuJoCo's ``frictionloss`` (None: the robot's own ``<dynamics friction>``).
         environment: the world (walls become planes, prescribed forces are applied by the
@@ -230,28 +256,29 @@ def build_model(robot: Robot, *, timestep: float, integrator: str = INTEGRATOR,
 
     Raises:
         OptionalDependencyError: without MuJoCo.
-        InvalidArgumentError: for an unknown integrator, an environment without a frame, a
-            spring, or a joint MuJoCo does not have.
+        InvalidArgumentError: for an environment without a frame, a spring, or a joint MuJoCo
+            does not have.
 
     """
     mujoco = require()
     timestep = positive("timestep", timestep)
+    options = options or MujocoOptions()
     integrators = {"RK4": mujoco.mjtIntegrator.mjINT_RK4,
                    "Euler": mujoco.mjtIntegrator.mjINT_EULER,
                    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
                    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}
-    if integrator not in integrators:
-        raise InvalidArgumentError(f"integrator={integrator!r}: use one of "
-                                   f"{', '.join(integrators)}")
     if environment is not None and frame is None:
         raise InvalidArgumentError("an environment acts at a frame: pass frame=...")
     spec = mujoco.MjSpec.from_string(_mujoco_urdf(robot))
     spec.option.timestep = timestep
-    spec.option.integrator = integrators[integrator]
+    spec.option.integrator = integrators[options.integrator]
     spec.option.gravity = np.asarray(robot.model.gravity.linear, dtype=float)
+    # the elliptic cone keeps the normal force one row of its own, whose stiffness is the
+    # wall's (module docstring); the pyramidal one spreads it over 2 (condim - 1) edges
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     desc, pm = robot.description, robot.model
     n = robot.n
-    values = joints or JointValues()
+    values = options.joints or JointValues()
     tree_v = {pm.names[j]: pm.joints[j].idx_v for j in range(1, pm.njoints)}
     independent_names = list(robot.joint_names)
 
@@ -324,7 +351,7 @@ def build_model(robot: Robot, *, timestep: float, integrator: str = INTEGRATOR,
         probe_link = PROBE_BODY
         if walls:
             probe.add_geom(name="clic_probe", type=mujoco.mjtGeom.mjGEOM_SPHERE,
-                           size=[PROBE_RADIUS, 0, 0], contype=2, conaffinity=0, mass=0.0,
+                           size=[PROBE_RADIUS, 0, 0], contype=0, conaffinity=0, mass=0.0,
                            density=0.0)
     for k, wall in enumerate(walls):
         normal = np.asarray(wall.normal, dtype=float)
@@ -332,26 +359,23 @@ def build_model(robot: Robot, *, timestep: float, integrator: str = INTEGRATOR,
         spec.worldbody.add_geom(name=f"clic_wall_{k}", type=mujoco.mjtGeom.mjGEOM_PLANE,
                                 size=[0, 0, 0.01],
                                 pos=np.asarray(wall.point, dtype=float) - PROBE_RADIUS * normal,
-                                quat=_quat_from_z(normal), contype=0, conaffinity=2)
+                                quat=_quat_from_z(normal), contype=0, conaffinity=0)
+        # an explicit pair: the probe and this wall only, with the wall's own parameters
+        spec.add_pair(name=f"clic_contact_{k}", geomname1="clic_probe",
+                      geomname2=f"clic_wall_{k}", condim=3 if wall.mu > 0 else 1,
+                      friction=[wall.mu, wall.mu, 0.005, 0.0001, 0.0001])
     mjmodel = spec.compile()
     if walls:
         # the direct solref in N/m through the probe body's inverse weight (module docstring)
-        probe_body = mjmodel.body(probe_link).id
-        w = float(mjmodel.body_invweight0[probe_body, 0])
+        w = float(mjmodel.body_invweight0[mjmodel.body(probe_link).id, 0])
         d = CONTACT_IMPEDANCE
         for k, wall in enumerate(walls):
-            gid = mjmodel.geom(f"clic_wall_{k}").id
-            mjmodel.geom_solref[gid] = [-wall.stiffness * w, -wall.damping * w]
-            mjmodel.geom_solimp[gid] = [d, d, 0.001, 0.5, 2.0]
-            mjmodel.geom_condim[gid] = 3 if wall.mu > 0 else 1
-            mjmodel.geom_friction[gid] = [wall.mu, 0.005, 0.0001]
-        pid = mjmodel.geom("clic_probe").id
-        mjmodel.geom_solref[pid] = mjmodel.geom_solref[mjmodel.geom("clic_wall_0").id]
-        mjmodel.geom_solimp[pid] = [d, d, 0.001, 0.5, 2.0]
-        mjmodel.geom_condim[pid] = 1
-        mjmodel.geom_friction[pid] = [0.0, 0.005, 0.0001]
-        # geom-pair parameters mix by max (condim, friction) and a weighted mean (solref),
-        # with equal solmix the mean of the two, which are equal: the wall's
+            pid = mjmodel.pair(f"clic_contact_{k}").id
+            mjmodel.pair_solref[pid] = [-wall.stiffness * w, -wall.damping * w]
+            mjmodel.pair_solimp[pid] = [d, d, 0.001, 0.5, 2.0]
+            b_t = (wall.damping if options.friction_damping is None
+                   else options.friction_damping)
+            mjmodel.pair_solreffriction[pid] = [-1.0, -b_t * w]
     joint_ids = {mjmodel.joint(i).name: i for i in range(mjmodel.njnt)}
     names = [pm.names[j] for j in range(1, pm.njoints)]
     qpos = np.array([mjmodel.jnt_qposadr[joint_ids[nm]] for nm in names], dtype=np.intp)

@@ -30,7 +30,7 @@ from ..model.state import Robot
 from ..world.environments import Environment
 from ..world.plant import Plant
 from ..world.stepped import Observation
-from .model import INTEGRATOR, BuiltModel, JointValues, build_model, require
+from .model import BuiltModel, MujocoOptions, build_model, require
 
 __all__ = ["BRANCH_TOL", "MujocoPlant"]
 
@@ -45,9 +45,9 @@ class MujocoPlant:
         plant: clic's plant (a Robot, or a Plant with its changes: armature, Coulomb friction,
             a payload attached from t = 0, scaled inertias). It is the twin the parameter
             error is measured against; MuJoCo gets the same links and joints.
-        joints: joint values replacing the plant's in MuJoCo and in the twin
-            (:data:`~clic.mujoco.model.MENAGERIE_PANDA`).
-        integrator: MuJoCo's integrator (default RK4, as clic's own plant).
+        options: how MuJoCo simulates it (:class:`~clic.mujoco.model.MujocoOptions`: joint
+            values replacing the plant's, in MuJoCo and in the twin, such as
+            :data:`~clic.mujoco.model.MENAGERIE_PANDA`; the integrator; the friction's slope).
 
     Raises:
         OptionalDependencyError: without MuJoCo.
@@ -56,11 +56,12 @@ class MujocoPlant:
 
     """
 
-    def __init__(self, plant: Robot | Plant, joints: JointValues | None = None,
-                 integrator: str = INTEGRATOR) -> None:
+    def __init__(self, plant: Robot | Plant, options: MujocoOptions | None = None) -> None:
         mujoco = require()
         self._mj = mujoco
         twin = Plant.of(plant)
+        options = options or MujocoOptions()
+        joints = options.joints
         if joints is not None:
             twin = twin.with_joint_values(armature=joints.armature, damping=joints.damping)
         if len(twin.phases) > 1:
@@ -69,7 +70,7 @@ class MujocoPlant:
                 f"t = {twin.events[0]:g} s): attach it from t = 0, or use clic's own plant")
         self.twin = twin
         self.robot: Robot = twin.first
-        self.joints, self.integrator = joints, integrator
+        self.options = options
         self.engine = f"mujoco {mujoco.__version__}"
         self.built: BuiltModel | None = None
         n = self.robot.n
@@ -90,13 +91,12 @@ class MujocoPlant:
         self.branch: dict[str, float | None] = {"max_gap": 0.0, "left_at": None}
 
     def __repr__(self) -> str:
-        extra = f", joints={self.joints.source or self.joints}" if self.joints else ""
-        return f"MujocoPlant({self.robot.name!r}, {self.engine}, {self.integrator}{extra})"
+        return f"MujocoPlant({self.robot.name!r}, {self.engine}, {self.options})"
 
     def bind(self, environment: Environment | None, frame: str | None, dt: float,
              substeps: int) -> None:
         """Build MuJoCo's model with the environment at ``frame``, dt / substeps per step."""
-        self.built = build_model(self.robot, timestep=dt / substeps, integrator=self.integrator,
+        self.built = build_model(self.robot, timestep=dt / substeps, options=self.options,
                                  coulomb=self._coulomb, environment=environment, frame=frame)
         self.data = self._mj.MjData(self.built.model)
         self.dt, self.substeps = float(dt), int(substeps)
@@ -243,9 +243,11 @@ class MujocoPlant:
         Its name and integrator, the joint values' source and, on a closed chain, whether it
         stayed on clic's assembly branch (``branch``: max_gap [rad], left_at [s] or None).
         """
-        out: dict[str, object] = {"engine": self.engine, "integrator": self.integrator}
-        if self.joints is not None:
-            out["joints"] = self.joints.source or repr(self.joints)
+        opts = self.options
+        out: dict[str, object] = {"engine": self.engine, "integrator": opts.integrator,
+                                  "friction_damping": opts.friction_damping}
+        if opts.joints is not None:
+            out["joints"] = opts.joints.source or repr(opts.joints)
         if self.robot.closures is not None:
             out["branch"] = dict(self.branch)
         return out

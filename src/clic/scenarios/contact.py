@@ -177,7 +177,7 @@ def design_lag(dt: float) -> float:
     return dt * (DESIGN_DELAY + 0.5) + 1.0 / (2.0 * np.pi * cutoff)
 
 
-def panda_surface() -> Scenario:
+def panda_surface(armature: bool = False) -> Scenario:
     """Panda presses its tool on a compliant table (3e4 N/m, mu = 0.2) and slides along x.
 
     Home: Franka's "ready" posture PANDA_READY (tool pointing down). The target is Cartesian
@@ -194,9 +194,10 @@ def panda_surface() -> Scenario:
     :func:`_press_and_slide`, pressing PRESS_FORCE with the Cartesian target; the drives
     limited to the URDF effort; 10 s. (With the joint target of earlier versions any sensor
     effect made the contact diverge within 0.5 s: Md = diag M is 0.0067 kg m^2 on joint 7.)
+    ``armature``: the model has armature columns (for a plant with rotor inertia).
     """
     sc = generic_scenario("panda", duration=10.0, excitation="none", home=PANDA_READY,
-                          gamma=PAPER_GAMMA)
+                          gamma=PAPER_GAMMA, armature=armature)
     robot = sc.load_robot()
     frame = sc.frame or "panda_hand_tcp"
     k_lin, k_rot = FRANKA_STIFFNESS

@@ -22,7 +22,7 @@ from ..errors import UnknownNameError
 from ..model.description import load_robot
 from ..model.regressor import Parametrisation
 from ..model.state import Robot
-from ..mujoco.model import JointValues
+from ..mujoco.model import MujocoOptions
 from ..world.drives import Actuators
 from ..world.plant import Plant, PlantChanges
 from ..world.profiles import ForceProfile
@@ -67,8 +67,8 @@ class Scenario:
             ``impedance``); its impedance error is what the runs log as e.
         engine: what simulates the plant: ``"clic"`` (its own RK4 of its model) or
             ``"mujoco"`` (:class:`~clic.mujoco.plant.MujocoPlant`, the ``mujoco`` extra);
-            engine_joints: the MuJoCo plant's joint values
-            (:class:`~clic.mujoco.model.JointValues`, None: the plant's).
+            engine_options: how MuJoCo simulates it (:class:`~clic.mujoco.model.MujocoOptions`,
+            None: the defaults).
 
     """
 
@@ -92,7 +92,7 @@ class Scenario:
     guard: DivergenceGuard | None = DEFAULT_GUARD
     cartesian: CartesianImpedance | None = None
     engine: str = "clic"
-    engine_joints: JointValues | None = None
+    engine_options: MujocoOptions | None = None
 
     def __post_init__(self) -> None:
         if self.engine not in ENGINES:
@@ -104,7 +104,7 @@ class Scenario:
         if self.engine == "mujoco":
             from ..mujoco.plant import MujocoPlant
 
-            return MujocoPlant(plant, joints=self.engine_joints)
+            return MujocoPlant(plant, self.engine_options)
         return plant
 
     def load_robot(self) -> Robot:
@@ -160,10 +160,12 @@ def with_realism(scenario: Scenario, **settings: object) -> Scenario:
     return dataclasses.replace(scenario, sensors=sens, actuators=act, changes=changes)
 
 
-def with_engine(scenario: Scenario, engine: str, joints: JointValues | None = None) -> Scenario:
+def with_engine(scenario: Scenario, engine: str, options: MujocoOptions | None = None
+                ) -> Scenario:
     """``scenario`` with its plant simulated by ``engine`` (one of :data:`ENGINES`).
 
-    ``joints``: the MuJoCo plant's joint values (None keeps the scenario's).
+    ``options``: how MuJoCo simulates it (None keeps the scenario's).
     """
     return dataclasses.replace(scenario, engine=engine,
-                               engine_joints=scenario.engine_joints if joints is None else joints)
+                               engine_options=scenario.engine_options if options is None
+                               else options)
