@@ -22,6 +22,8 @@ turns that into a :class:`~clic.errors.SimulationError` instead of going on from
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -59,6 +61,9 @@ class MujocoPlant:
     def __init__(self, plant: Robot | Plant, options: MujocoOptions | None = None) -> None:
         mujoco = require()
         self._mj = mujoco
+        # the warnings MuJoCo raises before it resets a state it cannot integrate
+        self._bad = tuple((kind[7:].lower(), int(getattr(mujoco.mjtWarning, kind)))
+                          for kind in ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL"))
         twin = Plant.of(plant)
         options = options or MujocoOptions()
         joints = options.joints
@@ -100,6 +105,9 @@ class MujocoPlant:
                                  coulomb=self._coulomb, environment=environment, frame=frame)
         self.data = self._mj.MjData(self.built.model)
         self.dt, self.substeps = float(dt), int(substeps)
+        self._force_at: tuple[float, NDArray[np.float64]] = (float("nan"), np.zeros(3))
+        #: [s] the wall time spent in observe and step (MuJoCo and this class), for clic-bench
+        self.seconds = {"observe": 0.0, "step": 0.0}
         nv = self.built.model.nv
         self._jacp, self._jacr = np.zeros((3, nv)), np.zeros((3, nv))
         self._force6 = np.zeros(6)
@@ -148,11 +156,14 @@ class MujocoPlant:
         return out
 
     def _prescribed(self, t: float) -> NDArray[np.float64]:
-        b = self._model()
-        f = np.zeros(3)
-        for part in b.prescribed:
-            f += np.asarray(part.force(t, np.zeros(3), np.zeros(3)), dtype=float)
-        return f
+        """The forces of time at t (the last value kept: observe and step ask twice)."""
+        if self._force_at[0] != t:
+            b = self._model()
+            f = np.zeros(3)
+            for part in b.prescribed:
+                f += np.asarray(part.force(t, np.zeros(3), np.zeros(3)), dtype=float)
+            self._force_at = (t, f)
+        return self._force_at[1]
 
     def _apply(self, t: float, u: NDArray[np.float64]) -> None:
         b, d = self._model(), self.data
@@ -162,20 +173,19 @@ class MujocoPlant:
             d.xfrc_applied[b.probe_body, :3] = self._prescribed(t)
 
     def _check(self, t: float) -> None:
-        mj = self._mj
-        for kind in ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL"):
-            warning = self.data.warning[int(getattr(mj.mjtWarning, kind))]
-            if warning.number > 0:
+        warnings = self.data.warning
+        for kind, index in self._bad:
+            if warnings[index].number > 0:
                 raise SimulationError(
-                    f"MuJoCo's state became non-finite ({kind[7:].lower()}, at its step "
-                    f"{warning.lastinfo}); MuJoCo would reset it", time=t)
+                    f"MuJoCo's state became non-finite ({kind}, at its step "
+                    f"{warnings[index].lastinfo}); MuJoCo would reset it", time=t)
 
     def observe(self, t: float, u: NDArray[np.float64] | None) -> Observation:
         """What the robot feels now (module docstring); ddq with u acting if u is given."""
+        start = time.perf_counter()
         b, d, mj = self._model(), self.data, self._mj
         self._apply(t, np.zeros(self._n) if u is None else np.asarray(u, dtype=float))
         mj.mj_forward(b.model, d)
-        self._check(t)
         S = self.robot.tangent_map(self.state()[0]) if self.robot.closures is not None else None
         tau_tree = np.zeros(b.model.nv)
         f_e = np.zeros(3)
@@ -202,11 +212,13 @@ class MujocoPlant:
         tau_v = self.to_tree(tau_tree)
         tau_e = tau_v[self.robot.description.independent] if S is None else S.T @ tau_v
         ddq = None if u is None else d.qacc[b.independent].copy()
+        self.seconds["observe"] += time.perf_counter() - start
         return Observation(tau_e, f_e, p, v, ddq)
 
     def step(self, t: float, u: NDArray[np.float64]) -> tuple[NDArray[np.float64],
                                                              NDArray[np.float64]]:
         """Hold u over one control period from t (``substeps`` MuJoCo steps)."""
+        start = time.perf_counter()
         b, d, mj = self._model(), self.data, self._mj
         h = self.dt / self.substeps
         u = np.asarray(u, dtype=float)
@@ -214,6 +226,7 @@ class MujocoPlant:
             self._apply(t + (j + 0.5) * h, u)  # a force of time held at its midpoint value
             mj.mj_step(b.model, d)
         self._check(t)
+        self.seconds["step"] += time.perf_counter() - start
         if self.robot.closures is not None:
             gap = self.branch_gap()
             if gap > self.branch["max_gap"]:
@@ -245,7 +258,8 @@ class MujocoPlant:
         """
         opts = self.options
         out: dict[str, object] = {"engine": self.engine, "integrator": opts.integrator,
-                                  "friction_damping": opts.friction_damping}
+                                  "friction_damping": opts.friction_damping,
+                                  "seconds": dict(self.seconds)}
         if opts.joints is not None:
             out["joints"] = opts.joints.source or repr(opts.joints)
         if self.robot.closures is not None:

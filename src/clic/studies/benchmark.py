@@ -201,6 +201,21 @@ def run_benchmarks(reps: int = 3000, sim_duration: float = 18.0, python: bool = 
     surface = get("panda_surface")
     _, out["panda_surface"] = _sim(surface, 1000, surface.duration, "native")
     log(f"panda_surface done: {out['panda_surface']['realtime_factor']:.1f}x")
+    # MuJoCo's plant with the compiled controller (the Python loop), when the extra is here
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:
+        log("panda_mujoco skipped: no mujoco (pip install -e \".[mujoco]\")")
+    else:
+        engine = get("panda_mujoco")
+        res_mj, out["panda_mujoco"] = _sim(engine, 1000, engine.duration, "native")
+        seconds = res_mj.params["plant"]["seconds"]
+        ticks = engine.duration * 1000
+        out["panda_mujoco"].update(
+            mujoco_us_per_tick=(seconds["observe"] + seconds["step"]) / ticks * 1e6,
+            observe_us_per_tick=seconds["observe"] / ticks * 1e6,
+            step_us_per_tick=seconds["step"] / ticks * 1e6)
+        log(f"panda_mujoco done: {out['panda_mujoco']['realtime_factor']:.1f}x")
     # where the time goes: the paper's loop and Panda's, against their floors
     out["budget_case1"] = {**budget(case1), "floor_us": floor}
     out["budget_panda_surface"] = {**budget(surface), "floor_us": pfloor}
@@ -296,6 +311,12 @@ TARGETS: tuple[tuple[str, str, str, str | None, str, tuple[str, float] | None], 
      "realtime_factor", None, "{:.1f}x", (">=", 40.0)),
     ("panda_surface at 1 kHz: real-time factor", "panda_surface", "realtime_factor", None,
      "{:.1f}x", (">=", 20.0)),
+    ("panda_mujoco (MuJoCo's plant, compiled controller) at 1 kHz: real-time factor",
+     "panda_mujoco", "realtime_factor", None, "{:.1f}x", (">=", 10.0)),
+    ("panda_mujoco: a tick [us]", "panda_mujoco",
+     "us_per_tick", None, "{:.0f}", None),
+    ("panda_mujoco: MuJoCo's plant per tick [us]", "panda_mujoco", "mujoco_us_per_tick", None,
+     "{:.0f}", None),
 )
 
 
