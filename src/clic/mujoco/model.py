@@ -14,16 +14,21 @@
   points, ``connect`` for a revolute or spherical cut, ``weld`` for a fixed one, near-hard
   (:data:`LOOP_SOLREF`, :data:`LOOP_SOLIMP`);
 * **no actuator**: the torque is applied through ``qfrc_applied`` on the independent joints;
-* **the environment** (:class:`Contact`): a sphere of :data:`PROBE_RADIUS` at the force frame,
-  the one geom that collides, and a plane per wall, shifted by the radius so that contact starts
-  where clic's wall starts it (the frame on the surface).
+* **the environment**: a sphere of :data:`PROBE_RADIUS` on a massless body at the force frame
+  and a plane per wall, shifted by the radius so that contact starts where clic's wall starts it
+  (the frame on the surface); they touch through an explicit pair, the only contact there is.
 
-The contact (docs/mujoco.md): MuJoCo's soft constraint with impedance d gives, along the
-normal, m a = (1 - d) F - d m (b v + k d r) with aref = -b v - k d r and k = -solref[0] / d^2,
-b = -solref[1] / d (the direct form). With a small constant d (:data:`CONTACT_IMPEDANCE`) it is a
-penalty spring, f = -(K r + B v) - d F, when solref = (-K w, -B w), w the inverse weight MuJoCo
-gives the probe's body: the wall's stiffness K [N/m] and damping B [N s/m], as in clic.
-The tangential rows are MuJoCo's (its cone, mu the wall's), not clic's regularised Coulomb.
+The contact (docs/mujoco.md): MuJoCo's soft constraint with impedance d resolves the normal
+force f = (aref - a0) / (A + R), R = (1 - d) / d w, with aref = -b v - k d r, k = -solref[0] /
+d^2 and b = -solref[1] / d (the direct form). With a small constant d (:data:`CONTACT_IMPEDANCE`)
+R dominates and f = -(K r + B v) - d F when solref = (-K w, -B w), w the inverse weight MuJoCo
+gives the probe's body (its estimate of A): a penalty spring with the wall's stiffness K [N/m]
+and damping B [N s/m], as clic's (a Hunt-Crossley wall linearised at 1 mm,
+:meth:`~clic.world.environments.Wall.linearised`). The cone is elliptic, so that the normal
+force is one row. The tangential rows are MuJoCo's: a damper up to the cone mu f_n, by default
+with the contact's own damping (MuJoCo's default, ``MujocoOptions.friction_damping`` sets it).
+A stiffer damper overloads the soft cone at sliding speed, and MuJoCo's projection onto it then
+raises the normal force (docs/mujoco.md).
 """
 
 from __future__ import annotations
@@ -112,7 +117,8 @@ class MujocoOptions:
         integrator: MuJoCo's integrator: ``"RK4"`` (clic's own plant's), ``"Euler"``,
             ``"implicit"`` or ``"implicitfast"``.
         friction_damping: [N s/m] the slope of MuJoCo's friction below sliding: its friction
-            rows are a damper up to the cone mu f_n (None: the wall's own damping).
+            rows are a damper up to the cone mu f_n (None: MuJoCo's default, the contact's own
+            damping).
 
     """
 
@@ -371,11 +377,11 @@ def build_model(robot: Robot, *, timestep: float, options: MujocoOptions | None 
         d = CONTACT_IMPEDANCE
         for k, wall in enumerate(walls):
             pid = mjmodel.pair(f"clic_contact_{k}").id
-            mjmodel.pair_solref[pid] = [-wall.stiffness * w, -wall.damping * w]
+            stiffness, damping = wall.linearised()
+            mjmodel.pair_solref[pid] = [-stiffness * w, -damping * w]
             mjmodel.pair_solimp[pid] = [d, d, 0.001, 0.5, 2.0]
-            b_t = (wall.damping if options.friction_damping is None
-                   else options.friction_damping)
-            mjmodel.pair_solreffriction[pid] = [-1.0, -b_t * w]
+            if options.friction_damping is not None:  # else MuJoCo's default: solref's
+                mjmodel.pair_solreffriction[pid] = [-1.0, -options.friction_damping * w]
     joint_ids = {mjmodel.joint(i).name: i for i in range(mjmodel.njnt)}
     names = [pm.names[j] for j in range(1, pm.njoints)]
     qpos = np.array([mjmodel.jnt_qposadr[joint_ids[nm]] for nm in names], dtype=np.intp)

@@ -19,14 +19,8 @@ from ..sim.scenario import Scenario, with_engine, with_realism
 from .contact import panda_surface
 from .generic import generic_scenario
 
-__all__ = ["SURFACE_FRICTION_DAMPING", "SURFACE_REALISM", "panda_mujoco", "panda_mujoco_surface"]
+__all__ = ["SURFACE_REALISM", "panda_mujoco", "panda_mujoco_surface"]
 
-#: [N s/m] the slope of MuJoCo's table friction below sliding. MuJoCo's friction rows are a
-#: damper up to the cone mu f_n; at the press force (5 N, mu 0.2) this one slides above
-#: 3.3 mm/s. Measured with the realism on (docs/mujoco.md): 100 and 300 keep the contact for
-#: the whole run, 1000 (clic's own law's slope at 5 N) loses it in 24 % of the ticks, and the
-#: table's normal damping (9000) makes the loop diverge at 2 s
-SURFACE_FRICTION_DAMPING = 300.0
 #: panda_mujoco_surface's realism (clic.world.realism): a real arm's sensors, delay and drives
 SURFACE_REALISM = {"noise": 1.0, "delay": 1, "rate_limit": 1000.0, "torque_limit": "urdf"}
 
@@ -42,5 +36,4 @@ def panda_mujoco_surface() -> Scenario:
     """The Panda's Cartesian contact task on a MuJoCo table (module docstring)."""
     sc = with_realism(panda_surface(armature=True), **SURFACE_REALISM)  # type: ignore[arg-type]
     return with_engine(dataclasses.replace(sc, name="panda_mujoco_surface"), "mujoco",
-                       MujocoOptions(joints=MENAGERIE_PANDA,
-                                     friction_damping=SURFACE_FRICTION_DAMPING))
+                       MujocoOptions(joints=MENAGERIE_PANDA))

@@ -46,7 +46,12 @@ from ..model.dynamics import Dynamics
 from ..model.state import Robot, singular_inertia_message
 from ..util.arguments import all_finite, as_vector, positive, whole
 from ..world.drives import ActuatorChain, Actuators
-from ..world.environments import KERNEL_ENVIRONMENTS, Environment, as_environment
+from ..world.environments import (
+    KERNEL_ENVIRONMENTS,
+    LINEARISATION_DEPTH,
+    Environment,
+    as_environment,
+)
 from ..world.plant import Plant, PlantTruth
 from ..world.profiles import ForceProfile
 from ..world.sensors import MeasurementChain, Sensors
@@ -65,7 +70,7 @@ DEFAULT_GUARD = DivergenceGuard()
 MAX_SUBSTEPS = 1000
 #: [m] the least penetration at which a Hunt-Crossley wall's stiffness is taken (it is zero at
 #: the surface for an exponent above 1)
-WALL_DEPTH = 1e-3
+WALL_DEPTH = LINEARISATION_DEPTH
 
 
 class Simulator:

@@ -122,6 +122,11 @@ class PrescribedForce(Environment):
         return sample_forces(self.profile, t)
 
 
+#: [m] the penetration at which a Hunt-Crossley wall is linearised (:meth:`Wall.linearised`):
+#: its stiffness for the simulator's step rule, and its stiffness and damping for MuJoCo
+LINEARISATION_DEPTH = 1e-3
+
+
 @dataclass(frozen=True)
 class Wall(Environment):
     """A unilateral compliant plane: it pushes, it never pulls.
@@ -206,6 +211,19 @@ class Wall(Environment):
         if not np.all(np.isfinite(f)):
             raise wall_overflow(self.stiffness, delta)
         return f
+
+    def linearised(self, depth: float = LINEARISATION_DEPTH) -> tuple[float, float]:
+        """([N/m], [N s/m]) the normal law's stiffness and damping at penetration ``depth``.
+
+        Kelvin-Voigt: k and d. Hunt-Crossley: d f_n / d delta = k e delta^(e - 1) and
+        d delta^e, at ``depth`` (default :data:`LINEARISATION_DEPTH`): what a linear contact
+        (an integrator's step rule, MuJoCo's soft constraint) can take of it.
+        """
+        if self.law == "kelvin_voigt":
+            return float(self.stiffness), float(self.damping)
+        e = self.exponent
+        return (float(self.stiffness * e * depth ** (e - 1.0)),
+                float(self.damping * depth ** e))
 
     @property
     def walls(self) -> tuple[Wall, ...]:
