@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -18,12 +19,13 @@ mujoco = pytest.importorskip("mujoco")
 from clic import load_robot  # noqa: E402
 from clic.cli.validate import mujoco_loop_checks  # noqa: E402
 from clic.errors import (  # noqa: E402
+    BranchWarning,
     InvalidArgumentError,
     InvalidGainError,
     SimulationError,
     UnknownNameError,
 )
-from clic.mujoco import MENAGERIE_PANDA, MujocoOptions, MujocoPlant  # noqa: E402
+from clic.mujoco import MujocoOptions, MujocoPlant  # noqa: E402
 from clic.mujoco.validation import dynamics_checks  # noqa: E402
 from clic.scenarios import get  # noqa: E402
 from clic.scenarios.generic import generic_scenario  # noqa: E402
@@ -35,6 +37,9 @@ from tolerances import EXACT  # noqa: E402
 
 #: [rad] CLIC with a prescribed force in both loops over 1 s (measured 1.5e-15; 1.4e-11 in 3 s)
 FORCE_LOOP_TOL = 1e-9
+#: [rad] the same plant through MuJoCo's own MJCF text, which prints its numbers rounded
+#: (measured 1.6e-7 over 1 s)
+MJCF_TOL = 1e-5
 #: the table's static force against K r (the probe's inverse weight is MuJoCo's estimate of
 #: the inverse mass at the contact; measured 0.2 %)
 TABLE_STIFFNESS_RTOL = 0.01
@@ -53,7 +58,9 @@ def test_mujoco_reads_the_same_dynamics_from_the_urdf(name: str) -> None:
 @pytest.mark.parametrize("name", ["panda", "five_bar"])
 def test_computed_torque_in_both_loops_agrees(name: str) -> None:
     robot = load_robot(name)
-    rows, notes = mujoco_loop_checks(name, robot, [])
+    with warnings.catch_warnings():  # the reference posture's run leaves the branch: noted
+        warnings.simplefilter("ignore", BranchWarning)
+        rows, notes = mujoco_loop_checks(name, robot, [])
     assert all(r.passed for r in rows), rows
     if robot.closures is not None:  # from its flat reference posture (a fold) MuJoCo leaves
         assert "left clic's assembly branch" in notes[0]
@@ -68,7 +75,8 @@ def test_a_prescribed_force_is_applied_at_the_frame() -> None:
 
 
 def test_the_paper_case_leaves_the_assembly_branch_and_says_so() -> None:
-    result = run(with_engine(get("paper1"), "mujoco"), "clic", duration=0.2)
+    with pytest.warns(BranchWarning, match="left clic's assembly branch"):
+        result = run(with_engine(get("paper1"), "mujoco"), "clic", duration=0.2)
     branch = result.params["plant"]["branch"]
     assert branch["left_at"] is not None and branch["max_gap"] > 0.1
 
@@ -107,8 +115,11 @@ def test_clic_learns_the_menagerie_panda() -> None:
     m = result.params["metrics"]
     assert m["theta_rel_error"] <= THETA_TARGET
     assert m["e_max_last2s"] <= ERROR_TARGET * m["u_peak"]
-    assert result.params["plant"]["joints"] == MENAGERIE_PANDA.source
+    assert "armature=0.1" in result.params["plant_changes"]
     assert result.params["unmodelled"] == []  # the armature and damping are in its columns
+    # clic's own plant with the same changes: the same physics, the same learning
+    ours = run(with_engine(get("panda_mujoco"), "clic"), "clic")
+    assert ours.params["metrics"]["theta_rel_error"] <= THETA_TARGET
 
 
 def test_the_surface_task_holds_its_contact_on_a_mujoco_table() -> None:
@@ -136,8 +147,13 @@ def test_bad_mujoco_input_is_refused_by_name() -> None:
         MujocoOptions(friction_damping=-1.0)
     robot = load_robot("panda")
     late = Plant(robot, PlantChanges(payload=Payload(1.0, "panda_hand_tcp", t_on=1.0)))
-    with pytest.raises(InvalidArgumentError, match="t = 1"):
+    with pytest.raises(InvalidArgumentError, match="attached at t = 1"):
         MujocoPlant(late)
+    removed = Plant(robot, PlantChanges(payload=Payload(1.0, "panda_hand_tcp", t_off=2.0)))
+    with pytest.raises(InvalidArgumentError, match="removed at t = 2"):
+        MujocoPlant(removed)
+    with pytest.raises(InvalidGainError, match="friction='viscous'"):
+        Plant(load_robot("panda", friction="none"), PlantChanges(damping=1.0))
     plant = MujocoPlant(robot)
     with pytest.raises(InvalidArgumentError, match="bind"):
         plant.observe(0.0, None)
@@ -147,7 +163,9 @@ def test_bad_mujoco_input_is_refused_by_name() -> None:
         dataclasses.replace(get("paper1"), engine="bullet")
 
 
-def test_a_non_finite_state_stops_the_run_instead_of_a_silent_reset() -> None:
+def test_a_non_finite_state_stops_the_run_instead_of_a_silent_reset(tmp_path, monkeypatch
+                                                                     ) -> None:
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its warning to MUJOCO_LOG.TXT here
     robot = load_robot("panda")
     plant = MujocoPlant(robot)
     plant.bind(None, None, 1e-3, 1)
@@ -166,3 +184,56 @@ def test_without_mujoco_the_error_names_the_extra() -> None:
                          timeout=120)
     assert out.returncode == 0, out.stderr
     assert '.[mujoco]' in out.stdout
+
+
+@pytest.mark.parametrize("frame", ["panda_hand_tcp", "panda_joint7", "panda_link5"])
+def test_the_force_frame_is_where_clics_is(frame: str) -> None:
+    """The probe body's site and centre of mass (where xfrc_applied acts) on clic's frame,
+    for a fixed link, a joint frame and a link frame."""
+    robot = load_robot("panda")
+    plant = MujocoPlant(robot)
+    plant.bind(None, frame, 1e-3, 1)
+    q = robot.q_ref + 0.3
+    plant.reset(q, np.zeros(robot.n))
+    b = plant.built
+    ours = robot.frame_position(q, robot.frame_id(frame))
+    np.testing.assert_allclose(plant.data.site_xpos[b.probe_site], ours, atol=EXACT)
+    np.testing.assert_allclose(plant.data.xipos[b.probe_body], ours, atol=EXACT)
+
+
+def _mjcf_of(robot, tmp_path, rename: dict[str, str] | None = None, motor: bool = False):  # type: ignore[no-untyped-def]
+    """The robot's own MuJoCo model written as an MJCF file (joints renamed, a motor added)."""
+    plant = MujocoPlant(robot)
+    plant.bind(None, None, 1e-3, 1)
+    xml = plant.built.xml
+    for old, new in (rename or {}).items():
+        xml = xml.replace(f'name="{old}"', f'name="{new}"')
+    if motor:
+        first = (rename or {}).get(robot.joint_names[0], robot.joint_names[0])
+        xml = xml.replace("</mujoco>", f'<actuator><motor joint="{first}"/></actuator></mujoco>')
+    path = tmp_path / "robot.xml"
+    path.write_text(xml)
+    return path
+
+
+def test_an_mjcf_file_with_a_joint_map_is_the_same_plant(tmp_path) -> None:
+    robot = load_robot("panda")
+    rename = {name: f"j{k}" for k, name in enumerate(robot.joint_names, start=1)}
+    path = _mjcf_of(robot, tmp_path, rename, motor=True)
+    sc = generic_scenario("panda", duration=1.0)
+    ours = run(with_engine(sc, "mujoco"), "clic")
+    theirs = run(with_engine(sc, "mujoco", MujocoOptions(mjcf=str(path), joint_map=rename)),
+                 "clic")
+    np.testing.assert_allclose(theirs.series["q"], ours.series["q"], atol=MJCF_TOL)
+    with pytest.raises(InvalidArgumentError, match="joint_map"):
+        run(with_engine(sc, "mujoco", MujocoOptions(mjcf=str(path))), "clic", duration=0.01)
+    with pytest.raises(InvalidArgumentError, match="no such file"):
+        MujocoOptions(mjcf=str(tmp_path / "missing.xml"))
+
+
+def test_an_mjcf_file_gives_the_twin_its_joint_values(tmp_path) -> None:
+    robot = load_robot("panda")
+    path = _mjcf_of(Plant(robot, PlantChanges(armature=0.1, damping=1.0)).first, tmp_path)
+    plant = MujocoPlant(robot, MujocoOptions(mjcf=str(path)))
+    np.testing.assert_allclose(plant.twin.first.model.armature, 0.1, atol=EXACT)
+    np.testing.assert_allclose(plant.twin.first.damping, 1.0, atol=EXACT)

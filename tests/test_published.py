@@ -131,7 +131,7 @@ def test_the_plants_own_model_explains_its_log(coulomb_run, tmp_path) -> None:
         truth.predict(robot, filtered)
 
 
-def test_clic_identify_compares_a_published_model(coulomb_run, tmp_path) -> None:
+def test_clic_identify_compares_a_published_model(coulomb_run, tmp_path, capsys) -> None:
     robot, log = coulomb_run
     path = tmp_path / "log.npz"
     np.savez(path, t=log.t, q=log.q, dq=log.dq, tau=log.tau, tau_e=log.tau_e,
@@ -147,8 +147,10 @@ def test_clic_identify_compares_a_published_model(coulomb_run, tmp_path) -> None
     assert rms[name] < TRUTH_RATIO * rms["the URDF (panda) as loaded"]
     assert name in (out / "identification.md").read_text()
     # a model of another robot is refused before the log is read
+    capsys.readouterr()
     assert identify_main([str(tmp_path / "nothing.npz"), "--robot", "panda", "--compare",
                           "gaz2019", "--out", str(out)]) == 2
+    assert "--without panda_hand" in capsys.readouterr().err
 
 
 def test_bad_published_models_are_refused_by_name(tmp_path) -> None:
@@ -173,6 +175,12 @@ def test_bad_published_models_are_refused_by_name(tmp_path) -> None:
     bad = json.loads(json.dumps(good))
     bad["friction"]["phi2"] = [5.0] * 6
     cases.append((bad, ShapeError, "'phi2'"))
+    bad = json.loads(json.dumps(good))
+    bad["friction"]["joints"] = "panda_joint1"
+    cases.append((bad, InvalidArgumentError, "list of joint names"))
+    bad = json.loads(json.dumps(good))
+    bad["friction"]["joints"][1] = bad["friction"]["joints"][0]
+    cases.append((bad, InvalidArgumentError, "twice"))
     bad = json.loads(json.dumps(good))
     bad["links"]["panda_link1"]["com"] = [0.0, "x", 0.0]
     cases.append((bad, InvalidArgumentError, "'com'"))

@@ -54,7 +54,7 @@ def test_merged_and_locked_links_and_closures_keep_the_model(tmp_path) -> None:
     assert back.closures is not None
 
 
-def test_what_a_urdf_cannot_hold_is_refused_or_dropped_by_name(tmp_path) -> None:
+def test_what_a_urdf_cannot_hold_is_refused_or_dropped_by_name(tmp_path, capsys) -> None:
     robot = load_robot("panda", without=["panda_hand"], friction="viscous+offset", armature=True)
     pi = robot.pi.copy()
     pi[-2 * robot.n:] = 0.05  # offsets and armature
@@ -67,3 +67,4 @@ def test_what_a_urdf_cannot_hold_is_refused_or_dropped_by_name(tmp_path) -> None
     assert np.all(back.description.offset == 0) and np.all(back.description.armature == 0)
     # the CLI asks for the consistent fit, whose links it writes
     assert identify_main([str(tmp_path / "log.npz"), "--urdf", "--out", str(tmp_path)]) == 2
+    assert "add --consistent" in capsys.readouterr().err

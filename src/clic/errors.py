@@ -42,6 +42,10 @@ class ClicWarning(UserWarning):
     """Base class of the warnings clic gives (the programs print them as one line each)."""
 
 
+class BranchWarning(ClicWarning):
+    """Another engine's closed chain left the assembly branch clic's closure solves for."""
+
+
 class FloatingBaseWarning(ClicWarning):
     """A robot that looks floating-base (legged, mobile) is loaded fixed-base, as clic does."""
 

@@ -183,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
                            without=args.without)
         published = [load_published(m) for m in args.compare]
         for model in published:  # refused before the log is read
-            model.full_parameters(robot)
+            model.check(robot)
         dyn = resolve(args.backend).dynamics(robot)
         log, prep = _load(args.log, robot, args.rate, args.topic)
         if args.validate:

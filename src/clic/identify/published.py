@@ -105,6 +105,16 @@ class PublishedModel:
             pi[10 * j:10 * j + 10] = pin.Inertia(mass, com, inertia).toDynamicParameters()
         return pi
 
+    def check(self, robot: Robot) -> None:
+        """Refuse a robot the model cannot be measured on, before any log is read.
+
+        Raises:
+            InvalidArgumentError: for other bodies, or a friction joint the robot does not have.
+
+        """
+        self.full_parameters(robot)
+        self.friction(np.zeros(robot.n), list(robot.joint_names))
+
     def theta(self, robot: Robot) -> NDArray[np.float64]:
         """The model's base parameters on ``robot`` (joint terms 0)."""
         return robot.base.B @ self.full_parameters(robot)
@@ -199,9 +209,15 @@ def load_published(model: str | os.PathLike[str]) -> PublishedModel:
         law = fr.get("law") if isinstance(fr, dict) else None
         if law not in LAWS:
             raise InvalidArgumentError(f"{where}: 'law' is {law!r}; use one of {', '.join(LAWS)}")
-        joints = tuple(str(j) for j in fr.get("joints", []))
-        if not joints:
-            raise InvalidArgumentError(f"{where}: no 'joints' (the joints the law acts on)")
+        listed = fr.get("joints")
+        if not isinstance(listed, list) or not listed or \
+                not all(isinstance(j, str) for j in listed):
+            raise InvalidArgumentError(f"{where}: 'joints' must be a list of joint names (the "
+                                       "joints the law acts on)")
+        twice = sorted({j for j in listed if listed.count(j) > 1})
+        if twice:
+            raise InvalidArgumentError(f"{where}: 'joints' names {', '.join(twice)} twice")
+        joints = tuple(listed)
         coefficients = {k: _array(fr, k, (len(joints),), where) for k in LAWS[law]}
     return PublishedModel(name=str(doc.get("name", Path(path).stem)),
                           source=str(doc.get("source", "")), robot=str(doc.get("robot", "?")),

@@ -88,6 +88,8 @@ class UrdfDocument:
     joints: dict[str, str]  # joint name -> URDF joint type
     constraints: list[ConstraintSpec] = field(default_factory=list)
     actuated: list[str] = field(default_factory=list)
+    #: the ``<constraint>`` elements as written (``xml`` has none: urdfdom does not know them)
+    constraint_xml: list[str] = field(default_factory=list)
     floating: str | None = None  # why the robot looks floating-base (None: it does not)
 
 
@@ -315,7 +317,10 @@ def parse_urdf(source: str | os.PathLike[str], *, is_xml: bool = False) -> UrdfD
                 actuated.append(jname)
     floating = floating_base_reason(root, path, closed=bool(constraints))
     # urdfdom does not know <constraint>; drop it from the text handed to Pinocchio.
+    constraint_xml = []
     for el in root.findall("constraint"):
+        el.tail = None
+        constraint_xml.append(etree.tostring(el, encoding="unicode"))
         root.remove(el)
     xml = etree.tostring(root, encoding="unicode")
     return UrdfDocument(
@@ -326,6 +331,7 @@ def parse_urdf(source: str | os.PathLike[str], *, is_xml: bool = False) -> UrdfD
         joints=joints,
         constraints=constraints,
         actuated=actuated,
+        constraint_xml=constraint_xml,
         floating=floating,
     )
 

@@ -23,10 +23,10 @@ import numpy as np
 import pinocchio as pin
 from lxml import etree
 
-from ..errors import InvalidArgumentError, UrdfError
-from ..util.files import read_regular, write_text
+from ..errors import InvalidArgumentError
+from ..util.files import write_text
 from .description import RobotModel
-from .urdf import MAX_URDF_BYTES, SAFE_PARSER
+from .urdf import SAFE_PARSER
 
 __all__ = ["identified_urdf", "write_urdf"]
 
@@ -69,15 +69,8 @@ def identified_urdf(description: RobotModel, drop: bool = False) -> str:
             "parameters with load_robot(..., parameters=)")
     model = description.model
     root = etree.fromstring(description.doc.xml.encode(), SAFE_PARSER)
-    if description.doc.constraints and description.doc.path is not None:
-        # the text handed to Pinocchio has no <constraint> (urdfdom does not know it): the
-        # source's, for the loops that remain
-        source = etree.fromstring(read_regular(description.doc.path, "URDF file",
-                                               MAX_URDF_BYTES, UrdfError), SAFE_PARSER)
-        kept = {c.name for c in description.doc.constraints}
-        for el in source.findall("constraint"):
-            if el.get("name") in kept:
-                root.append(el)
+    for text in description.doc.constraint_xml:  # the loops, as the source wrote them
+        root.append(etree.fromstring(text.encode(), SAFE_PARSER))
     links = {el.get("name"): el for el in root.findall("link")}
     for j in range(1, model.njoints):
         bodies = [f for f in model.frames if f.type == pin.FrameType.BODY and f.parentJoint == j]

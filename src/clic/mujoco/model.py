@@ -10,8 +10,9 @@
   (``frictionloss``, MuJoCo's own Coulomb friction, a constraint) are the plant's
   (:class:`JointValues` overrides them), their limits off as in clic's plant, gravity the
   model's;
-* **the loops**: each ``<constraint>`` becomes an equality between two sites at its cut
-  points, ``connect`` for a revolute or spherical cut, ``weld`` for a fixed one, near-hard
+* **the loops**: each ``<constraint>`` becomes equalities between sites at its cut points:
+  ``connect`` for a spherical cut, two ``connect`` on its axis for a revolute one (LOOP_LEVER
+  apart, as clic's closure holds it), ``weld`` for a fixed one, near-hard
   (:data:`LOOP_SOLREF`, :data:`LOOP_SOLIMP`);
 * **no actuator**: the torque is applied through ``qfrc_applied`` on the independent joints;
 * **the environment**: a sphere of :data:`PROBE_RADIUS` on a massless body at the force frame
@@ -34,6 +35,7 @@ raises the normal force (docs/mujoco.md).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from types import ModuleType
 from typing import Any
 
@@ -49,7 +51,7 @@ from ..model.urdf_export import identified_urdf
 from ..util.arguments import positive, positive_gain
 from ..world.environments import Environment, PrescribedForce, Spring, Wall
 
-__all__ = ["CONTACT_IMPEDANCE", "INTEGRATOR", "INTEGRATORS", "LOOP_SOLIMP", "LOOP_SOLREF",
+__all__ = ["CONTACT_IMPEDANCE", "INTEGRATOR", "INTEGRATORS", "mjcf_model", "LOOP_SOLIMP", "LOOP_SOLREF",
            "MENAGERIE_PANDA", "PROBE_RADIUS", "MujocoOptions",
            "BuiltModel", "JointValues", "build_model", "require"]
 
@@ -68,6 +70,8 @@ CONTACT_IMPEDANCE = 1e-3
 #: the loops' equalities: a time constant of two steps (MuJoCo's least, refsafe) and an
 #: impedance near 1 (near-hard)
 LOOP_SOLREF = (0.0, 1.0)  # 0: twice the timestep, filled in at build time
+#: [m] the second point of a revolute cut along its axis (clic's closure's lever)
+LOOP_LEVER = 0.1
 LOOP_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
 
 
@@ -119,14 +123,30 @@ class MujocoOptions:
         friction_damping: [N s/m] the slope of MuJoCo's friction below sliding: its friction
             rows are a damper up to the cone mu f_n (None: MuJoCo's default, the contact's own
             damping).
+        mjcf: an MJCF file to simulate instead of the robot's URDF (:func:`mjcf_model`; None:
+            the URDF read by MuJoCo); joint_map: clic's joint names to the file's (None: the
+            same names).
 
     """
 
     joints: JointValues | None = None
     integrator: str = INTEGRATOR
     friction_damping: float | None = None
+    mjcf: str | None = None
+    joint_map: dict[str, str] | None = None
 
     def __post_init__(self) -> None:
+        if self.mjcf is not None:
+            path = Path(self.mjcf)
+            if not path.is_file():
+                raise InvalidArgumentError(f"mjcf={self.mjcf!r}: no such file")
+            object.__setattr__(self, "mjcf", str(path))
+        if self.joint_map is not None and not (
+                isinstance(self.joint_map, dict)
+                and all(isinstance(k, str) and isinstance(v, str)
+                        for k, v in self.joint_map.items())):
+            raise InvalidArgumentError("joint_map must map clic's joint names to the MJCF "
+                                       "file's (a dict of str to str)")
         if self.integrator not in INTEGRATORS:
             raise InvalidArgumentError(f"integrator={self.integrator!r}: use one of "
                                        f"{', '.join(INTEGRATORS)}")
@@ -212,25 +232,18 @@ def _quat_from_z(normal: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def _frame_on_link(robot: Robot, frame: str) -> tuple[str, pin.SE3]:
-    """The URDF link carrying Pinocchio frame ``frame`` and the frame's pose on that link."""
+    """The URDF link carrying Pinocchio frame ``frame`` and the frame's pose on that link.
+
+    The link is the first body of the frame's joint (its child link, which MuJoCo keeps as a
+    body); both placements are relative to that joint.
+    """
     model = robot.model
-    fid = robot.frame_id(frame)
-    f = model.frames[fid]
-    bodies = {fr.name: fr for fr in model.frames if fr.type == pin.FrameType.BODY}
-    if f.name in bodies:
-        return f.name, pin.SE3.Identity()
-    link = f
-    while link.name not in bodies and link.parentFrame != fid:
-        nxt = model.frames[link.parentFrame]
-        if nxt is link or link.parentFrame == 0 and link.name not in bodies:
-            break
-        link = nxt
-    if link.name not in bodies:  # a frame on the joint itself: its child link
-        child = [fr for fr in bodies.values() if fr.parentJoint == f.parentJoint]
-        if not child:
-            raise UnknownNameError(f"frame {frame!r} is on no link MuJoCo keeps as a body")
-        link = child[0]
-    return link.name, link.placement.actInv(f.placement)
+    f = model.frames[robot.frame_id(frame)]
+    bodies = [fr for fr in model.frames
+              if fr.type == pin.FrameType.BODY and fr.parentJoint == f.parentJoint]
+    if not bodies:
+        raise UnknownNameError(f"frame {frame!r} is on no link MuJoCo keeps as a body")
+    return bodies[0].name, bodies[0].placement.actInv(f.placement)
 
 
 def _set_linear(joint: Any, attr: str, value: float) -> None:
@@ -244,16 +257,20 @@ def _set_linear(joint: Any, attr: str, value: float) -> None:
         setattr(joint, attr, value)
 
 
+_INTEGRATORS = {"RK4": "mjINT_RK4", "Euler": "mjINT_EULER", "implicit": "mjINT_IMPLICIT",
+                "implicitfast": "mjINT_IMPLICITFAST"}
+
+
 def build_model(robot: Robot, *, timestep: float, options: MujocoOptions | None = None,
                 coulomb: NDArray[np.float64] | None = None,
                 environment: Environment | None = None, frame: str | None = None) -> BuiltModel:
-    """The MuJoCo model of ``robot`` (module docstring).
+    """The MuJoCo model of ``robot`` (module docstring), or of ``options.mjcf``'s file.
 
     Args:
         robot: the plant's robot (its inertias, damping and armature are the plant's).
         timestep: [s] MuJoCo's step.
-        options: the integrator, joint values replacing the plant's, the friction's slope
-            (:class:`MujocoOptions`; None: the defaults).
+        options: the integrator, joint values replacing the plant's, the friction's slope, an
+            MJCF file (:class:`MujocoOptions`; None: the defaults).
         coulomb: [N m] per independent joint, the plant's Coulomb friction level, set as
             MuJoCo's ``frictionloss`` (None: the robot's own ``<dynamics friction>``).
         environment: the world (walls become planes, prescribed forces are applied by the
@@ -269,68 +286,133 @@ def build_model(robot: Robot, *, timestep: float, options: MujocoOptions | None 
     mujoco = require()
     timestep = positive("timestep", timestep)
     options = options or MujocoOptions()
-    integrators = {"RK4": mujoco.mjtIntegrator.mjINT_RK4,
-                   "Euler": mujoco.mjtIntegrator.mjINT_EULER,
-                   "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
-                   "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}
     if environment is not None and frame is None:
         raise InvalidArgumentError("an environment acts at a frame: pass frame=...")
+    if options.mjcf is not None:
+        return mjcf_model(robot, timestep=timestep, options=options, environment=environment,
+                          frame=frame)
     spec = mujoco.MjSpec.from_string(_mujoco_urdf(robot))
-    spec.option.timestep = timestep
-    spec.option.integrator = integrators[options.integrator]
     spec.option.gravity = np.asarray(robot.model.gravity.linear, dtype=float)
-    # the elliptic cone keeps the normal force one row of its own, whose stiffness is the
-    # wall's (module docstring); the pyramidal one spreads it over 2 (condim - 1) edges
-    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     desc, pm = robot.description, robot.model
-    n = robot.n
-    values = options.joints or JointValues()
+    names = {pm.names[j]: pm.names[j] for j in range(1, pm.njoints)}
+    _set_joints(spec, robot, names, options.joints, coulomb, own=True)
+    solref = (2.0 * timestep, LOOP_SOLREF[1])
+    for c in desc.doc.constraints:
+        # a revolute cut holds two points on its axis (clic's closure does the same: 5 rows),
+        # a spherical one a point, a fixed one the frames
+        points = [0.0, LOOP_LEVER] if c.type == "revolute" else [0.0]
+        for k, lever in enumerate(points):
+            for side, link, xyz, rpy, axis in (
+                    ("a", c.parent, c.parent_xyz, c.parent_rpy, c.parent_axis),
+                    ("b", c.child, c.child_xyz, c.child_rpy, c.child_axis)):
+                body = spec.body(link)
+                if body is None:
+                    raise InvalidArgumentError(f"{robot.name}: constraint {c.name!r} is on link "
+                                               f"{link!r}, which MuJoCo's model does not have")
+                rot = pin.Quaternion(pin.rpy.rpyToMatrix(*np.asarray(rpy, dtype=float)))
+                pos = np.asarray(xyz, dtype=float) + lever * np.asarray(axis, dtype=float)
+                body.add_site(name=f"{c.name}_{side}{k}", pos=pos,
+                              quat=[rot.w, rot.x, rot.y, rot.z])
+            kind = mujoco.mjtEq.mjEQ_WELD if c.type == "fixed" else mujoco.mjtEq.mjEQ_CONNECT
+            spec.add_equality(name=f"{c.name}_{k}", type=kind, objtype=mujoco.mjtObj.mjOBJ_SITE,
+                              name1=f"{c.name}_a{k}", name2=f"{c.name}_b{k}",
+                              solref=list(solref), solimp=list(LOOP_SOLIMP))
+    probe = None if frame is None else _frame_on_link(robot, frame)
+    return _finish(spec, robot, names, timestep, options, environment, probe)
+
+
+def mjcf_model(robot: Robot, *, timestep: float, options: MujocoOptions,
+               environment: Environment | None = None, frame: str | None = None) -> BuiltModel:
+    """MuJoCo's model of ``options.mjcf``, a file of the same robot, mapped onto ``robot``.
+
+    The file's own bodies, joints, equalities, contacts and joint values stay (``options.joints``
+    replaces the latter); its actuators and keyframes are removed, since the torque is applied
+    through ``qfrc_applied``. ``options.joint_map`` names the file's joint for each of clic's
+    tree joints (default: the same name). The force frame is put on the body of the file's joint
+    that moves it, at clic's pose relative to that joint: :class:`~clic.mujoco.plant.MujocoPlant`
+    checks that it lands where clic's frame is.
+
+    Raises:
+        InvalidArgumentError: for a file MuJoCo cannot compile, or a joint of the robot the map
+            does not find in it (lists the file's joints).
+
+    """
+    mujoco = require()
+    try:
+        spec = mujoco.MjSpec.from_file(str(options.mjcf))
+    except ValueError as exc:
+        raise InvalidArgumentError(f"{options.mjcf}: MuJoCo cannot read it ({exc})") from None
+    for actuator in list(spec.actuators):
+        spec.delete(actuator)
+    for key in list(spec.keys):
+        spec.delete(key)
+    pm = robot.model
+    mapping = options.joint_map or {}
+    names = {pm.names[j]: mapping.get(pm.names[j], pm.names[j]) for j in range(1, pm.njoints)}
+    _set_joints(spec, robot, names, options.joints, None, own=False)
+    probe = None
+    if frame is not None:
+        f = pm.frames[robot.frame_id(frame)]
+        joint = spec.joint(names[pm.names[f.parentJoint]]) if f.parentJoint > 0 else None
+        body = joint.parent.name if joint is not None else "world"
+        probe = (body, f.placement)
+    return _finish(spec, robot, names, timestep, options, environment, probe)
+
+
+def _set_joints(spec: Any, robot: Robot, names: dict[str, str], values: JointValues | None,
+                coulomb: NDArray[np.float64] | None, own: bool) -> None:
+    """Map clic's tree joints onto the spec's, limits off, joint values set.
+
+    ``own``: the spec is clic's URDF, whose joints take the plant's values (else the file's
+    stay); ``values`` override either on the independent joints.
+    """
+    mujoco = require()
+    desc, pm, n = robot.description, robot.model, robot.n
+    values = values or JointValues()
     tree_v = {pm.names[j]: pm.joints[j].idx_v for j in range(1, pm.njoints)}
     independent_names = list(robot.joint_names)
 
     def per_joint(name: str, value: ArrayLike | None) -> NDArray[np.float64] | None:
         return None if value is None else positive_gain(name, value, n, allow_zero=True)
 
-    arm = per_joint("armature", values.armature)
-    damp = per_joint("damping", values.damping)
-    loss = per_joint("frictionloss", values.frictionloss)
-    if loss is None and coulomb is not None:
-        loss = np.asarray(coulomb, dtype=float)
-    found = set()
-    for joint in spec.joints:
-        v = tree_v.get(joint.name)
-        if v is None:
-            continue
-        found.add(joint.name)
-        joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
-        own = {"armature": desc.armature[v], "damping": desc.damping[v],
-               "frictionloss": desc.coulomb[v]}
-        if joint.name in independent_names:
-            i = independent_names.index(joint.name)
-            for attr, override in (("armature", arm), ("damping", damp),
-                                   ("frictionloss", loss)):
-                if override is not None:
-                    own[attr] = override[i]
-        for attr, value in own.items():
-            _set_linear(joint, attr, float(value))
-    missing = sorted(set(tree_v) - found)
+    overrides = {"armature": per_joint("armature", values.armature),
+                 "damping": per_joint("damping", values.damping),
+                 "frictionloss": per_joint("frictionloss", values.frictionloss)}
+    if overrides["frictionloss"] is None and coulomb is not None:
+        overrides["frictionloss"] = np.asarray(coulomb, dtype=float)
+    by_name = {joint.name: joint for joint in spec.joints}
+    missing = sorted(clic for clic, theirs in names.items() if theirs not in by_name)
     if missing:
-        raise InvalidArgumentError(f"{robot.name}: MuJoCo's model has no joint {missing}")
-    solref = (2.0 * timestep, LOOP_SOLREF[1])
-    for c in desc.doc.constraints:
-        for side, link, xyz, rpy in (("a", c.parent, c.parent_xyz, c.parent_rpy),
-                                     ("b", c.child, c.child_xyz, c.child_rpy)):
-            body = spec.body(link)
-            if body is None:
-                raise InvalidArgumentError(f"{robot.name}: constraint {c.name!r} is on link "
-                                           f"{link!r}, which MuJoCo's model does not have")
-            rot = pin.Quaternion(pin.rpy.rpyToMatrix(*np.asarray(rpy, dtype=float)))
-            body.add_site(name=f"{c.name}_{side}", pos=np.asarray(xyz, dtype=float),
-                          quat=[rot.w, rot.x, rot.y, rot.z])
-        kind = mujoco.mjtEq.mjEQ_WELD if c.type == "fixed" else mujoco.mjtEq.mjEQ_CONNECT
-        spec.add_equality(name=c.name, type=kind, objtype=mujoco.mjtObj.mjOBJ_SITE,
-                          name1=f"{c.name}_a", name2=f"{c.name}_b", solref=list(solref),
-                          solimp=list(LOOP_SOLIMP))
+        raise InvalidArgumentError(
+            f"{robot.name}: MuJoCo's model has no joint for {missing} (its joints: "
+            f"{', '.join(sorted(by_name))}); give MujocoOptions(joint_map={{clic's: its}})")
+    for clic_name, theirs in names.items():
+        joint, v = by_name[theirs], tree_v[clic_name]
+        joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
+        value = ({"armature": desc.armature[v], "damping": desc.damping[v],
+                  "frictionloss": desc.coulomb[v]} if own else {})
+        if clic_name in independent_names:
+            i = independent_names.index(clic_name)
+            value.update({attr: o[i] for attr, o in overrides.items() if o is not None})
+        for attr, x in value.items():
+            _set_linear(joint, attr, float(x))
+
+
+def _finish(spec: Any, robot: Robot, names: dict[str, str], timestep: float,
+            options: MujocoOptions, environment: Environment | None,
+            probe_on: tuple[str, pin.SE3] | None) -> BuiltModel:
+    """The world's environment added to ``spec``, compiled, and the coordinates mapped.
+
+    ``names``: clic's tree joint -> the spec's; ``probe_on``: the body the force frame is on
+    and its pose there (None: no frame).
+    """
+    mujoco = require()
+    spec.option.timestep = timestep
+    spec.option.integrator = getattr(mujoco.mjtIntegrator, _INTEGRATORS[options.integrator])
+    # the elliptic cone keeps the normal force one row of its own, whose stiffness is the
+    # wall's (module docstring); the pyramidal one spreads it over 2 (condim - 1) edges
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    pm = robot.model
     walls: list[Wall] = []
     prescribed: list[PrescribedForce] = []
     for part in (environment.parts if environment is not None else ()):
@@ -345,14 +427,17 @@ def build_model(robot: Robot, *, timestep: float, options: MujocoOptions | None 
             raise InvalidArgumentError(f"{type(part).__name__} has no MuJoCo counterpart: the "
                                        "MuJoCo plant takes walls and prescribed forces")
     probe_link = None
-    if frame is not None:
+    if probe_on is not None:
         # a massless body at the frame: MuJoCo applies xfrc_applied at a body's centre of mass,
         # which for it is the frame's point, at every stage of its integrator
-        link, pose = _frame_on_link(robot, frame)
+        link, pose = probe_on
         rot = pin.Quaternion(pose.rotation)
-        probe = spec.body(link).add_body(name=PROBE_BODY, pos=np.asarray(pose.translation,
+        parent = spec.worldbody if link == "world" else spec.body(link)
+        probe = parent.add_body(name=PROBE_BODY, pos=np.asarray(pose.translation,
                                                                           dtype=float),
-                                         quat=[rot.w, rot.x, rot.y, rot.z], mass=0.0)
+                                         quat=[rot.w, rot.x, rot.y, rot.z], mass=0.0,
+                                         ipos=np.zeros(3), iquat=[1.0, 0.0, 0.0, 0.0],
+                                         explicitinertial=True)
         probe.add_site(name=PROBE_BODY)
         probe_link = PROBE_BODY
         if walls:
@@ -377,15 +462,16 @@ def build_model(robot: Robot, *, timestep: float, options: MujocoOptions | None 
         d = CONTACT_IMPEDANCE
         for k, wall in enumerate(walls):
             pid = mjmodel.pair(f"clic_contact_{k}").id
-            stiffness, damping = wall.linearised()
+            stiffness, damping = wall.linearised(secant=True)
             mjmodel.pair_solref[pid] = [-stiffness * w, -damping * w]
             mjmodel.pair_solimp[pid] = [d, d, 0.001, 0.5, 2.0]
             if options.friction_damping is not None:  # else MuJoCo's default: solref's
                 mjmodel.pair_solreffriction[pid] = [-1.0, -options.friction_damping * w]
     joint_ids = {mjmodel.joint(i).name: i for i in range(mjmodel.njnt)}
-    names = [pm.names[j] for j in range(1, pm.njoints)]
-    qpos = np.array([mjmodel.jnt_qposadr[joint_ids[nm]] for nm in names], dtype=np.intp)
-    dof = np.array([mjmodel.jnt_dofadr[joint_ids[nm]] for nm in names], dtype=np.intp)
+    tree = [names[pm.names[j]] for j in range(1, pm.njoints)]
+    independent_names = [names[nm] for nm in robot.joint_names]
+    qpos = np.array([mjmodel.jnt_qposadr[joint_ids[nm]] for nm in tree], dtype=np.intp)
+    dof = np.array([mjmodel.jnt_dofadr[joint_ids[nm]] for nm in tree], dtype=np.intp)
     independent = np.array([mjmodel.jnt_dofadr[joint_ids[nm]] for nm in independent_names],
                            dtype=np.intp)
     independent_qpos = np.array([mjmodel.jnt_qposadr[joint_ids[nm]] for nm in independent_names],

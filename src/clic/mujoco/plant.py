@@ -3,7 +3,7 @@
 :class:`MujocoPlant` meets the :class:`~clic.world.stepped.SteppedPlant` protocol, so the
 :class:`~clic.sim.simulator.Simulator` takes it in place of its own plant::
 
-    plant = MujocoPlant(Plant(load_robot("panda")), joints=MENAGERIE_PANDA)
+    plant = MujocoPlant(Plant(load_robot("panda"), PlantChanges(armature=0.1, damping=1.0)))
     Simulator(plant, controller, target, wall, "panda_hand_tcp").run(q0, dq0, 10.0)
 
 Per control tick the torque u is held over ``substeps`` MuJoCo steps, applied through
@@ -22,22 +22,37 @@ turns that into a :class:`~clic.errors.SimulationError` instead of going on from
 
 from __future__ import annotations
 
+import dataclasses
 import time
+import warnings
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..errors import InvalidArgumentError, SimulationError
+from ..errors import BranchWarning, InvalidArgumentError, SimulationError
 from ..model.state import Robot
 from ..world.environments import Environment
 from ..world.plant import Plant
 from ..world.stepped import Observation
-from .model import BuiltModel, MujocoOptions, build_model, require
+from .model import BuiltModel, MujocoOptions, build_model, mjcf_model, require
 
-__all__ = ["BRANCH_TOL", "MujocoPlant"]
+__all__ = ["BRANCH_TOL", "FRAME_TOL", "MujocoPlant"]
 
 #: [rad] a passive joint this far from clic's assembly says MuJoCo left the assembly branch
 BRANCH_TOL = 0.01
+#: [m] how far an MJCF file's force frame may land from clic's
+FRAME_TOL = 1e-6
+
+
+def _with_file_joints(twin: Plant, options: MujocoOptions) -> Plant:
+    """The twin with an MJCF file's joint values (armature, damping, dry friction)."""
+    robot = twin.first
+    built = mjcf_model(robot, timestep=1e-3, options=options)
+    m, idx = built.model, built.independent
+    damping = (np.asarray(m.dof_damping)[idx] if robot.description.terms.has("viscous")
+               else None)
+    return twin.with_joint_values(armature=np.asarray(m.dof_armature)[idx], damping=damping,
+                                  coulomb=np.asarray(m.dof_frictionloss)[idx])
 
 
 class MujocoPlant:
@@ -66,13 +81,23 @@ class MujocoPlant:
                           for kind in ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL"))
         twin = Plant.of(plant)
         options = options or MujocoOptions()
-        joints = options.joints
-        if joints is not None:
-            twin = twin.with_joint_values(armature=joints.armature, damping=joints.damping)
         if len(twin.phases) > 1:
+            pl = twin.changes.payload
+            what = ("attached at" if pl is not None and pl.t_on > 0 else "removed at")
             raise InvalidArgumentError(
-                "the MuJoCo plant cannot change during a run (a payload attached at "
-                f"t = {twin.events[0]:g} s): attach it from t = 0, or use clic's own plant")
+                f"the MuJoCo plant cannot change during a run (a payload {what} "
+                f"t = {twin.events[0]:g} s): keep it for the whole run, or use clic's own plant")
+        joints = options.joints
+        if options.mjcf is None:
+            # the twin carries the joint values, and MuJoCo's model is built from the twin
+            if joints is not None:
+                twin = twin.with_joint_values(armature=joints.armature, damping=joints.damping,
+                                              coulomb=joints.frictionloss)
+            self._build_options = dataclasses.replace(options, joints=None)
+        else:
+            # the file's joint values (with the overrides) are the twin's
+            twin = _with_file_joints(twin, options)
+            self._build_options = options
         self.twin = twin
         self.robot: Robot = twin.first
         self.options = options
@@ -101,7 +126,7 @@ class MujocoPlant:
     def bind(self, environment: Environment | None, frame: str | None, dt: float,
              substeps: int) -> None:
         """Build MuJoCo's model with the environment at ``frame``, dt / substeps per step."""
-        self.built = build_model(self.robot, timestep=dt / substeps, options=self.options,
+        self.built = build_model(self.robot, timestep=dt / substeps, options=self._build_options,
                                  coulomb=self._coulomb, environment=environment, frame=frame)
         self.data = self._mj.MjData(self.built.model)
         self.dt, self.substeps = float(dt), int(substeps)
@@ -111,6 +136,22 @@ class MujocoPlant:
         nv = self.built.model.nv
         self._jacp, self._jacr = np.zeros((3, nv)), np.zeros((3, nv))
         self._force6 = np.zeros(6)
+        if self.options.mjcf is not None and frame is not None:
+            self._check_frame(frame)
+
+    def _check_frame(self, frame: str) -> None:
+        """Refuse an MJCF file whose force frame does not land where clic's frame is."""
+        q = self.robot.q_ref
+        self.reset(q, np.zeros(self._n))
+        b = self._model()
+        theirs = self.data.site_xpos[b.probe_site]
+        ours = self.robot.frame_position(q, self.robot.frame_id(frame))
+        gap = float(np.linalg.norm(theirs - ours))
+        if gap > FRAME_TOL:
+            raise InvalidArgumentError(
+                f"{self.options.mjcf}: the frame {frame!r} lands {gap:.3g} m from clic's at the "
+                "reference posture: the file's joint frames are not the URDF's (check "
+                "joint_map, or the file's body and joint poses)")
 
     def _model(self) -> BuiltModel:
         if self.built is None:
@@ -177,7 +218,7 @@ class MujocoPlant:
         for kind, index in self._bad:
             if warnings[index].number > 0:
                 raise SimulationError(
-                    f"MuJoCo's state became non-finite ({kind}, at its step "
+                    f"MuJoCo's state became non-finite ({kind}, at its degree of freedom "
                     f"{warnings[index].lastinfo}); MuJoCo would reset it", time=t)
 
     def observe(self, t: float, u: NDArray[np.float64] | None) -> Observation:
@@ -233,6 +274,11 @@ class MujocoPlant:
                 self.branch["max_gap"] = gap
             if gap > BRANCH_TOL and self.branch["left_at"] is None:
                 self.branch["left_at"] = t + self.dt
+                warnings.warn(BranchWarning(
+                    f"MuJoCo left clic's assembly branch at t = {t + self.dt:g} s (passive "
+                    f"joints {gap:.3g} rad from it): from now on its state is another posture "
+                    "of the mechanism than the one clic's model, sensors and guard assume "
+                    "(docs/mujoco.md)"), stacklevel=2)
         return self.state()
 
     def branch_gap(self) -> float:

@@ -77,6 +77,8 @@ def dynamics_checks(robot: Robot, count: int = 20, seed: int = 1) -> list[Check]
             Check(f"g of {where}", "MuJoCo qfrc_bias (dq = 0)", gaps["g"], DYNAMICS_TOL),
             Check(f"C dq of {where}", "MuJoCo qfrc_bias - g", gaps["C dq"], DYNAMICS_TOL)]
     if robot.closures is not None:
+        if near_fold == count:  # nothing compared: the row must not pass
+            gaps["ddq"] = float("nan")
         rows.append(Check(f"closed-chain ddq ({near_fold} of {count} near a fold left out)",
                           "MuJoCo, loops as soft equalities",
                           gaps["ddq"], CLOSED_ACC_TOL))

@@ -16,6 +16,7 @@ import dataclasses
 
 from ..mujoco.model import MENAGERIE_PANDA, MujocoOptions
 from ..sim.scenario import Scenario, with_engine, with_realism
+from ..world.plant import PlantChanges
 from .contact import panda_surface
 from .generic import generic_scenario
 
@@ -25,15 +26,25 @@ __all__ = ["SURFACE_REALISM", "panda_mujoco", "panda_mujoco_surface"]
 SURFACE_REALISM = {"noise": 1.0, "delay": 1, "rate_limit": 1000.0, "torque_limit": "urdf"}
 
 
+def _menagerie(sc: Scenario) -> Scenario:
+    """``sc``'s plant with Menagerie's joint values, as a change of the plant.
+
+    Both engines (``with_engine(sc, "clic")`` too) then simulate the same physics.
+    """
+    changes = sc.changes or PlantChanges()
+    return dataclasses.replace(sc, changes=dataclasses.replace(
+        changes, armature=MENAGERIE_PANDA.armature, damping=MENAGERIE_PANDA.damping))
+
+
 def panda_mujoco() -> Scenario:
     """The generic Panda task (10 s) on MuJoCo's Menagerie-like Panda (module docstring)."""
     sc = generic_scenario("panda", duration=10.0, armature=True)
-    return with_engine(dataclasses.replace(sc, name="panda_mujoco"), "mujoco",
-                       MujocoOptions(joints=MENAGERIE_PANDA))
+    return with_engine(_menagerie(dataclasses.replace(sc, name="panda_mujoco")), "mujoco",
+                       MujocoOptions())
 
 
 def panda_mujoco_surface() -> Scenario:
     """The Panda's Cartesian contact task on a MuJoCo table (module docstring)."""
     sc = with_realism(panda_surface(armature=True), **SURFACE_REALISM)  # type: ignore[arg-type]
-    return with_engine(dataclasses.replace(sc, name="panda_mujoco_surface"), "mujoco",
-                       MujocoOptions(joints=MENAGERIE_PANDA))
+    return with_engine(_menagerie(dataclasses.replace(sc, name="panda_mujoco_surface")),
+                       "mujoco", MujocoOptions())

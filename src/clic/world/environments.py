@@ -212,17 +212,20 @@ class Wall(Environment):
             raise wall_overflow(self.stiffness, delta)
         return f
 
-    def linearised(self, depth: float = LINEARISATION_DEPTH) -> tuple[float, float]:
+    def linearised(self, depth: float = LINEARISATION_DEPTH, secant: bool = False
+                   ) -> tuple[float, float]:
         """([N/m], [N s/m]) the normal law's stiffness and damping at penetration ``depth``.
 
-        Kelvin-Voigt: k and d. Hunt-Crossley: d f_n / d delta = k e delta^(e - 1) and
-        d delta^e, at ``depth`` (default :data:`LINEARISATION_DEPTH`): what a linear contact
-        (an integrator's step rule, MuJoCo's soft constraint) can take of it.
+        Kelvin-Voigt: k and d. Hunt-Crossley: the tangent stiffness d f_n / d delta =
+        k e delta^(e - 1) (what sets an integrator's step), or with ``secant`` k delta^(e - 1),
+        the linear spring through the origin with the same force at ``depth`` (MuJoCo's
+        contact); the damping d delta^e. ``depth`` defaults to :data:`LINEARISATION_DEPTH`.
         """
         if self.law == "kelvin_voigt":
             return float(self.stiffness), float(self.damping)
         e = self.exponent
-        return (float(self.stiffness * e * depth ** (e - 1.0)),
+        slope = 1.0 if secant else e
+        return (float(self.stiffness * slope * depth ** (e - 1.0)),
                 float(self.damping * depth ** e))
 
     @property

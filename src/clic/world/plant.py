@@ -195,6 +195,11 @@ class Plant:
     def __init__(self, robot: Robot, changes: PlantChanges | None = None) -> None:
         self.changes = changes = changes or PlantChanges()
         self.urdf = robot
+        if changes.damping is not None and not robot.terms.has("viscous"):
+            raise InvalidGainError(
+                f"{robot.name} is loaded without viscous friction (friction="
+                f"{'+'.join(robot.terms.kinds) or 'none'!r}), so the plant's damping would have "
+                "no effect: load it with friction='viscous' (or a sum with it)")
         n = robot.n
         self.coulomb = (None if changes.coulomb is None
                         else positive_gain("coulomb", changes.coulomb, n, allow_zero=True))
@@ -237,15 +242,17 @@ class Plant:
                 f"({spread}): check their units and size") from None
 
     def with_joint_values(self, armature: ArrayLike | None = None,
-                          damping: ArrayLike | None = None) -> Plant:
-        """The same plant with other armature and damping on the actuated joints.
+                          damping: ArrayLike | None = None,
+                          coulomb: ArrayLike | None = None) -> Plant:
+        """The same plant with other armature, damping and Coulomb level on the actuated joints.
 
         None keeps this plant's value.
         """
         ch = self.changes
         return Plant(self.urdf, dataclasses.replace(
             ch, armature=ch.armature if armature is None else armature,
-            damping=ch.damping if damping is None else damping))
+            damping=ch.damping if damping is None else damping,
+            coulomb=ch.coulomb if coulomb is None else coulomb))
 
     @classmethod
     def of(cls, plant: Robot | Plant) -> Plant:
