@@ -237,3 +237,37 @@ def test_an_mjcf_file_gives_the_twin_its_joint_values(tmp_path) -> None:
     plant = MujocoPlant(robot, MujocoOptions(mjcf=str(path)))
     np.testing.assert_allclose(plant.twin.first.model.armature, 0.1, atol=EXACT)
     np.testing.assert_allclose(plant.twin.first.damping, 1.0, atol=EXACT)
+
+
+def test_an_mjcf_file_with_other_kinematics_is_refused_by_name(tmp_path) -> None:
+    robot = load_robot("panda")
+    path = _mjcf_of(robot, tmp_path)
+    xml = path.read_text()
+    # a joint anywhere on its own axis is the same kinematics
+    shifted = tmp_path / "shifted.xml"
+    shifted.write_text(xml.replace('<joint name="panda_joint7"',
+                                   '<joint pos="0 0 0.05" name="panda_joint7"'))
+    plant = MujocoPlant(robot, MujocoOptions(mjcf=str(shifted)))
+    plant.bind(None, "panda_hand_tcp", 1e-3, 1)
+    cases = {
+        "swapped": (xml, {"panda_joint1": "panda_joint2", "panda_joint2": "panda_joint1"},
+                    "kinematics are not the URDF's"),
+        "flipped": (xml.replace('<joint name="panda_joint2"',
+                                '<joint axis="0 0 -1" name="panda_joint2"'), None,
+                    "kinematics are not the URDF's"),
+        "free": (xml.replace('<body name="panda_link0"',
+                             '<body name="panda_link0">\n<freejoint name="base"/>', 1), None,
+                 "weld the base"),
+        "slide": (xml.replace('<joint name="panda_joint7"', '<joint type="slide" '
+                              'name="panda_joint7"'), None, "not a hinge"),
+        "unknown": (xml, {"panda_jointX": "j"}, "does not have"),
+    }
+    for name, (text, joint_map, match) in cases.items():
+        file = tmp_path / f"{name}.xml"
+        file.write_text(text)
+        with pytest.raises(InvalidArgumentError, match=match):
+            MujocoPlant(robot, MujocoOptions(mjcf=str(file), joint_map=joint_map)).bind(
+                None, "panda_hand_tcp", 1e-3, 1)
+    with pytest.raises(InvalidArgumentError, match="edit the file"):
+        MujocoPlant(Plant(robot, PlantChanges(payload=Payload(2.0, "panda_hand_tcp"))),
+                    MujocoOptions(mjcf=str(path)))

@@ -347,16 +347,76 @@ def mjcf_model(robot: Robot, *, timestep: float, options: MujocoOptions,
     for key in list(spec.keys):
         spec.delete(key)
     pm = robot.model
-    mapping = options.joint_map or {}
-    names = {pm.names[j]: mapping.get(pm.names[j], pm.names[j]) for j in range(1, pm.njoints)}
+    names = _joint_names(robot, spec, options)
     _set_joints(spec, robot, names, options.joints, None, own=False)
     probe = None
     if frame is not None:
+        # the frame's pose on the body of the file's joint that moves it, from where that body
+        # is at clic's reference posture (a file's joint need not sit at its body's origin)
         f = pm.frames[robot.frame_id(frame)]
         joint = spec.joint(names[pm.names[f.parentJoint]]) if f.parentJoint > 0 else None
         body = joint.parent.name if joint is not None else "world"
-        probe = (body, f.placement)
+        first = spec.compile()
+        data = mujoco.MjData(first)
+        _set_posture(first, data, robot, names, robot.q_ref)
+        mujoco.mj_kinematics(first, data)
+        bid = first.body(body).id
+        world_body = pin.SE3(np.asarray(data.xmat[bid]).reshape(3, 3).copy(),
+                             np.asarray(data.xpos[bid]).copy())
+        probe = (body, world_body.actInv(robot.frame_placement(robot.q_ref,
+                                                               robot.frame_id(frame))))
     return _finish(spec, robot, names, timestep, options, environment, probe)
+
+
+def _joint_names(robot: Robot, spec: Any, options: MujocoOptions) -> dict[str, str]:
+    """The file's joint for each of clic's tree joints, checked.
+
+    Every joint is mapped once, to a joint of the same kind, and the file has no other joint.
+    """
+    mujoco = require()
+    pm = robot.model
+    tree = [pm.names[j] for j in range(1, pm.njoints)]
+    mapping = options.joint_map or {}
+    unknown = sorted(set(mapping) - set(tree))
+    if unknown:
+        raise InvalidArgumentError(f"joint_map names {unknown}, which {robot.name} does not "
+                                   f"have (its joints: {', '.join(tree)})")
+    names = {nm: mapping.get(nm, nm) for nm in tree}
+    twice = sorted({v for v in names.values() if list(names.values()).count(v) > 1})
+    if twice:
+        raise InvalidArgumentError(f"joint_map maps two of clic's joints onto {twice}")
+    by_name = {joint.name: joint for joint in spec.joints}
+    missing = sorted(nm for nm, theirs in names.items() if theirs not in by_name)
+    if missing:
+        raise InvalidArgumentError(
+            f"{options.mjcf}: no joint for {missing} (its joints: {', '.join(sorted(by_name))}); "
+            "give MujocoOptions(joint_map={clic's: the file's})")
+    extra = sorted(set(by_name) - set(names.values()))
+    if extra:
+        free = [nm for nm in extra if by_name[nm].type == mujoco.mjtJoint.mjJNT_FREE]
+        raise InvalidArgumentError(
+            f"{options.mjcf}: joints {extra} have no counterpart in {robot.name}"
+            + (": weld the base to the world (remove its free joint)" if free else
+               ": remove them from the file, or lock them in it"))
+    for j in range(1, pm.njoints):
+        kind = pm.joints[j].shortname()
+        want = (mujoco.mjtJoint.mjJNT_HINGE if kind.startswith("JointModelR")
+                else mujoco.mjtJoint.mjJNT_SLIDE)
+        if by_name[names[pm.names[j]]].type != want:
+            raise InvalidArgumentError(
+                f"{options.mjcf}: joint {names[pm.names[j]]!r} is not a "
+                f"{'hinge' if want == mujoco.mjtJoint.mjJNT_HINGE else 'slide'} joint, as "
+                f"{robot.name}'s {pm.names[j]!r} is")
+    return names
+
+
+def _set_posture(model: Any, data: Any, robot: Robot, names: dict[str, str],
+                 q: NDArray[np.float64]) -> None:
+    """MuJoCo's qpos at clic's independent q (the passive joints solved by clic)."""
+    pm = robot.model
+    x = robot.full_configuration(q)
+    for j in range(1, pm.njoints):
+        data.qpos[model.jnt_qposadr[model.joint(names[pm.names[j]]).id]] = x[pm.joints[j].idx_q]
 
 
 def _set_joints(spec: Any, robot: Robot, names: dict[str, str], values: JointValues | None,

@@ -27,9 +27,16 @@ import time
 import warnings
 
 import numpy as np
+import pinocchio as pin
 from numpy.typing import NDArray
 
-from ..errors import BranchWarning, InvalidArgumentError, SimulationError
+from ..errors import (
+    BranchWarning,
+    ClicError,
+    InvalidArgumentError,
+    InvalidGainError,
+    SimulationError,
+)
 from ..model.state import Robot
 from ..world.environments import Environment
 from ..world.plant import Plant
@@ -40,19 +47,56 @@ __all__ = ["BRANCH_TOL", "FRAME_TOL", "MujocoPlant"]
 
 #: [rad] a passive joint this far from clic's assembly says MuJoCo left the assembly branch
 BRANCH_TOL = 0.01
-#: [m] how far an MJCF file's force frame may land from clic's
+#: [m] how far an MJCF file's joints and force frame may be from clic's
 FRAME_TOL = 1e-6
+#: random postures (besides the reference one) an MJCF file's kinematics are checked at
+CHECK_POSTURES = 3
+
+
+def _joint_ids(built: BuiltModel) -> list[int]:
+    """MuJoCo's joint id of each of clic's tree joints (in Pinocchio's order)."""
+    m = built.model
+    by_dof = {int(m.jnt_dofadr[i]): i for i in range(m.njnt)}
+    return [by_dof[int(d)] for d in built.dof]
 
 
 def _with_file_joints(twin: Plant, options: MujocoOptions) -> Plant:
-    """The twin with an MJCF file's joint values (armature, damping, dry friction)."""
+    """The twin with an MJCF file's joint values (armature, damping, dry friction).
+
+    Raises:
+        InvalidArgumentError: for plant changes (the file is the plant: edit it), joint values
+            on passive joints (the twin has none there), or a gravity other than clic's.
+        InvalidGainError: for the file's damping on a robot without viscous terms.
+
+    """
     robot = twin.first
+    if twin.changes.any:
+        raise InvalidArgumentError(
+            f"an MJCF plant takes no plant changes ({twin.changes.summary()}): the file is the "
+            "plant, so edit the file, or use the URDF plant (MujocoOptions without mjcf)")
     built = mjcf_model(robot, timestep=1e-3, options=options)
-    m, idx = built.model, built.independent
-    damping = (np.asarray(m.dof_damping)[idx] if robot.description.terms.has("viscous")
-               else None)
-    return twin.with_joint_values(armature=np.asarray(m.dof_armature)[idx], damping=damping,
-                                  coulomb=np.asarray(m.dof_frictionloss)[idx])
+    m = built.model
+    gravity = np.asarray(robot.model.gravity.linear, dtype=float)
+    if not np.allclose(m.opt.gravity, gravity, atol=1e-12):
+        raise InvalidArgumentError(f"{options.mjcf}: its gravity {m.opt.gravity} is not clic's "
+                                   f"{gravity}: set <option gravity> in the file")
+    idx = built.independent
+    passive = np.setdiff1d(built.dof, idx)
+    for name, values in (("armature", m.dof_armature), ("damping", m.dof_damping),
+                         ("frictionloss", m.dof_frictionloss)):
+        if np.any(np.asarray(values)[passive] != 0):
+            raise InvalidArgumentError(f"{options.mjcf}: {name} on the passive joints, which "
+                                       "clic's plant has no parameter for: remove it there")
+    damping = np.asarray(m.dof_damping)[idx]
+    if np.any(damping != 0) and not robot.description.terms.has("viscous"):
+        raise InvalidGainError(f"{options.mjcf} has joint damping, and {robot.name} is loaded "
+                               "without viscous friction: load it with friction='viscous'")
+    # the twin's Coulomb level adds to its URDF's own; the file's replaces it
+    own = np.asarray(robot.description.coulomb, dtype=float)[robot.description.independent]
+    return twin.with_joint_values(
+        armature=np.asarray(m.dof_armature)[idx],
+        damping=damping if robot.description.terms.has("viscous") else None,
+        coulomb=np.maximum(np.asarray(m.dof_frictionloss)[idx] - own, 0.0))
 
 
 class MujocoPlant:
@@ -136,22 +180,48 @@ class MujocoPlant:
         nv = self.built.model.nv
         self._jacp, self._jacr = np.zeros((3, nv)), np.zeros((3, nv))
         self._force6 = np.zeros(6)
-        if self.options.mjcf is not None and frame is not None:
-            self._check_frame(frame)
+        if self.options.mjcf is not None:
+            self._check_file(frame)
 
-    def _check_frame(self, frame: str) -> None:
-        """Refuse an MJCF file whose force frame does not land where clic's frame is."""
-        q = self.robot.q_ref
-        self.reset(q, np.zeros(self._n))
-        b = self._model()
-        theirs = self.data.site_xpos[b.probe_site]
-        ours = self.robot.frame_position(q, self.robot.frame_id(frame))
-        gap = float(np.linalg.norm(theirs - ours))
-        if gap > FRAME_TOL:
-            raise InvalidArgumentError(
-                f"{self.options.mjcf}: the frame {frame!r} lands {gap:.3g} m from clic's at the "
-                "reference posture: the file's joint frames are not the URDF's (check "
-                "joint_map, or the file's body and joint poses)")
+    def _check_file(self, frame: str | None) -> None:
+        """Refuse an MJCF file whose kinematics are not the URDF's.
+
+        At the reference posture and CHECK_POSTURES random ones, every mapped joint's axis
+        must pass through clic's joint, and the force frame be where clic's is (within
+        FRAME_TOL).
+        """
+        rng = np.random.default_rng(0)
+        robot, b = self.robot, self._model()
+        pm, pd = robot.model, robot.model.createData()
+        postures = [robot.q_ref] + [robot.q_ref + 0.5 * rng.standard_normal(self._n)
+                                    for _ in range(CHECK_POSTURES)]
+        names = {pm.names[j]: b.model.joint(int(i)).name
+                 for j, i in zip(range(1, pm.njoints), _joint_ids(b), strict=True)}
+        for q in postures:
+            try:
+                x = robot.full_configuration(q)
+            except ClicError:  # a posture the closure cannot assemble
+                continue
+            self.reset(q, np.zeros(self._n))
+            pin.forwardKinematics(pm, pd, x)
+            for j in range(1, pm.njoints):
+                i = b.model.joint(names[pm.names[j]]).id
+                # a joint may sit anywhere on its own axis: the gap across the axis counts
+                off = self.data.xanchor[i] - pd.oMi[j].translation
+                axis = self.data.xaxis[i]
+                gap = float(np.linalg.norm(off - (off @ axis) * axis))
+                if gap > FRAME_TOL:
+                    raise InvalidArgumentError(
+                        f"{self.options.mjcf}: joint {names[pm.names[j]]!r} is {gap:.3g} m from "
+                        f"clic's {pm.names[j]!r} at q = {np.round(q, 3)}: the file's kinematics "
+                        "are not the URDF's (check joint_map, the joint's position and axis)")
+            if frame is not None:
+                ours = robot.frame_position(q, robot.frame_id(frame))
+                gap = float(np.linalg.norm(self.data.site_xpos[b.probe_site] - ours))
+                if gap > FRAME_TOL:
+                    raise InvalidArgumentError(
+                        f"{self.options.mjcf}: the frame {frame!r} lands {gap:.3g} m from "
+                        f"clic's at q = {np.round(q, 3)}: check joint_map and the file's axes")
 
     def _model(self) -> BuiltModel:
         if self.built is None:
