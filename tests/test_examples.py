@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import re
 import subprocess
 import sys
@@ -48,10 +49,13 @@ def _python_block(page: Path, heading: str) -> str:
     return match.group(1)
 
 
-@pytest.mark.parametrize(("page", "heading"), [("README.md", "From Python"),
-                                                ("docs/robots.md", "The model from Python")])
+@pytest.mark.parametrize(("page", "heading"), [
+    ("README.md", "From Python"), ("docs/robots.md", "The model from Python"),
+    pytest.param("docs/mujoco.md", "From Python", marks=pytest.mark.skipif(
+        importlib.util.find_spec("mujoco") is None, reason="the mujoco extra is not installed"))])
 def test_the_documented_python_runs(page: str, heading: str, tmp_path: Path) -> None:
-    """The README's and the robot page's Python examples run as printed (in a fresh folder)."""
+    """The README's, the robot page's and the MuJoCo page's Python examples run as printed (in
+    a fresh folder)."""
     code = _python_block(EXAMPLES.parent / page, heading)
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=600, cwd=tmp_path)
