@@ -195,8 +195,7 @@ class MujocoPlant:
         pm, pd = robot.model, robot.model.createData()
         postures = [robot.q_ref] + [robot.q_ref + 0.5 * rng.standard_normal(self._n)
                                     for _ in range(CHECK_POSTURES)]
-        names = {pm.names[j]: b.model.joint(int(i)).name
-                 for j, i in zip(range(1, pm.njoints), _joint_ids(b), strict=True)}
+        ids = _joint_ids(b)  # MuJoCo's joint of each tree joint j, at ids[j - 1]
         for q in postures:
             try:
                 x = robot.full_configuration(q)
@@ -205,14 +204,14 @@ class MujocoPlant:
             self.reset(q, np.zeros(self._n))
             pin.forwardKinematics(pm, pd, x)
             for j in range(1, pm.njoints):
-                i = b.model.joint(names[pm.names[j]]).id
+                i = ids[j - 1]
                 # a joint may sit anywhere on its own axis: the gap across the axis counts
                 off = self.data.xanchor[i] - pd.oMi[j].translation
                 axis = self.data.xaxis[i]
                 gap = float(np.linalg.norm(off - (off @ axis) * axis))
                 if gap > FRAME_TOL:
                     raise InvalidArgumentError(
-                        f"{self.options.mjcf}: joint {names[pm.names[j]]!r} is {gap:.3g} m from "
+                        f"{self.options.mjcf}: joint {b.model.joint(i).name!r} is {gap:.3g} m from "
                         f"clic's {pm.names[j]!r} at q = {np.round(q, 3)}: the file's kinematics "
                         "are not the URDF's (check joint_map, the joint's position and axis)")
             if frame is not None:
