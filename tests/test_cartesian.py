@@ -324,3 +324,29 @@ def test_task_error_is_zero_on_the_target_with_an_orientation_offset() -> None:
     err = TaskError(robot.create_state(), sc.cartesian)
     e = err.error(ref.q_r, ref.dq_r, ref.ddq_r, d.q, d.dq, d.ddq, np.zeros(7))
     assert np.abs(e).max() < 1e-8
+
+
+@pytest.mark.skipif(not available(), reason="the compiled kernel is not built here")
+@pytest.mark.parametrize("name", ["panda_surface", "five_bar"])
+def test_the_compiled_task_error_is_the_python_one(name: str) -> None:
+    """The compiled loop logs e through the kernel's TaskError (clic.sim.native_loop.error_rows):
+    the same arithmetic in another order as TaskError.error, on random rows of states."""
+    from clic.sim.native_loop import error_rows
+
+    rng = np.random.default_rng(7)
+    if name == "panda_surface":
+        sc = get(name)
+        robot, target, q0 = sc.load_robot(), sc.cartesian, sc.q0
+    else:
+        robot = load_robot("five_bar")
+        target, q0 = cartesian_target(robot, "P", FIVE_BAR_HOME, [300.0, 200.0]), FIVE_BAR_HOME
+    err = TaskError(robot.create_state(), target)
+    n, rows = robot.n, 25
+    q, qd = (q0 + 0.1 * rng.normal(size=(rows, n)) for _ in range(2))
+    dq, ddq, dqd, ddqd, tau_e = (rng.normal(size=(rows, n)) for _ in range(5))
+    a = err.error(q, dq, ddq, qd, dqd, ddqd, tau_e)
+    b = error_rows(err, 1e-3)(q, dq, ddq, qd, dqd, ddqd, tau_e)
+    assert b.shape == (rows, n)
+    assert np.abs(a - b).max() < EXACT * max(1.0, np.abs(a).max())
+    joint = get("paper1").target()  # a joint target's error stays its own numpy arithmetic
+    assert error_rows(joint, 1e-3) == joint.error

@@ -303,6 +303,30 @@ NB_MODULE(_kernel, m) {
       .field("dt", &CartesianConstants::dt)
       .done();
 
+  nb::class_<clic::TaskError>(m, "TaskError",
+                             "clic.control.cartesian.TaskError, compiled: e = J^T e_x of logged ticks")
+      .def(nb::new_([](clic::Robot& robot, CartesianConstants cartesian, const Mat& md) {
+             return new clic::TaskError(&robot, std::move(cartesian), md);
+           }),
+           "robot"_a, "cartesian"_a, "md"_a, nb::keep_alive<1, 2>(),
+           "on the state `robot` (a state of its own); Md of the target")
+      .def("rows",
+           [](clic::TaskError& te, const RowMat& q, const RowMat& dq, const RowMat& ddq,
+              const RowMat& qd, const RowMat& dqd, const RowMat& ddqd, const RowMat& tau_e) {
+             const Eigen::Index count = q.rows(), n = te.ref.n;
+             for (const RowMat* x : {&q, &dq, &ddq, &qd, &dqd, &ddqd, &tau_e})
+               if (x->rows() != count || x->cols() != n)
+                 throw std::invalid_argument("TaskError.rows: every series has shape (ticks, n)");
+             RowMat e(count, n);
+             for (Eigen::Index i = 0; i < count; ++i)
+               e.row(i) = te(q.row(i).transpose(), dq.row(i).transpose(), ddq.row(i).transpose(),
+                             qd.row(i).transpose(), dqd.row(i).transpose(),
+                             ddqd.row(i).transpose(), tau_e.row(i).transpose()).transpose();
+             return e;
+           },
+           "q"_a, "dq"_a, "ddq"_a, "q_d"_a, "dq_d"_a, "ddq_d"_a, "tau_e"_a,
+           "e of every row (tick): the same as TaskError.error on them");
+
   nb::class_<clic::Clic>(m, "Clic", "The CLIC tick (clic.control.clic.CLIC), compiled.")
       .def(nb::new_([](clic::Robot& robot, clic::ClicConstants constants) {
              return new clic::Clic(&robot, std::move(constants));

@@ -180,4 +180,40 @@ void CartesianRef::update(const Vec& qd, const Vec& dqd, const Vec& ddqd, const 
   ddq_r = Jp * (a - b) + N * a_null;
 }
 
+TaskError::TaskError(Robot* robot, CartesianConstants constants, Mat md_)
+    : ref(robot, std::move(constants)), md(std::move(md_)) {
+  if (md.rows() != ref.m || md.cols() != ref.m)
+    throw std::invalid_argument("kernel task error: Md of the wrong size");
+}
+
+// TaskError.error: e_x = f_e - (Md z'' + Bd z' + Kd z) with (z, z', z'') = deviation(now, desired)
+Vec TaskError::operator()(const Vec& q, const Vec& dq, const Vec& ddq, const Vec& qd,
+                          const Vec& dqd, const Vec& ddqd, const Vec& tau_e) {
+  const int m = ref.m, lin = ref.lin;
+  const std::vector<int>& rows = ref.k.rows;
+  V3 p, pd; M3 R, Rd; Vec v, a, vd, ad;
+  ref.task(q, dq, ddq, p, R, v, a);
+  ref.task(qd, dqd, ddqd, pd, Rd, vd, ad);
+  Vec z(m), dz(m), ddz(m);
+  for (int i = 0; i < lin; ++i) z[i] = p[rows[i]] - pd[rows[i]];
+  dz.head(lin) = v.head(lin) - vd.head(lin);
+  ddz.head(lin) = a.head(lin) - ad.head(lin);
+  if (ref.rot) {
+    const V3 zw = pinocchio::log3(M3(R * Rd.transpose()));
+    const M3 E = pinocchio::exp3(zw);
+    M3 Jr;
+    pinocchio::Jexp3(zw, Jr);
+    const auto Jl = Jr.transpose().partialPivLu();
+    const V3 w_d = E * vd.segment<3>(lin);
+    const V3 dzw = Jl.solve(V3(v.segment<3>(lin) - w_d));
+    const V3 ddzw = Jl.solve(V3(a.segment<3>(lin) - E * ad.segment<3>(lin) -
+                                V3(Jr.transpose() * dzw).cross(w_d)));
+    z.segment<3>(lin) = zw;
+    dz.segment<3>(lin) = dzw;
+    ddz.segment<3>(lin) = ddzw;
+  }
+  const Vec e_x = ref.force(q, tau_e) - (md * ddz + ref.k.bd * dz + ref.k.kd * z);
+  return ref.J.transpose() * e_x;  // force() left J(q)'s task rows in ref.J
+}
+
 }  // namespace clic

@@ -315,6 +315,15 @@ struct CartesianRef {
               const Vec& dq, bool first);
 };
 
+// clic.control.cartesian.TaskError: the Cartesian impedance error of logged ticks, J^T e_x
+struct TaskError {
+  CartesianRef ref;          // its kinematics (on a state of its own); z, xi, q_r unused
+  Mat md;                    // Md
+  TaskError(Robot* robot, CartesianConstants constants, Mat md);
+  Vec operator()(const Vec& q, const Vec& dq, const Vec& ddq, const Vec& qd, const Vec& dqd,
+                 const Vec& ddqd, const Vec& tau_e);
+};
+
 struct Clic {
   Robot* r;
   std::unique_ptr<CartesianRef> cart;  // the reference's source when the target is Cartesian

@@ -18,6 +18,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from ..control.cartesian import TaskError, cartesian_constants
 from ..control.impedance import ImpedanceModel
 from ..control.native_clic import NativeCLIC
 from ..control.trajectory import sample
@@ -38,7 +39,7 @@ class LoopHost(Protocol):
     """What the compiled loop reads of the simulator that drives it (clic.sim.simulator.Simulator)."""
 
     controller: object
-    impedance: ImpedanceModel
+    impedance: ImpedanceModel | TaskError
     environment: Environment | None
     true_plant: Plant
     phase_dynamics: list[NativeRobot]
@@ -131,6 +132,28 @@ def _chunks(ticks: int, switches: list[tuple[int, int]]) -> Iterator[tuple[int, 
         a = b
 
 
+ErrorRows = Callable[..., NDArray[np.float64]]
+
+
+def error_rows(target: ImpedanceModel | TaskError, dt: float) -> ErrorRows:
+    """``target.error`` on a chunk's rows; a Cartesian target's compiled (the kernel's TaskError).
+
+    A joint target's error is a few numpy operations on the rows; a Cartesian one queries the
+    frame's kinematics twice per tick, which in Python costs ten times the compiled tick.
+    """
+    if not isinstance(target, TaskError):
+        return target.error
+    K, robot = kernel(), target.kin.robot
+    compiled = K.TaskError(robot=NativeRobot(robot).state,  # a state of its own
+                           cartesian=cartesian_constants(K, robot, target.target, dt), md=target.md)
+
+    def rows(q: NDArray, dq: NDArray, ddq: NDArray, qd: NDArray, dqd: NDArray, ddqd: NDArray,
+             tau_e: NDArray) -> NDArray[np.float64]:
+        return compiled.rows(q=q, dq=dq, ddq=ddq, q_d=qd, dq_d=dqd, ddq_d=ddqd, tau_e=tau_e)
+
+    return rows
+
+
 def run_native(sim: LoopHost, q0: NDArray, dq0: NDArray, ticks: int,
                recorder: Recorder, progress: Callable[[float], None] | None) -> None:
     """Run ``ticks`` control periods in the kernel, chunk by chunk, into ``recorder``.
@@ -151,7 +174,7 @@ def run_native(sim: LoopHost, q0: NDArray, dq0: NDArray, ticks: int,
     dq = np.array(dq0, dtype=float)
     u_prev = np.zeros(n)
     done = np.zeros(2, dtype=np.int32)
-    imp = sim.impedance
+    error = error_rows(sim.impedance, dt)
     tel = np.zeros(0)
     for k0, count, phase in _chunks(ticks, sim.switch_ticks()):
         plant = sim.phase_dynamics[phase]
@@ -204,7 +227,7 @@ def run_native(sim: LoopHost, q0: NDArray, dq0: NDArray, ticks: int,
         series = {"t": t, **state, "u": u, "tau_e": tau_e, **split(K.DESIRED, desired, n),
                   **split(K.WORLD_OUT, wout, n),
                   "theta_plant": np.broadcast_to(sim.truth.theta[phase], (count, p))}
-        series["e"] = imp.error(series["q"], series["dq"], series["ddq"], series["q_d"],
+        series["e"] = error(series["q"], series["dq"], series["ddq"], series["q_d"],
                                 series["dq_d"], series["ddq_d"], tau_e)
         telemetry = split(K.TELEMETRY, tel, n, p)
         telemetry.pop("T_e")
