@@ -4,6 +4,9 @@
 // through J# with the null-space posture term.
 #include <pinocchio/spatial/explog.hpp>
 
+#include <Eigen/Eigenvalues>
+#include <Eigen/QR>
+
 #include "kernel.hpp"
 
 namespace clic {
@@ -33,14 +36,6 @@ CartesianRef::CartesianRef(Robot* robot, CartesianConstants constants)
   J6.setZero(6, r->nv);
 }
 
-void CartesianRef::pose(const Vec& q, V3& p, M3& R) {
-  r->at(q);
-  pin::forward_kinematics(r->model, r->data, r->a.x);
-  pin::update_frame_placement(r->model, r->data, k.fid);
-  p = r->data.oMf[k.fid].translation();
-  R = r->data.oMf[k.fid].rotation();
-}
-
 // the full (6, n) world-aligned frame Jacobian through S
 void CartesianRef::jacobian6(const Vec& q, Mat& J) {
   r->at(q);
@@ -64,32 +59,67 @@ Vector6 CartesianRef::bias(const Vec& q, const Vec& dq) {
   return pin::frame_classical_acceleration6_lwa(r->model, r->data, k.fid);
 }
 
-// damped_inverse: J# = V diag(s / (s^2 + lambda^2)) U^T
-double CartesianRef::damped_inverse(const Mat& J, Mat& Jp) const {
-  Eigen::JacobiSVD<Mat> svd(J, Eigen::ComputeThinU | Eigen::ComputeThinV);
-  const Vec& s = svd.singularValues();
-  // more task axes than joints: the missing singular values are zero
-  const double s_min = s.size() && J.rows() <= J.cols() ? s[s.size() - 1] : 0.0;
-  const double lam2 = s_min >= k.band ? 0.0
+// damped_inverse: J# = V diag(s / (s^2 + lambda^2)) U^T = J^T (J J^T + lambda^2 I)^-1 (m <= n,
+// the constructor's condition), without the SVD (8 us for a 6 x 7 J, the reference's largest
+// cost). s_min >= band, where lambda = 0, is a Cholesky of J J^T - band^2 I, and J# is then
+// Q R^-T from J^T = Q R (the error of cond(J), not of cond(J)^2); inside the band s_min comes
+// from J J^T's eigenvalues and J J^T + lambda^2 I (condition at most (1 + lambda^2) / lambda^2)
+// is factorised. A J for which none of this is finite falls back to the SVD.
+double CartesianRef::damping(const Mat& A) const {
+  Mat B = A;
+  B.diagonal().array() -= k.band * k.band;
+  if (Eigen::LLT<Mat>(B).info() == Eigen::Success) return 0.0;
+  Eigen::SelfAdjointEigenSolver<Mat> es(A, Eigen::EigenvaluesOnly);
+  const double s_min = A.rows() ? std::sqrt(std::max(es.eigenvalues()[0], 0.0)) : 0.0;
+  return s_min >= k.band ? 0.0
       : k.max_damping * k.max_damping * (1.0 - (s_min / k.band) * (s_min / k.band));
-  const Vec w = s.array() / (s.array().square() + lam2);
+}
+
+double CartesianRef::damped_inverse(const Mat& J, Mat& Jp) const {
+  const Eigen::Index rows = J.rows();
+  Mat A = J * J.transpose();
+  const double lam2 = damping(A);
+  bool ok = true;
+  if (lam2 == 0.0) {
+    const Eigen::HouseholderQR<Mat> qr(J.transpose());
+    const Mat Q = qr.householderQ() * Mat::Identity(J.cols(), rows);
+    Jp = qr.matrixQR().topRows(rows).triangularView<Eigen::Upper>().solve(Mat(Q.transpose()))
+             .transpose();
+  } else {
+    A.diagonal().array() += lam2;
+    const Eigen::LLT<Mat> llt(A);
+    ok = llt.info() == Eigen::Success;
+    if (ok) Jp = llt.solve(J).transpose();
+  }
+  if (ok && Jp.allFinite()) return lam2;
+  Eigen::JacobiSVD<Mat> svd(J, Eigen::ComputeThinU | Eigen::ComputeThinV);
+  const Vec w = svd.singularValues().array() / (svd.singularValues().array().square() + lam2);
   Jp.noalias() = svd.matrixV() * w.asDiagonal() * svd.matrixU().transpose();
   return lam2;
 }
 
+// the frame's pose and full (6, n) world-aligned Jacobian through S from one kinematic pass
+void CartesianRef::kinematics(const Vec& q, V3& p, M3& R, Mat& J) {
+  r->at(q);
+  pin::joint_jacobians(r->model, r->data, r->a.x);  // forward kinematics included
+  pin::update_frame_placement(r->model, r->data, k.fid);
+  p = r->data.oMf[k.fid].translation();
+  R = r->data.oMf[k.fid].rotation();
+  J6.setZero();
+  pin::frame_jacobian_lwa(r->model, r->data, k.fid, J6);
+  J.noalias() = J6 * r->a.S;
+}
+
 // _Kinematics.task: position, rotation, and the task rows of velocity and acceleration
 void CartesianRef::task(const Vec& q, const Vec& dq, const Vec& ddq, V3& p, M3& R, Vec& v, Vec& acc) {
-  pose(q, p, R);
-  jacobian6(q, Jfull);
+  kinematics(q, p, R, Jfull);
   const Vector6 vb = Jfull * dq, ab = Jfull * ddq + bias(q, dq);
   v.resize(m); acc.resize(m);
   for (int i = 0; i < m; ++i) { v[i] = vb[k.rows[i]]; acc[i] = ab[k.rows[i]]; }
 }
 
-// _Kinematics.difference: (p, R) - x(q), positions then log(R R(q)^T)
-Vec CartesianRef::difference(const V3& p, const M3& R, const Vec& q) {
-  V3 pq; M3 Rq;
-  pose(q, pq, Rq);
+// _Kinematics.difference: (p, R) - x(q) with x(q) = (pq, Rq): positions, then log(R Rq^T)
+Vec CartesianRef::difference(const V3& p, const M3& R, const V3& pq, const M3& Rq) const {
   Vec e(m);
   for (int i = 0; i < lin; ++i) e[i] = p[k.rows[i]] - pq[k.rows[i]];
   if (rot) e.tail<3>() = pinocchio::log3(M3(R * Rq.transpose()));
@@ -98,10 +128,14 @@ Vec CartesianRef::difference(const V3& p, const M3& R, const Vec& q) {
 
 Vec CartesianRef::force(const Vec& q, const Vec& tau_e) {
   jacobian6(q, Jfull);
+  return force_at(tau_e);
+}
+
+// f_e = (J J^T + lambda^2 I)^-1 J tau_e with the J of Jfull (left in J)
+Vec CartesianRef::force_at(const Vec& tau_e) {
   rows_of(Jfull, J);
-  const double lam2 = damped_inverse(J, Jp);
   Mat A = J * J.transpose();
-  A.diagonal().array() += lam2;
+  A.diagonal().array() += damping(A);
   return A.partialPivLu().solve(J * tau_e);
 }
 
@@ -151,19 +185,23 @@ void CartesianRef::update(const Vec& qd, const Vec& dqd, const Vec& ddqd, const 
     a.segment<3>(lin) = Jl * ddzw + w_z.cross(w_d) + al_d;
     R = E * Rd;
   }
-  // _solve: Gauss-Newton from the prediction
+  // _solve: Gauss-Newton from the prediction; each iterate's pose and Jacobian from one pass
   Vec qr = q_pred;
+  bool at_qr = false;  // Jfull holds J(qr)
   if (!first) {
+    V3 pq; M3 Rq;
     for (int it = 0; it < k.ik_iterations; ++it) {
-      const Vec e = difference(p, R, qr);
+      kinematics(qr, pq, Rq, Jfull);
+      at_qr = true;
+      const Vec e = difference(p, R, pq, Rq);
       if (e.cwiseAbs().maxCoeff() < k.ik_tol) break;
-      jacobian6(qr, Jfull);
       rows_of(Jfull, J);
       damped_inverse(J, Jp);
       qr += Jp * e;
+      at_qr = false;
     }
   }
-  jacobian6(qr, Jfull);
+  if (!at_qr) jacobian6(qr, Jfull);
   rows_of(Jfull, J);
   damped_inverse(J, Jp);
   const Mat N = Mat::Identity(n, n) - Jp * J;
@@ -192,8 +230,8 @@ Vec TaskError::operator()(const Vec& q, const Vec& dq, const Vec& ddq, const Vec
   const int m = ref.m, lin = ref.lin;
   const std::vector<int>& rows = ref.k.rows;
   V3 p, pd; M3 R, Rd; Vec v, a, vd, ad;
-  ref.task(q, dq, ddq, p, R, v, a);
   ref.task(qd, dqd, ddqd, pd, Rd, vd, ad);
+  ref.task(q, dq, ddq, p, R, v, a);  // leaves J(q) in ref.Jfull
   Vec z(m), dz(m), ddz(m);
   for (int i = 0; i < lin; ++i) z[i] = p[rows[i]] - pd[rows[i]];
   dz.head(lin) = v.head(lin) - vd.head(lin);
@@ -212,8 +250,8 @@ Vec TaskError::operator()(const Vec& q, const Vec& dq, const Vec& ddq, const Vec
     dz.segment<3>(lin) = dzw;
     ddz.segment<3>(lin) = ddzw;
   }
-  const Vec e_x = ref.force(q, tau_e) - (md * ddz + ref.k.bd * dz + ref.k.kd * z);
-  return ref.J.transpose() * e_x;  // force() left J(q)'s task rows in ref.J
+  const Vec e_x = ref.force_at(tau_e) - (md * ddz + ref.k.bd * dz + ref.k.kd * z);
+  return ref.J.transpose() * e_x;  // force_at() left J(q)'s task rows in ref.J
 }
 
 }  // namespace clic

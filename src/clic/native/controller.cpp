@@ -146,6 +146,46 @@ void Clic::window_push(const Mat& Wk, const Vec& yk) {
   N = k.dt * (SN - 0.5 * (Gfirst + G_new));
 }
 
+// Excitation._exceeds: whether Q - level I has a Cholesky factor, stopped at the first pivot
+// that is not positive. That pivot's Schur complement gives x = [-A11^-1 a; 1] with
+// x^T (Q - level I) x = pivot <= 0, a certificate that lambda_min(Q) <= level; while the window
+// slides, the next ticks first try it, O(p^2), and only factorise when it no longer holds by
+// more than the quadratic form's rounding (the verdict is the factorisation's)
+bool Clic::exceeds(double level) {
+  const Eigen::Index P = Q.rows();
+  if (cert.size() == P) {
+    const double quad = cert.dot(Q.selfadjointView<Eigen::Lower>() * cert) - level * cert.squaredNorm();
+    const double slack = 16.0 * double(P * P) * std::numeric_limits<double>::epsilon() *
+                         (Q.diagonal().cwiseAbs().sum() + std::abs(level)) * cert.squaredNorm();
+    if (quad < -slack) return false;
+  }
+  Qshift = Q.selfadjointView<Eigen::Lower>();  // its lower triangle becomes L, column by column
+  Qshift.diagonal().array() -= level;
+  for (Eigen::Index j = 0; j < P; ++j) {
+    double d = Qshift(j, j);
+    if (j) d -= Qshift.row(j).head(j).squaredNorm();
+    if (!(d > 0.0)) {  // A11 = L11 L11^T, row j of L holds L11^-1 a: x = [-L11^-T (L11^-1 a); 1]
+      cert.setZero(P);
+      cert[j] = 1.0;
+      if (j) {
+        cert.head(j) = Qshift.topLeftCorner(j, j).triangularView<Eigen::Lower>().transpose()
+                           .solve(Vec(Qshift.row(j).head(j).transpose()));
+        cert.head(j) = -cert.head(j);
+      }
+      if (!cert.allFinite()) cert.resize(0);
+      return false;
+    }
+    const double l = std::sqrt(d);
+    Qshift(j, j) = l;
+    if (j + 1 < P) {
+      if (j) Qshift.col(j).tail(P - j - 1).noalias() -=
+          Qshift.bottomLeftCorner(P - j - 1, j) * Qshift.row(j).head(j).transpose();
+      Qshift.col(j).tail(P - j - 1) /= l;
+    }
+  }
+  return true;
+}
+
 // Excitation.push
 void Clic::excitation_push(double t, const Mat& Wk, const Vec& yk) {
   window_push(Wk, yk);
@@ -153,12 +193,8 @@ void Clic::excitation_push(double t, const Mat& Wk, const Vec& yk) {
   const bool full = count > k.window;
   const bool searching = !has_Te || k.rule_max;
   if (!(searching && full) && (ticks % k.stride)) return;
-  if (ticks % k.stride) {  // a search tick: Excitation._exceeds, a Cholesky instead of eig
-    Qshift = Q.selfadjointView<Eigen::Lower>();
-    Qshift.diagonal().array() -= std::max(k.rho, lambda_e);
-    llt.compute(Qshift);
-    if (llt.info() != Eigen::Success) return;
-  }
+  // a search tick: Excitation._exceeds, a Cholesky instead of eig
+  if (ticks % k.stride && !exceeds(std::max(k.rho, lambda_e))) return;
   Eigen::SelfAdjointEigenSolver<Mat> es(Q, Eigen::EigenvaluesOnly);
   lambda_min = es.eigenvalues()[0];
   if (full && lambda_min >= k.rho && (!has_Te || (k.rule_max && lambda_min > lambda_e))) {

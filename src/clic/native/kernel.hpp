@@ -302,15 +302,18 @@ struct CartesianRef {
   Mat Jfull, J, Jp;
 
   CartesianRef(Robot* robot, CartesianConstants constants);
-  void pose(const Vec& q, Eigen::Vector3d& p, Eigen::Matrix3d& R);
   void jacobian6(const Vec& q, Mat& J);
   void rows_of(const Mat& J, Mat& Jr) const;
   Vector6 bias(const Vec& q, const Vec& dq);
+  double damping(const Mat& A) const;  // lambda^2 of damped_inverse from A = J J^T
   double damped_inverse(const Mat& J, Mat& Jp) const;
+  void kinematics(const Vec& q, Eigen::Vector3d& p, Eigen::Matrix3d& R, Mat& J);
   void task(const Vec& q, const Vec& dq, const Vec& ddq, Eigen::Vector3d& p, Eigen::Matrix3d& R,
             Vec& v, Vec& a);
-  Vec difference(const Eigen::Vector3d& p, const Eigen::Matrix3d& R, const Vec& q);
+  Vec difference(const Eigen::Vector3d& p, const Eigen::Matrix3d& R, const Eigen::Vector3d& pq,
+                 const Eigen::Matrix3d& Rq) const;
   Vec force(const Vec& q, const Vec& tau_e);
+  Vec force_at(const Vec& tau_e);
   void update(const Vec& qd, const Vec& dqd, const Vec& ddqd, const Vec& tau_e, const Vec& q,
               const Vec& dq, bool first);
 };
@@ -361,7 +364,8 @@ struct Clic {
   Vec theta, theta_logged, e2, beta, e_p;
   // workspace
   Mat Yb, Ypb, Yob, Y, Yp, Z, W, Qshift;
-  Eigen::LLT<Mat> llt;
+  Vec cert;                   // x with x^T (Q - level) x < 0 at the last failed test (empty: none)
+  bool exceeds(double level);  // Excitation._exceeds: lambda_min(Q) > level
 
   Clic(Robot* robot, ClicConstants constants);
   void reset_state();
