@@ -1,7 +1,22 @@
-// Pinocchio's computeFrameJacobian (a heavy template family: a file of its own).
+// Pinocchio's computeFrameJacobian, called as the instantiation libpinocchio_default carries.
+// frames.hpp is not included: its definitions are inline, so a call would make the compiler
+// instantiate the whole algorithm (for the inlining it then does not do) although the library
+// already has it, which cost this file 40-60 s and 1.7 GB of the install. The declaration is
+// frames.hpp's own; the call links to the library's symbol (tests/test_native.py checks the
+// frames and Jacobians against the Python model).
 #include "kernel.hpp"
 
-#include <pinocchio/algorithm/frames.hpp>
+namespace pinocchio {
+
+template<typename Scalar, int Options, template<typename, int> class JointCollectionTpl,
+         typename ConfigVectorType, typename Matrix6xLike>
+void computeFrameJacobian(const ModelTpl<Scalar, Options, JointCollectionTpl>& model,
+                          DataTpl<Scalar, Options, JointCollectionTpl>& data,
+                          const Eigen::MatrixBase<ConfigVectorType>& q, const FrameIndex frame_id,
+                          const ReferenceFrame reference_frame,
+                          const Eigen::MatrixBase<Matrix6xLike>& J);
+
+}  // namespace pinocchio
 
 namespace clic::pin {
 

@@ -7,6 +7,7 @@
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/jacobian.hpp>
 #include <pinocchio/algorithm/kinematics.hpp>
+#include <pinocchio/algorithm/regressor.hpp>  // bodyRegressor only (the joint regressor: pin_regressor.cpp)
 #include <pinocchio/algorithm/rnea.hpp>
 
 namespace clic::pin {
@@ -64,6 +65,10 @@ void crba(const pinocchio::Model& m, pinocchio::Data& d, const Vec& q) {
 const Vec& rnea(const pinocchio::Model& m, pinocchio::Data& d, const Vec& q, const Vec& v,
                 const Vec& a) {
   return pinocchio::rnea(m, d, CRef(q), CRef(v), CRef(a));
+}
+
+Eigen::Matrix<double, 6, 10> body_regressor(const pinocchio::Motion& v, const pinocchio::Motion& a) {
+  return pinocchio::bodyRegressor(v, a);
 }
 
 }  // namespace clic::pin
