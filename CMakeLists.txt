@@ -26,7 +26,8 @@ set(Boost_NO_WARN_NEW_VERSIONS ON)
 find_package(pinocchio 4.1.0 EXACT CONFIG REQUIRED)
 
 set(KERNEL src/clic/native)
-# one heavy Pinocchio template family per file: no compiler process needs more than ~2 GB
+# the Pinocchio algorithms apart (pin_*.cpp): no compiler process needs more than ~2 GB; the two
+# whose headers define them inline are called by declaration (pin_frames.cpp, pin_regressor.cpp)
 nanobind_add_module(_kernel NB_STATIC NOMINSIZE
   ${KERNEL}/bindings.cpp ${KERNEL}/robot.cpp ${KERNEL}/controller.cpp ${KERNEL}/loop.cpp
   ${KERNEL}/pin_kinematics.cpp ${KERNEL}/pin_regressor.cpp ${KERNEL}/pin_frames.cpp

@@ -276,6 +276,7 @@ def test_backends_agree_on_the_five_bar_cartesian_reference() -> None:
     assert b.params["backend"]["loop"] == "native"
     for key in ("q", "q_r", "dq_r", "u"):
         assert np.abs(a.series[key] - b.series[key]).max() < PARITY_IDEAL, key
+    assert np.abs(a.series["e"] - b.series["e"]).max() < 1e3 * PARITY_IDEAL  # the compiled e
 
 
 def test_axes_given_out_of_order_keep_their_gains() -> None:
@@ -343,10 +344,18 @@ def test_the_compiled_task_error_is_the_python_one(name: str) -> None:
     err = TaskError(robot.create_state(), target)
     n, rows = robot.n, 25
     q, qd = (q0 + 0.1 * rng.normal(size=(rows, n)) for _ in range(2))
+    if name == "panda_surface":  # the stretched arm (q = 0) is singular: rows in the damped band
+        q[:8] = 1e-3 * rng.normal(size=(8, n))
+        lam2 = [damped_inverse(err.kin.jacobian(x))[1] for x in q]
+        assert min(lam2[:8]) > 0.0 and max(lam2[8:]) == 0.0
     dq, ddq, dqd, ddqd, tau_e = (rng.normal(size=(rows, n)) for _ in range(5))
     a = err.error(q, dq, ddq, qd, dqd, ddqd, tau_e)
-    b = error_rows(err, 1e-3)(q, dq, ddq, qd, dqd, ddqd, tau_e)
+    compiled = error_rows(err, 1e-3)
+    b = compiled(q, dq, ddq, qd, dqd, ddqd, tau_e)
     assert b.shape == (rows, n)
     assert np.abs(a - b).max() < EXACT * max(1.0, np.abs(a).max())
+    with pytest.raises(ValueError, match=r"dq_d has shape \(25, 1\), expected \(25, 2\)|"
+                                         r"dq_d has shape \(25, 1\), expected \(25, 7\)"):
+        compiled(q, dq, ddq, qd, dqd[:, :1], ddqd, tau_e)
     joint = get("paper1").target()  # a joint target's error stays its own numpy arithmetic
     assert error_rows(joint, 1e-3) == joint.error

@@ -110,6 +110,44 @@ def test_native_tick_in_the_python_loop() -> None:
     assert np.all(np.isfinite(ctrl.theta_hat)) and ctrl.telemetry["theta_hat"].shape == (5,)
 
 
+def test_the_max_rule_searches_alike_on_both_backends() -> None:
+    """te_rule="max" keeps searching after T_e with the level at lambda_e: the kernel's test
+    (a Cholesky stopped at its first non-positive pivot, whose certificate decides the next
+    ticks without a factorisation) gives the same T_e and the same run as numpy's Cholesky."""
+    kw = dict(duration=1.5, tau_d=0.5, rho=1e-5, te_rule="max")
+    ref = run(paper_case(2), "clic", 1000, backend="python", **kw)
+    nat = run(paper_case(2), "clic", 1000, backend="native", **kw)
+    assert ref.T_e is not None and ref.T_e > 0.5 and nat.T_e == ref.T_e
+    for key in ("q", "u", "theta_hat", "lambda_min", "e"):
+        assert _rel(nat.series[key], ref.series[key]) < LOOP_TOL, key
+
+
+def test_kernel_objects_release_their_robots() -> None:
+    """A compiled controller and task error hold their robot states while they live, not after
+    (nanobind's keep_alive on a constructor names the new object, not its class)."""
+    import gc
+    import sys
+
+    from clic.control.cartesian import cartesian_constants
+    from clic.native import kernel
+    from clic.scenarios import get
+
+    sc = get("panda_surface")
+    ctrl = make_controller("clic", sc, sc.load_robot(), 1e-3, backend="native")
+    assert isinstance(ctrl, NativeCLIC)
+    mine, reference = ctrl.native_robot.state, ctrl._reference_robot.state
+    robot = sc.load_robot()
+    K = kernel()
+    own = NativeRobot(robot).state
+    err = K.TaskError(robot=own, cartesian=cartesian_constants(K, robot, sc.cartesian, 1e-3),
+                      md=sc.cartesian.md)
+    assert sys.getrefcount(own) == 3  # own, the call's argument, and err's hold
+    del ctrl, err
+    gc.collect()
+    # each held by its name and the call's argument only
+    assert sys.getrefcount(mine) == sys.getrefcount(reference) == sys.getrefcount(own) == 2
+
+
 def test_native_generic_robot_runs_like_python() -> None:
     sc = generic_scenario("double_pendulum", duration=1.0)
     ref = run(sc, "clic", 1000, backend="python")

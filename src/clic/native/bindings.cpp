@@ -303,20 +303,29 @@ NB_MODULE(_kernel, m) {
       .field("dt", &CartesianConstants::dt)
       .done();
 
+  // keep_alive<0, N>: nb::new_ hands its extras to __new__(cls, ...), whose result is the new
+  // object (a nurse of 1 there would be the class, which then holds the robot for ever), and to
+  // __init__, where the result is None and the rule does nothing
   nb::class_<clic::TaskError>(m, "TaskError",
                              "clic.control.cartesian.TaskError, compiled: e = J^T e_x of logged ticks")
       .def(nb::new_([](clic::Robot& robot, CartesianConstants cartesian, const Mat& md) {
              return new clic::TaskError(&robot, std::move(cartesian), md);
            }),
-           "robot"_a, "cartesian"_a, "md"_a, nb::keep_alive<1, 2>(),
+           "robot"_a, "cartesian"_a, "md"_a, nb::keep_alive<0, 2>(),
            "on the state `robot` (a state of its own); Md of the target")
       .def("rows",
            [](clic::TaskError& te, const RowMat& q, const RowMat& dq, const RowMat& ddq,
               const RowMat& qd, const RowMat& dqd, const RowMat& ddqd, const RowMat& tau_e) {
              const Eigen::Index count = q.rows(), n = te.ref.n;
-             for (const RowMat* x : {&q, &dq, &ddq, &qd, &dqd, &ddqd, &tau_e})
+             const std::pair<const char*, const RowMat*> series[] = {
+                 {"q", &q}, {"dq", &dq}, {"ddq", &ddq}, {"q_d", &qd}, {"dq_d", &dqd},
+                 {"ddq_d", &ddqd}, {"tau_e", &tau_e}};
+             for (const auto& [name, x] : series)
                if (x->rows() != count || x->cols() != n)
-                 throw std::invalid_argument("TaskError.rows: every series has shape (ticks, n)");
+                 throw std::invalid_argument(
+                     std::string("TaskError.rows: ") + name + " has shape (" +
+                     std::to_string(x->rows()) + ", " + std::to_string(x->cols()) + "), expected (" +
+                     std::to_string(count) + ", " + std::to_string(n) + "): one row per tick");
              RowMat e(count, n);
              for (Eigen::Index i = 0; i < count; ++i)
                e.row(i) = te(q.row(i).transpose(), dq.row(i).transpose(), ddq.row(i).transpose(),
@@ -331,15 +340,15 @@ NB_MODULE(_kernel, m) {
       .def(nb::new_([](clic::Robot& robot, clic::ClicConstants constants) {
              return new clic::Clic(&robot, std::move(constants));
            }),
-           "robot"_a, "constants"_a, nb::keep_alive<1, 2>())
+           "robot"_a, "constants"_a, nb::keep_alive<0, 2>())
       .def(nb::new_([](clic::Robot& robot, clic::ClicConstants constants, clic::Robot& reference,
                        CartesianConstants cartesian) {
              auto* c = new clic::Clic(&robot, std::move(constants));
              c->cart = std::make_unique<clic::CartesianRef>(&reference, std::move(cartesian));
              return c;
            }),
-           "robot"_a, "constants"_a, "reference"_a, "cartesian"_a, nb::keep_alive<1, 2>(),
-           nb::keep_alive<1, 4>(),
+           "robot"_a, "constants"_a, "reference"_a, "cartesian"_a, nb::keep_alive<0, 2>(),
+           nb::keep_alive<0, 4>(),
            "with a Cartesian target: q_r from clic.control.cartesian.CartesianReference, on "
            "the state `reference` (a state of the controller's model of its own)")
       .def("reset",
@@ -387,6 +396,9 @@ NB_MODULE(_kernel, m) {
     out["reference_walks"] = p.reference_walks;
     out["solves"] = p.solves;
     out["iterations"] = p.iterations;
+    out["te_tests"] = p.te_tests;
+    out["te_certified"] = p.te_certified;
+    out["eigensolves"] = p.eigensolves;
     p = clic::Profile();
     return out;
   }, "Stop timing; {part: seconds, 'ticks': ticks simulated} since profile_start");

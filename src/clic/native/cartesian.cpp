@@ -1,4 +1,5 @@
-// The Cartesian reference: clic.control.cartesian.CartesianReference, line for line. The
+// The Cartesian reference: clic.control.cartesian.CartesianReference, line for line (J# by
+// the identity it is equal to, not by the SVD: damped_inverse below). The
 // deviation z = x_r - x_d is propagated exactly (Phi, G0, G1 from Python); q_r solves
 // x(q_r) = x_r by Gauss-Newton with the singularity-robust inverse, dq_r and ddq_r follow
 // through J# with the null-space posture term.
@@ -63,8 +64,9 @@ Vector6 CartesianRef::bias(const Vec& q, const Vec& dq) {
 // the constructor's condition), without the SVD (8 us for a 6 x 7 J, the reference's largest
 // cost). s_min >= band, where lambda = 0, is a Cholesky of J J^T - band^2 I, and J# is then
 // Q R^-T from J^T = Q R (the error of cond(J), not of cond(J)^2); inside the band s_min comes
-// from J J^T's eigenvalues and J J^T + lambda^2 I (condition at most (1 + lambda^2) / lambda^2)
-// is factorised. A J for which none of this is finite falls back to the SVD.
+// from J J^T's eigenvalues and J J^T + lambda^2 I (condition (s_max^2 + lambda^2) / (s_min^2 +
+// lambda^2) <= 1 + s_max^2 / band^2, that of the lambda = 0 side at the band's edge) is
+// factorised. A J for which none of this is finite falls back to the SVD.
 double CartesianRef::damping(const Mat& A) const {
   Mat B = A;
   B.diagonal().array() -= k.band * k.band;
@@ -230,8 +232,10 @@ Vec TaskError::operator()(const Vec& q, const Vec& dq, const Vec& ddq, const Vec
   const int m = ref.m, lin = ref.lin;
   const std::vector<int>& rows = ref.k.rows;
   V3 p, pd; M3 R, Rd; Vec v, a, vd, ad;
+  ref.task(q, dq, ddq, p, R, v, a);  // in Python's order: a closed chain assembles q, then q_d
+  const Mat Jq = ref.Jfull;
   ref.task(qd, dqd, ddqd, pd, Rd, vd, ad);
-  ref.task(q, dq, ddq, p, R, v, a);  // leaves J(q) in ref.Jfull
+  ref.Jfull = Jq;
   Vec z(m), dz(m), ddz(m);
   for (int i = 0; i < lin; ++i) z[i] = p[rows[i]] - pd[rows[i]];
   dz.head(lin) = v.head(lin) - vd.head(lin);

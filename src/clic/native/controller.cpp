@@ -153,11 +153,18 @@ void Clic::window_push(const Mat& Wk, const Vec& yk) {
 // more than the quadratic form's rounding (the verdict is the factorisation's)
 bool Clic::exceeds(double level) {
   const Eigen::Index P = Q.rows();
+  Profile& prof = profile();
+  ++prof.te_tests;
   if (cert.size() == P) {
+    // |fl(x^T A x) - x^T A x| <= (P + 2) eps |x|^T |A| |x| (A = Q - level I), and Q is a sum of
+    // W^T W: |Q_ij| <= sqrt(Q_ii Q_jj), so |x|^T |Q| |x| <= (sum_i |x_i| sqrt(Q_ii))^2
     const double quad = cert.dot(Q.selfadjointView<Eigen::Lower>() * cert) - level * cert.squaredNorm();
-    const double slack = 16.0 * double(P * P) * std::numeric_limits<double>::epsilon() *
-                         (Q.diagonal().cwiseAbs().sum() + std::abs(level)) * cert.squaredNorm();
-    if (quad < -slack) return false;
+    const double root = cert.cwiseAbs().dot(Q.diagonal().cwiseMax(0.0).cwiseSqrt());
+    const double bound = root * root + std::abs(level) * cert.squaredNorm();
+    if (quad < -4.0 * double(P + 2) * std::numeric_limits<double>::epsilon() * bound) {
+      ++prof.te_certified;
+      return false;
+    }
   }
   Qshift = Q.selfadjointView<Eigen::Lower>();  // its lower triangle becomes L, column by column
   Qshift.diagonal().array() -= level;
@@ -195,6 +202,7 @@ void Clic::excitation_push(double t, const Mat& Wk, const Vec& yk) {
   if (!(searching && full) && (ticks % k.stride)) return;
   // a search tick: Excitation._exceeds, a Cholesky instead of eig
   if (ticks % k.stride && !exceeds(std::max(k.rho, lambda_e))) return;
+  ++profile().eigensolves;
   Eigen::SelfAdjointEigenSolver<Mat> es(Q, Eigen::EigenvaluesOnly);
   lambda_min = es.eigenvalues()[0];
   if (full && lambda_min >= k.rho && (!has_Te || (k.rule_max && lambda_min > lambda_e))) {

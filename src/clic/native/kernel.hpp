@@ -13,8 +13,9 @@
 // computed in Python and handed over; this code only does the per-tick arithmetic.
 // tests/test_native.py checks it against the Python implementation to 1e-10.
 //
-// Files: kernel.hpp (this), pin_*.cpp (the Pinocchio algorithms, one heavy template family per
-// file so that no compiler process needs more than ~2 GB), robot.cpp, controller.cpp, loop.cpp,
+// Files: kernel.hpp (this), pin_*.cpp (the Pinocchio algorithms apart from the rest, so that no
+// compiler process needs more than ~2 GB; pin_frames.cpp and pin_regressor.cpp call theirs by
+// declaration only, see there), robot.cpp, controller.cpp, loop.cpp,
 // bindings.cpp (the nanobind module clic.native._kernel, which turns the exceptions below into
 // clic's Python errors).
 #pragma once
@@ -64,8 +65,10 @@ struct Profile {
   double ns[COUNT] = {};
   long ticks = 0;
   // what the assemblies cost: closure assemblies, walks from the reference posture (near a
-  // fold), Newton solves, Newton iterations
+  // fold), Newton solves, Newton iterations; what the window's T_e test costs: tests,
+  // tests a certificate decided without a factorisation, eigen-decompositions (every stride)
   long assemblies = 0, reference_walks = 0, solves = 0, iterations = 0;
+  long te_tests = 0, te_certified = 0, eigensolves = 0;
   void charge(std::chrono::steady_clock::time_point now) {
     if (current >= 0) ns[current] += std::chrono::duration<double, std::nano>(now - since).count();
     since = now;
@@ -364,7 +367,7 @@ struct Clic {
   Vec theta, theta_logged, e2, beta, e_p;
   // workspace
   Mat Yb, Ypb, Yob, Y, Yp, Z, W, Qshift;
-  Vec cert;                   // x with x^T (Q - level) x < 0 at the last failed test (empty: none)
+  Vec cert;                   // x with x^T (Q - level) x <= 0 at the last failed test (empty: none)
   bool exceeds(double level);  // Excitation._exceeds: lambda_min(Q) > level
 
   Clic(Robot* robot, ClicConstants constants);

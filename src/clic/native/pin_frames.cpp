@@ -2,7 +2,9 @@
 // frames.hpp is not included: its definitions are inline, so a call would make the compiler
 // instantiate the whole algorithm (for the inlining it then does not do) although the library
 // already has it, which cost this file 40-60 s and 1.7 GB of the install. The declaration is
-// frames.hpp's own; the call links to the library's symbol (tests/test_native.py checks the
+// frames.hpp's without its `inline`: an inline function must be defined where it is used, and
+// the mangled name, which is what links to the library's symbol, does not depend on it (the
+// two declarations differing is harmless on ELF toolchains; tests/test_native.py checks the
 // frames and Jacobians against the Python model).
 #include "kernel.hpp"
 

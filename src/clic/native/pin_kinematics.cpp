@@ -1,4 +1,5 @@
-// The light Pinocchio algorithms (kinematics, Jacobians, CRBA, RNEA). Arguments are passed as
+// The light Pinocchio algorithms (kinematics, Jacobians, CRBA, RNEA, the body regressor of one
+// link). Arguments are passed as
 // the Eigen types Pinocchio instantiates in libpinocchio_default (PINOCCHIO_ENABLE_TEMPLATE_
 // INSTANTIATION), so that little is compiled here.
 #include "kernel.hpp"

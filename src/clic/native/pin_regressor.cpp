@@ -1,6 +1,7 @@
 // Pinocchio's joint-torque regressor, called as the instantiation libpinocchio_default carries.
-// regressor.hpp is not included, for the reason pin_frames.cpp gives (here 22 s and 1.8 GB of
-// compiling a body the library has); the declaration is regressor.hpp's own.
+// regressor.hpp is not included, for the reason pin_frames.cpp gives (the file took 44 s and
+// 1.8 GB, 34 s of them instantiating a body the library has, now 10 s); the declaration is
+// regressor.hpp's without its `inline`, as there.
 #include "kernel.hpp"
 
 namespace pinocchio {

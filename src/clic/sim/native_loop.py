@@ -141,8 +141,8 @@ def error_rows(target: ImpedanceModel | TaskError, dt: float) -> ErrorRows:
     A joint target's error is a few numpy operations on the rows; a Cartesian one queries the
     frame's kinematics twice per tick, which in Python costs ten times the compiled tick.
     """
-    if not isinstance(target, TaskError):
-        return target.error
+    if not isinstance(target, TaskError) or type(target).error is not TaskError.error:
+        return target.error  # a subclass with an error of its own keeps it
     K, robot = kernel(), target.kin.robot
     compiled = K.TaskError(robot=NativeRobot(robot).state,  # a state of its own
                            cartesian=cartesian_constants(K, robot, target.target, dt), md=target.md)
@@ -228,7 +228,7 @@ def run_native(sim: LoopHost, q0: NDArray, dq0: NDArray, ticks: int,
                   **split(K.WORLD_OUT, wout, n),
                   "theta_plant": np.broadcast_to(sim.truth.theta[phase], (count, p))}
         series["e"] = error(series["q"], series["dq"], series["ddq"], series["q_d"],
-                                series["dq_d"], series["ddq_d"], tau_e)
+                            series["dq_d"], series["ddq_d"], tau_e)
         telemetry = split(K.TELEMETRY, tel, n, p)
         telemetry.pop("T_e")
         series.update(telemetry)

@@ -119,7 +119,8 @@ def budget(scenario: Scenario, rate: int = 1000) -> dict[str, Any]:
     while the run goes; Python is the rest of ``Simulator.run``'s wall time. Timing costs a
     few percent: the figure is a budget, the speed itself is measured without it. The counts
     (per tick) say what the assembly does: closure assemblies, walks from the reference
-    posture, Newton solves and iterations.
+    posture, Newton solves and iterations; and what the window's T_e test does: tests, tests
+    decided by the last failure's certificate without a factorisation, eigen-decompositions.
     """
     from ..native import kernel
 
@@ -131,7 +132,8 @@ def budget(scenario: Scenario, rate: int = 1000) -> dict[str, Any]:
         parts = K.profile_stop()
     ticks = int(parts.pop("ticks"))
     counts = {name: parts.pop(name) / ticks
-              for name in ("assemblies", "reference_walks", "solves", "iterations")}
+              for name in ("assemblies", "reference_walks", "solves", "iterations", "te_tests",
+                           "te_certified", "eigensolves")}
     wall = float(res.params["wall_time_s"])
     us = {name: seconds / ticks * 1e6 for name, seconds in parts.items()}
     us["python"] = max(0.0, wall / ticks * 1e6 - sum(us.values()))
