@@ -100,6 +100,30 @@ double CartesianRef::damped_inverse(const Mat& J, Mat& Jp) const {
   return lam2;
 }
 
+// deviation(): the frame's motion (p, R, v, a) as the deviation (z, z', z'') from the desired
+// (pd, Rd, vd, ad): positions subtract; z_w = log(R Rd^T), z_w' = Jl^-1 (w - Exp(z_w) w_d),
+// z_w'' = Jl^-1 (alpha - Exp(z_w) alpha_d - (Jl z_w') x Exp(z_w) w_d)
+void CartesianRef::deviation(const V3& p, const M3& R, const Vec& v, const Vec& a, const V3& pd,
+                             const M3& Rd, const Vec& vd, const Vec& ad, Vec& z, Vec& dz,
+                             Vec& ddz) const {
+  z.resize(m); dz.resize(m); ddz.resize(m);
+  for (int i = 0; i < lin; ++i) z[i] = p[k.rows[i]] - pd[k.rows[i]];
+  dz.head(lin) = v.head(lin) - vd.head(lin);
+  ddz.head(lin) = a.head(lin) - ad.head(lin);
+  if (!rot) return;
+  const V3 zw = pinocchio::log3(M3(R * Rd.transpose()));
+  const M3 E = pinocchio::exp3(zw);
+  M3 Jr;
+  pinocchio::Jexp3(zw, Jr);
+  const auto Jl = Jr.transpose().partialPivLu();
+  const V3 w_d = E * vd.segment<3>(lin);
+  const V3 dzw = Jl.solve(V3(v.segment<3>(lin) - w_d));
+  z.segment<3>(lin) = zw;
+  dz.segment<3>(lin) = dzw;
+  ddz.segment<3>(lin) = Jl.solve(V3(a.segment<3>(lin) - E * ad.segment<3>(lin) -
+                                    V3(Jr.transpose() * dzw).cross(w_d)));
+}
+
 // the frame's pose and full (6, n) world-aligned Jacobian through S from one kinematic pass
 void CartesianRef::kinematics(const Vec& q, V3& p, M3& R, Mat& J) {
   r->at(q);
@@ -150,19 +174,10 @@ void CartesianRef::update(const Vec& qd, const Vec& dqd, const Vec& ddqd, const 
   Vec q_pred, dq_pred;
   if (first) {
     q_pred = q; dq_pred = dq;
-    V3 p0; M3 R0; Vec v0, a0;
+    V3 p0; M3 R0; Vec v0, a0, z0, dz0, ddz0;
     task(q, dq, Vec::Zero(n), p0, R0, v0, a0);
-    // deviation(): positions subtract; z_w = log(R Rd^T), z_w' = Jl^-1 (w - Exp(z_w) w_d)
-    for (int i = 0; i < lin; ++i) z[i] = p0[k.rows[i]] - pd[k.rows[i]];
-    z.segment(m, lin) = v0.head(lin) - vd.head(lin);
-    if (rot) {
-      const V3 zw = pinocchio::log3(M3(R0 * Rd.transpose()));
-      M3 Jr;
-      pinocchio::Jexp3(zw, Jr);
-      const V3 w_d = pinocchio::exp3(zw) * vd.segment<3>(lin);
-      z.segment<3>(lin) = zw;
-      z.segment<3>(m + lin) = Jr.transpose().partialPivLu().solve(V3(v0.segment<3>(lin) - w_d));
-    }
+    deviation(p0, R0, v0, a0, pd, Rd, vd, ad, z0, dz0, ddz0);
+    z << z0, dz0;
   } else {
     const double dt = k.dt;
     q_pred = q_r + dt * dq_r + 0.5 * dt * dt * ddq_r;
@@ -229,33 +244,12 @@ TaskError::TaskError(Robot* robot, CartesianConstants constants, Mat md_)
 // TaskError.error: e_x = f_e - (Md z'' + Bd z' + Kd z) with (z, z', z'') = deviation(now, desired)
 Vec TaskError::operator()(const Vec& q, const Vec& dq, const Vec& ddq, const Vec& qd,
                           const Vec& dqd, const Vec& ddqd, const Vec& tau_e) {
-  const int m = ref.m, lin = ref.lin;
-  const std::vector<int>& rows = ref.k.rows;
-  V3 p, pd; M3 R, Rd; Vec v, a, vd, ad;
+  V3 p, pd; M3 R, Rd; Vec v, a, vd, ad, z, dz, ddz;
   ref.task(q, dq, ddq, p, R, v, a);  // in Python's order: a closed chain assembles q, then q_d
-  const Mat Jq = ref.Jfull;
+  const Vec f = ref.force_at(tau_e);  // leaves J(q)'s task rows in ref.J (task() does not touch it)
   ref.task(qd, dqd, ddqd, pd, Rd, vd, ad);
-  ref.Jfull = Jq;
-  Vec z(m), dz(m), ddz(m);
-  for (int i = 0; i < lin; ++i) z[i] = p[rows[i]] - pd[rows[i]];
-  dz.head(lin) = v.head(lin) - vd.head(lin);
-  ddz.head(lin) = a.head(lin) - ad.head(lin);
-  if (ref.rot) {
-    const V3 zw = pinocchio::log3(M3(R * Rd.transpose()));
-    const M3 E = pinocchio::exp3(zw);
-    M3 Jr;
-    pinocchio::Jexp3(zw, Jr);
-    const auto Jl = Jr.transpose().partialPivLu();
-    const V3 w_d = E * vd.segment<3>(lin);
-    const V3 dzw = Jl.solve(V3(v.segment<3>(lin) - w_d));
-    const V3 ddzw = Jl.solve(V3(a.segment<3>(lin) - E * ad.segment<3>(lin) -
-                                V3(Jr.transpose() * dzw).cross(w_d)));
-    z.segment<3>(lin) = zw;
-    dz.segment<3>(lin) = dzw;
-    ddz.segment<3>(lin) = ddzw;
-  }
-  const Vec e_x = ref.force_at(tau_e) - (md * ddz + ref.k.bd * dz + ref.k.kd * z);
-  return ref.J.transpose() * e_x;  // force_at() left J(q)'s task rows in ref.J
+  ref.deviation(p, R, v, a, pd, Rd, vd, ad, z, dz, ddz);
+  return ref.J.transpose() * (f - (md * ddz + ref.k.bd * dz + ref.k.kd * z));
 }
 
 }  // namespace clic

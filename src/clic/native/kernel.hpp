@@ -315,6 +315,9 @@ struct CartesianRef {
             Vec& v, Vec& a);
   Vec difference(const Eigen::Vector3d& p, const Eigen::Matrix3d& R, const Eigen::Vector3d& pq,
                  const Eigen::Matrix3d& Rq) const;
+  void deviation(const Eigen::Vector3d& p, const Eigen::Matrix3d& R, const Vec& v, const Vec& a,
+                 const Eigen::Vector3d& pd, const Eigen::Matrix3d& Rd, const Vec& vd,
+                 const Vec& ad, Vec& z, Vec& dz, Vec& ddz) const;
   Vec force(const Vec& q, const Vec& tau_e);
   Vec force_at(const Vec& tau_e);
   void update(const Vec& qd, const Vec& dqd, const Vec& ddqd, const Vec& tau_e, const Vec& q,
