@@ -58,6 +58,48 @@ def test_regressors_and_dynamics_match_python(name: str) -> None:
     assert np.all(worst < EXACT_TOL), worst
 
 
+@pytest.mark.parametrize("name", ["five_bar_nonparallel", "five_bar_heavy", "four_bar"])
+def test_bias_from_kept_placements_is_the_whole_pass(name: str) -> None:
+    """A closed chain of axis joints computes the acceleration bias from the placements kept
+    with the assembly (its last Newton pass, or the first bias's pass) by pin::velocity_pass:
+    bitwise the whole kinematic pass, the Python model's to EXACT_TOL, quadratic in dq. (The
+    paper's five-bar is a parallelogram: S is constant and its bias zero.)"""
+    robot = load_robot(name)
+    nat = NativeRobot(robot)
+    rng = np.random.default_rng(11)
+    q = robot.q_ref.copy()
+    for _ in range(8):
+        q = q + 0.04 * rng.standard_normal(robot.n)
+        for dq in rng.standard_normal((3, robot.n)):
+            b = nat.acceleration_bias(q, dq)
+            assert np.abs(b).max() > 0
+            whole = nat.state.acceleration_bias(q=q, dq=dq, kept_placements=False)
+            assert np.array_equal(b, whole)
+            assert np.array_equal(nat.acceleration_bias(q, dq), b)  # kept from the whole pass
+            assert _rel(b, robot.acceleration_bias(q, dq)) < EXACT_TOL
+            assert _rel(nat.acceleration_bias(q, 2.0 * dq), 4.0 * b) < EXACT_TOL
+
+
+@pytest.mark.parametrize("name", ["five_bar", "five_bar_nonparallel", "four_bar", "panda", "ur5",
+                                  "finger_edu"])
+def test_forward_dynamics_on_kept_placements_is_pinocchios(name: str) -> None:
+    """The plant's forward dynamics takes one pass of placements (a closed chain's assembly
+    keeps its own) and runs the bias, RNEA and CRBA recursions on it (pin::rnea_pass,
+    pin::crba_pass): bitwise Pinocchio's rnea and crba, the Python model's to EXACT_TOL.
+    finger_edu has a joint about an unaligned axis: Pinocchio's passes throughout."""
+    robot = load_robot(name)
+    nat = NativeRobot(robot)
+    rng = np.random.default_rng(12)
+    q = robot.q_ref.copy()
+    for _ in range(8):
+        q = q + 0.04 * rng.standard_normal(robot.n)
+        dq, tau = rng.standard_normal((2, robot.n))
+        ddq = nat.forward_dynamics(q, dq, tau)
+        assert np.array_equal(ddq, nat.state.forward_dynamics(q=q, dq=dq, tau=tau,
+                                                              kept_placements=False))
+        assert _rel(ddq, robot.forward_dynamics(q, dq, tau)) < EXACT_TOL
+
+
 def test_native_regressors_satisfy_the_dynamics_identities() -> None:
     """Physical check on Panda: Y theta = M phi1 + C phi2 + g + F, Y_p theta = M dq, and
     d/dt(Y_p theta) + Y_o theta = M ddq + C dq + g + F (central differences along a motion)."""

@@ -154,6 +154,11 @@ class NativeRobot:
         J, p = self.state.frame_state(self._vec("q", q), fid)
         return J, p
 
+    def acceleration_bias(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
+        """Tree acceleration bias b(x, S dq) with ddx = S ddq + b, as :meth:`Robot.acceleration_bias`."""
+        q, dq = self._vec("q", q), self._vec("dq", dq)
+        return finite_output("acceleration_bias", self.state.acceleration_bias(q=q, dq=dq), q, dq)
+
     def forward_dynamics(self, q: ArrayLike, dq: ArrayLike, tau: ArrayLike) -> NDArray[np.float64]:
         """Acceleration ddq of M ddq + C dq + g + F = tau, as :meth:`Robot.forward_dynamics`."""
         return self.state.forward_dynamics(q=self._vec("q", q), dq=self._vec("dq", dq),

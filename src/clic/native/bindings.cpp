@@ -237,6 +237,13 @@ NB_MODULE(_kernel, m) {
       .def_ro("base_parameters", &clic::Model::pb)
       .def_prop_ro("nframes", [](const clic::Model& M) { return (int)M.model.nframes; });
 
+  // kept_placements=False for one call: Pinocchio's whole passes (Robot::use_kept), the check
+  // of the passes on kept placements
+  struct UseKept {
+    clic::Robot& r;
+    UseKept(clic::Robot& robot, bool on) : r(robot) { r.use_kept = on; }
+    ~UseKept() { r.use_kept = true; }
+  };
   nb::class_<clic::Robot>(m, "Robot", "One state of a model: Pinocchio data and the assembly.")
       .def(nb::init<std::shared_ptr<clic::Model>>(), "model"_a)
       .def("full_configuration",
@@ -260,13 +267,25 @@ NB_MODULE(_kernel, m) {
            },
            "q"_a, "dq"_a, "phi1"_a, "phi2"_a, "with_W"_a,
            "Slotine-Li Y and (with_W) the momentum and remaining regressors, base columns")
+      .def("acceleration_bias",
+           [](clic::Robot& r, const Vec& q, const Vec& dq, bool kept_placements) {
+             r.at(q);
+             const UseKept scope(r, kept_placements);
+             Vec b;
+             r.bias(Vec(r.a.S * dq), b);
+             return b;
+           },
+           "q"_a, "dq"_a, "kept_placements"_a = true,
+           "b(x, S dq): the tree acceleration with ddx = S ddq + b (kept_placements=False: "
+           "from a whole kinematic pass, not the placements kept with the assembly)")
       .def("forward_dynamics",
-           [](clic::Robot& r, const Vec& q, const Vec& dq, const Vec& tau) {
+           [](clic::Robot& r, const Vec& q, const Vec& dq, const Vec& tau, bool kept_placements) {
+             const UseKept scope(r, kept_placements);
              Vec a;
              r.forward_dynamics(q, dq, tau, a);
              return a;
            },
-           "q"_a, "dq"_a, "tau"_a)
+           "q"_a, "dq"_a, "tau"_a, "kept_placements"_a = true)
       .def("frame_jacobian3",
            [](clic::Robot& r, const Vec& q, int frame) {
              Mat J3;

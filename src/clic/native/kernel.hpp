@@ -15,7 +15,8 @@
 //
 // Files: kernel.hpp (this), pin_*.cpp (the Pinocchio algorithms apart from the rest, so that no
 // compiler process needs more than ~2 GB; pin_frames.cpp and pin_regressor.cpp call theirs by
-// declaration only, see there), robot.cpp, controller.cpp, loop.cpp,
+// declaration only, see there; pin_kinematics.cpp also runs the velocity, RNEA and CRBA
+// recursions on kept placements), robot.cpp, controller.cpp, loop.cpp,
 // bindings.cpp (the nanobind module clic.native._kernel, which turns the exceptions below into
 // clic's Python errors).
 #pragma once
@@ -103,6 +104,22 @@ void forward_kinematics(const pinocchio::Model& m, pinocchio::Data& d, const Vec
 void update_frame_placements(const pinocchio::Model& m, pinocchio::Data& d);
 void update_frame_placement(const pinocchio::Model& m, pinocchio::Data& d, int frame);
 void joint_jacobians(const pinocchio::Model& m, pinocchio::Data& d, const Vec& q);
+// the component of a motion [linear; angular] that is joint j's motion subspace S when S is
+// one constant axis of the joint's frame and its bias c is zero (JointModelRX..RZ, PX..PZ),
+// else -1: what velocity_pass handles
+int axis_component(const pinocchio::Model& m, int joint);
+// the velocity and acceleration part of forward_kinematics(q, v, 0) on the placements d.liMi
+// already computed at q, for joints with axis_component >= 0 (axis[j] for joint j): d.v, d.a
+// equal to those of the whole pass, without its placements (sines, cosines, SE3 products)
+void velocity_pass(const pinocchio::Model& m, pinocchio::Data& d, const std::vector<int>& axis,
+                   const decltype(pinocchio::Data::liMi)& liMi, const Vec& v);
+// rnea(q, v, a) on the same terms: Pinocchio's RNEA without its placements, d.tau bitwise
+const Vec& rnea_pass(const pinocchio::Model& m, pinocchio::Data& d, const std::vector<int>& axis,
+                     const decltype(pinocchio::Data::liMi)& liMi, const Vec& v, const Vec& a);
+// crba(q) (world convention) on the same terms, from the kept world placements oMi: the upper
+// triangle of d.M, Pinocchio's without its placements and centroidal map
+void crba_pass(const pinocchio::Model& m, pinocchio::Data& d, const std::vector<int>& axis,
+               const decltype(pinocchio::Data::oMi)& oMi);
 void joint_jacobians_time_variation(const pinocchio::Model& m, pinocchio::Data& d, const Vec& q,
                                     const Vec& v);
 // world-aligned frame Jacobian from the joint Jacobians already computed
@@ -153,6 +170,8 @@ struct Model {
   Vec damping, coulomb, offset;             // friction per tree velocity (clic.model.joint_terms)
   double v_c = 0.01;                        // [rad/s] of the Coulomb term's tanh(v / v_c)
   bool has_coulomb = false, has_offset = false;
+  std::vector<int> axis;                    // pin::axis_component of each joint (0: universe)
+  bool velocity_only = false;               // every joint has one: Robot::bias may reuse placements
   std::vector<int> fric;                    // friction joints (tree indices)
   std::vector<int> kinds;                   // friction terms (codes of FRICTION_TERMS), column order
   std::vector<int> ii, fi, ai;              // base columns: inertial, friction block, armature block
@@ -190,10 +209,20 @@ struct Robot {
   Mat fd_MS, fd_Mr;
   Eigen::PartialPivLU<Mat> fd_lu;
   Mat tg_Jp, tg_Jq, tg_Sp, tg_Sprev, tg_k, tg_kprev;
-  Vec sv_x, sv_step, as_delta, as_qk, as_dq, as_guess, as_corr;
+  Vec sv_x, sv_fk, sv_step, as_delta, as_qk, as_dq, as_guess, as_corr;
   Eigen::JacobiSVD<Mat> tg_svd;
   Mat Sdot;
   Vec sd_e, sd_bp, sd_bm, bl_u, bl_w;
+  // placements kept with the tree configuration they are at (the assembly's last Newton pass,
+  // or bias()'s whole pass): the bias and RNEA at that configuration need only the velocity
+  // and force recursions (pin::velocity_pass, pin::rnea_pass, pin::crba_pass)
+  Vec kept_x;
+  decltype(pinocchio::Data::oMi) kept_oMi, kept_liMi;
+  void keep_placements(const Vec& x);
+  bool use_kept = true;  // false: Pinocchio's whole passes only (the bindings' check of the above)
+  bool placements_kept() const {
+    return use_kept && M.velocity_only && kept_x.size() == a.x.size() && kept_x == a.x;
+  }
 
   explicit Robot(std::shared_ptr<const Model> model);
 

@@ -1,7 +1,10 @@
 // The light Pinocchio algorithms (kinematics, Jacobians, CRBA, RNEA, the body regressor of one
-// link). Arguments are passed as
-// the Eigen types Pinocchio instantiates in libpinocchio_default (PINOCCHIO_ENABLE_TEMPLATE_
-// INSTANTIATION), so that little is compiled here.
+// link). Arguments are passed as the Eigen types Pinocchio instantiates in libpinocchio_default
+// (PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION), so that little is compiled here. For trees of joints
+// about one axis of their frame (every robot clic ships but finger_edu), the velocity, RNEA and
+// CRBA recursions also run on placements computed before (velocity_pass, rnea_pass, crba_pass):
+// Pinocchio's operations in Pinocchio's order, so their results are its own to the bit
+// (tests/test_native.py), without the sines, cosines and SE3 products of a new pass.
 #include "kernel.hpp"
 
 #include <pinocchio/algorithm/crba.hpp>
@@ -34,6 +37,85 @@ void update_frame_placement(const pinocchio::Model& m, pinocchio::Data& d, int f
 
 void joint_jacobians(const pinocchio::Model& m, pinocchio::Data& d, const Vec& q) {
   pinocchio::computeJointJacobians(m, d, CRef(q));
+}
+
+int axis_component(const pinocchio::Model& m, int joint) {
+  const std::string name = m.joints[joint].shortname();
+  static const char* const AXES[6] = {"JointModelPX", "JointModelPY", "JointModelPZ",
+                                      "JointModelRX", "JointModelRY", "JointModelRZ"};
+  for (int k = 0; k < 6; ++k)
+    if (name == AXES[k]) return k;
+  return -1;
+}
+
+// ForwardKinematicSecondStep with a = 0 on kept placements: v_i = S v_i + liMi^-1 v_parent,
+// a_i = S 0 + c + v_i x S v_i + liMi^-1 a_parent with c = 0 (the same operations, in its order)
+void velocity_pass(const pinocchio::Model& m, pinocchio::Data& d, const std::vector<int>& axis,
+                   const decltype(pinocchio::Data::liMi)& liMi, const Vec& v) {
+  d.v[0].setZero();
+  d.a[0].setZero();
+  for (pinocchio::JointIndex i = 1; i < (pinocchio::JointIndex)m.njoints; ++i) {
+    const pinocchio::JointIndex parent = m.parents[i];
+    pinocchio::Motion vj = pinocchio::Motion::Zero();
+    vj.toVector()[axis[i]] = v[m.idx_vs[i]];
+    d.v[i] = vj;
+    if (parent > 0) d.v[i] += liMi[i].actInv(d.v[parent]);
+    d.a[i] = d.v[i] ^ vj;
+    d.a[i] += liMi[i].actInv(d.a[parent]);
+  }
+}
+
+// RneaForwardStep and RneaBackwardStep on kept placements, in their order of operations
+const Vec& rnea_pass(const pinocchio::Model& m, pinocchio::Data& d, const std::vector<int>& axis,
+                     const decltype(pinocchio::Data::liMi)& liMi, const Vec& v, const Vec& a) {
+  const pinocchio::JointIndex nj = (pinocchio::JointIndex)m.njoints;
+  d.tau.setZero();
+  d.v[0].setZero();
+  d.a_gf[0] = -m.gravity;
+  for (pinocchio::JointIndex i = 1; i < nj; ++i) {
+    const pinocchio::JointIndex parent = m.parents[i];
+    pinocchio::Motion vj = pinocchio::Motion::Zero(), aj = pinocchio::Motion::Zero();
+    vj.toVector()[axis[i]] = v[m.idx_vs[i]];
+    aj.toVector()[axis[i]] = a[m.idx_vs[i]];
+    d.v[i] = vj;
+    if (parent > 0) d.v[i] += liMi[i].actInv(d.v[parent]);
+    d.a_gf[i] = d.v[i] ^ vj;
+    d.a_gf[i] += aj;
+    d.a_gf[i] += liMi[i].actInv(d.a_gf[parent]);
+    m.inertias[i].__mult__(d.v[i], d.h[i]);
+    m.inertias[i].__mult__(d.a_gf[i], d.f[i]);
+    d.f[i] += d.v[i].cross(d.h[i]);
+  }
+  for (pinocchio::JointIndex i = nj - 1; i > 0; --i) {
+    const pinocchio::JointIndex parent = m.parents[i];
+    d.tau[m.idx_vs[i]] += d.f[i].toVector()[axis[i]];
+    if (parent > 0) d.f[parent] += liMi[i].act(d.f[i]);
+  }
+  return d.tau;
+}
+
+// CrbaWorldConventionForwardStep and BackwardStep on kept placements, in their order (a joint
+// of axis_component >= 0 has one velocity and no mimic)
+void crba_pass(const pinocchio::Model& m, pinocchio::Data& d, const std::vector<int>& axis,
+               const decltype(pinocchio::Data::oMi)& oMi) {
+  const pinocchio::JointIndex nj = (pinocchio::JointIndex)m.njoints;
+  d.oYcrb[0].setZero();
+  for (pinocchio::JointIndex i = 1; i < nj; ++i) {
+    pinocchio::Motion s = pinocchio::Motion::Zero();
+    s.toVector()[axis[i]] = 1.0;
+    d.J.middleCols<1>(m.idx_vs[i]) = oMi[i].act(s).toVector();
+    d.oYcrb[i] = oMi[i].act(m.inertias[i]);
+  }
+  for (pinocchio::JointIndex i = nj - 1; i > 0; --i) {
+    const int iv = m.idx_vs[i];
+    auto J_cols = d.J.middleCols<1>(iv);
+    auto Ag_cols = d.Ag.middleCols<1>(iv);
+    pinocchio::motionSet::inertiaAction(d.oYcrb[i], J_cols, Ag_cols);
+    d.M.block(iv, iv, 1, d.nvSubtree[i]).noalias() =
+        J_cols.transpose() * d.Ag.middleCols(iv, d.nvSubtree[i]);
+    d.oYcrb[m.parents[i]] += d.oYcrb[i];
+  }
+  d.M.diagonal() += m.armature;
 }
 
 void joint_jacobians_time_variation(const pinocchio::Model& m, pinocchio::Data& d, const Vec& q,

@@ -60,6 +60,12 @@ Model::Model(const std::string& text, int n_, std::vector<int> ind_, std::vector
   identity = !closed && n == nv;
   for (int k = 0; identity && k < n; ++k) identity = ind[k] == k;
   pb = (int)(ii.size() + fi.size() + ai.size());
+  axis.assign(model.njoints, -1);
+  velocity_only = true;
+  for (int j = 1; j < model.njoints; ++j) {
+    axis[j] = pin::axis_component(model, j);
+    velocity_only = velocity_only && axis[j] >= 0;
+  }
 }
 
 void Model::check_frame(int fid) const {
@@ -186,6 +192,7 @@ bool Robot::solve(const Vec& q, const Vec& x_guess, const Mat* S_prev) {
   for (int it = 0; it < M.tol.max_newton; ++it) {
     ++prof.iterations;
     pin::joint_jacobians(model, data, x);  // forward kinematics included
+    sv_fk = x;
     for (auto [p, c] : M.pairs) {  // only the closure points' frames: all the pass reads
       pin::update_frame_placement(model, data, p);
       pin::update_frame_placement(model, data, c);
@@ -206,6 +213,7 @@ bool Robot::solve(const Vec& q, const Vec& x_guess, const Mat* S_prev) {
   if (!have || !(best < M.tol.assembly_fail_tol)) return false;
   b.q = q;
   wrap(b.x);
+  if (M.velocity_only && b.x == sv_fk) keep_placements(b.x);  // data's placements are at b.x
   return true;
 }
 
@@ -306,12 +314,24 @@ void Robot::at(const Vec& q) {
   assemble(q);
 }
 
+void Robot::keep_placements(const Vec& x) {
+  kept_x = x;
+  kept_liMi = data.liMi;
+  kept_oMi = data.oMi;
+}
+
 // Robot._bias: tree acceleration b with Jc (S ddq + b) + dJc v = 0; along v_i a component
 // within its rounding noise (noise_i x the closure points' accelerations / sigma_max) is dropped
 void Robot::bias(const Vec& v, Vec& bv) {
   bv.setZero(nv);
   if (!M.closed || !v.any()) return;
-  pin::forward_kinematics(model, data, a.x, v, zero_v);
+  if (placements_kept()) {
+    data.oMi = kept_oMi;  // what the frame accelerations read, which other passes may overwrite
+    pin::velocity_pass(model, data, M.axis, kept_liMi, v);
+  } else {
+    pin::forward_kinematics(model, data, a.x, v, zero_v);
+    if (M.velocity_only) keep_placements(a.x);
+  }
   double scale = 0.0;
   for (size_t k = 0; k < M.pairs.size(); ++k) {
     const Eigen::Vector3d ap = pin::frame_classical_acceleration_lwa(model, data, M.pairs[k].first);
@@ -492,14 +512,22 @@ void Robot::momentum_remaining(const Vec& dq, Eigen::Ref<Mat> Yp, Eigen::Ref<Mat
 // M_r (factorised) and h = C dq + g + F at (q, dq): what forward dynamics needs
 void Robot::dynamics_terms(const Vec& q, const Vec& dq) {
   at(q);
+  // one pass of placements for the bias, RNEA and CRBA (a closed chain's assembly has kept
+  // them already, unless its best Newton iterate was not the last one)
+  if (use_kept && M.velocity_only && !placements_kept()) {
+    pin::forward_kinematics(model, data, a.x);
+    keep_placements(a.x);
+  }
   fd_v.noalias() = a.S * dq;
   bias(fd_v, fd_b);
-  fd_tree = pin::rnea(model, data, a.x, fd_v, fd_b);
+  fd_tree = placements_kept() ? pin::rnea_pass(model, data, M.axis, kept_liMi, fd_v, fd_b)
+                              : pin::rnea(model, data, a.x, fd_v, fd_b);
   fd_tree += M.damping.cwiseProduct(fd_v);
   if (M.has_coulomb) fd_tree += M.coulomb.cwiseProduct((fd_v / M.v_c).array().tanh().matrix());
   if (M.has_offset) fd_tree += M.offset;
   fd_h.noalias() = a.S.transpose() * fd_tree;
-  pin::crba(model, data, a.x);
+  if (placements_kept()) pin::crba_pass(model, data, M.axis, kept_oMi);
+  else pin::crba(model, data, a.x);
   data.M.triangularView<Eigen::StrictlyLower>() = data.M.transpose().triangularView<Eigen::StrictlyLower>();
   fd_MS.noalias() = data.M * a.S;
   fd_Mr.noalias() = a.S.transpose() * fd_MS;
