@@ -518,17 +518,24 @@ void Robot::dynamics_terms(const Vec& q, const Vec& dq) {
     pin::forward_kinematics(model, data, a.x);
     keep_placements(a.x);
   }
-  fd_v.noalias() = a.S * dq;
+  // a tree with S = I (M.identity) skips the products with S: they would give the same bits
+  if (M.identity) fd_v = dq;
+  else fd_v.noalias() = a.S * dq;
   bias(fd_v, fd_b);
   fd_tree = placements_kept() ? pin::rnea_pass(model, data, M.axis, kept_liMi, fd_v, fd_b)
                               : pin::rnea(model, data, a.x, fd_v, fd_b);
   fd_tree += M.damping.cwiseProduct(fd_v);
   if (M.has_coulomb) fd_tree += M.coulomb.cwiseProduct((fd_v / M.v_c).array().tanh().matrix());
   if (M.has_offset) fd_tree += M.offset;
-  fd_h.noalias() = a.S.transpose() * fd_tree;
+  if (M.identity) fd_h = fd_tree;
+  else fd_h.noalias() = a.S.transpose() * fd_tree;
   if (placements_kept()) pin::crba_pass(model, data, M.axis, kept_oMi);
   else pin::crba(model, data, a.x);
   data.M.triangularView<Eigen::StrictlyLower>() = data.M.transpose().triangularView<Eigen::StrictlyLower>();
+  if (M.identity) {
+    fd_lu.compute(data.M);
+    return;
+  }
   fd_MS.noalias() = data.M * a.S;
   fd_Mr.noalias() = a.S.transpose() * fd_MS;
   fd_lu.compute(fd_Mr);
