@@ -13,14 +13,17 @@ import pytest
 
 from clic.control.native_clic import NativeCLIC
 from clic.errors import AssemblyError, NonFiniteError, SimulationError, UnknownNameError
-from clic.model.description import load_robot
+from clic.model.description import RobotModel, load_robot
 from clic.model.native_robot import NativeRobot
+from clic.model.state import Robot
 from clic.native import use_native
 from clic.scenarios.generic import generic_scenario
 from clic.scenarios.paper import paper_case
 from clic.sim.controllers import make_controller
 from clic.sim.run import run
 from clic.sim.simulator import Simulator
+
+from builders import chain, write
 
 # relative agreement of two exact evaluations of the same identity (rounding only)
 EXACT_TOL = 1e-10
@@ -71,7 +74,9 @@ def test_bias_from_kept_placements_is_the_whole_pass(name: str) -> None:
     for _ in range(8):
         q = q + 0.04 * rng.standard_normal(robot.n)
         for dq in rng.standard_normal((3, robot.n)):
+            before = nat.state.kept_passes
             b = nat.acceleration_bias(q, dq)
+            assert nat.state.kept_passes == before + 1  # the recursion on kept placements ran
             assert np.abs(b).max() > 0
             whole = nat.state.acceleration_bias(q=q, dq=dq, kept_placements=False)
             assert np.array_equal(b, whole)
@@ -80,23 +85,50 @@ def test_bias_from_kept_placements_is_the_whole_pass(name: str) -> None:
             assert _rel(nat.acceleration_bias(q, 2.0 * dq), 4.0 * b) < EXACT_TOL
 
 
-@pytest.mark.parametrize("name", ["five_bar", "five_bar_nonparallel", "four_bar", "panda", "ur5",
+def _with_armature(robot: Robot) -> Robot:
+    """``robot`` with rotor inertia on every tree joint (a closed chain's passive ones too)."""
+    model = robot.description.model.copy()
+    model.armature = np.linspace(0.01, 0.04, model.nv)
+    return Robot(RobotModel.with_model(robot.description, model))
+
+
+def _kept_case(name: str, tmp_path) -> Robot:
+    if name == "prismatic chain":  # RZ, PY, RX: the linear branch of the recursions
+        text = chain(3).replace('name="j2" type="revolute"', 'name="j2" type="prismatic"')
+        return load_robot(write(tmp_path, text))
+    if name.endswith("+armature"):
+        return _with_armature(load_robot(name.removesuffix("+armature")))
+    return load_robot(name)
+
+
+@pytest.mark.parametrize("name", ["five_bar", "five_bar_nonparallel", "five_bar_nonparallel+armature",
+                                  "four_bar", "panda", "ur5", "panda+armature", "prismatic chain",
                                   "finger_edu"])
-def test_forward_dynamics_on_kept_placements_is_pinocchios(name: str) -> None:
+def test_forward_dynamics_on_kept_placements_is_pinocchios(name: str, tmp_path) -> None:
     """The plant's forward dynamics takes one pass of placements (a closed chain's assembly
     keeps its own) and runs the bias, RNEA and CRBA recursions on it (pin::rnea_pass,
-    pin::crba_pass): bitwise Pinocchio's rnea and crba, the Python model's to EXACT_TOL.
-    finger_edu has a joint about an unaligned axis: Pinocchio's passes throughout."""
-    robot = load_robot(name)
+    pin::crba_pass): bitwise Pinocchio's rnea and crba, also after other passes at the same q
+    overwrote the state's placements, and the Python model's to EXACT_TOL. finger_edu has a
+    joint about an unaligned axis: Pinocchio's passes throughout."""
+    robot = _kept_case(name, tmp_path)
     nat = NativeRobot(robot)
     rng = np.random.default_rng(12)
     q = robot.q_ref.copy()
     for _ in range(8):
         q = q + 0.04 * rng.standard_normal(robot.n)
         dq, tau = rng.standard_normal((2, robot.n))
+        before = nat.state.kept_passes
         ddq = nat.forward_dynamics(q, dq, tau)
-        assert np.array_equal(ddq, nat.state.forward_dynamics(q=q, dq=dq, tau=tau,
-                                                              kept_placements=False))
+        kept = nat.state.kept_passes - before
+        assert kept == (0 if name == "finger_edu" else 2 + bool(robot.description.closures))
+        pinocchio = nat.state.forward_dynamics(q=q, dq=dq, tau=tau, kept_placements=False)
+        assert np.array_equal(ddq, pinocchio)
+        nat.regressors(q, dq, tau, dq)  # other passes at the same q, then the kept placements
+        nat.frame_jacobian3(q, robot.description.model.nframes - 1)
+        assert np.array_equal(nat.forward_dynamics(q, dq, tau), pinocchio)
+        if robot.description.closures:
+            b = nat.acceleration_bias(q, dq)
+            assert np.array_equal(b, nat.state.acceleration_bias(q=q, dq=dq, kept_placements=False))
         assert _rel(ddq, robot.forward_dynamics(q, dq, tau)) < EXACT_TOL
 
 

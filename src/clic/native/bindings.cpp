@@ -246,6 +246,8 @@ NB_MODULE(_kernel, m) {
   };
   nb::class_<clic::Robot>(m, "Robot", "One state of a model: Pinocchio data and the assembly.")
       .def(nb::init<std::shared_ptr<clic::Model>>(), "model"_a)
+      .def_ro("kept_passes", &clic::Robot::kept_passes,
+              "how many bias, RNEA and CRBA recursions ran on kept placements")
       .def("full_configuration",
            [](clic::Robot& r, const Vec& q) {
              r.at(q);
@@ -269,6 +271,9 @@ NB_MODULE(_kernel, m) {
            "Slotine-Li Y and (with_W) the momentum and remaining regressors, base columns")
       .def("acceleration_bias",
            [](clic::Robot& r, const Vec& q, const Vec& dq, bool kept_placements) {
+             if (q.size() != r.n || dq.size() != r.n)
+               throw std::invalid_argument("acceleration_bias: q and dq need " +
+                                           std::to_string(r.n) + " values each");
              r.at(q);
              const UseKept scope(r, kept_placements);
              Vec b;

@@ -220,6 +220,7 @@ struct Robot {
   decltype(pinocchio::Data::oMi) kept_oMi, kept_liMi;
   void keep_placements(const Vec& x);
   bool use_kept = true;  // false: Pinocchio's whole passes only (the bindings' check of the above)
+  long kept_passes = 0;  // the recursions run on kept placements (bias, RNEA, CRBA), for tests
   bool placements_kept() const {
     return use_kept && M.velocity_only && kept_x.size() == a.x.size() && kept_x == a.x;
   }

@@ -3,8 +3,9 @@
 // (PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION), so that little is compiled here. For trees of joints
 // about one axis of their frame (every robot clic ships but finger_edu), the velocity, RNEA and
 // CRBA recursions also run on placements computed before (velocity_pass, rnea_pass, crba_pass):
-// Pinocchio's operations in Pinocchio's order, so their results are its own to the bit
-// (tests/test_native.py), without the sines, cosines and SE3 products of a new pass.
+// Pinocchio's operations in Pinocchio's order, so their results are its own to the bit on a build
+// that contracts multiply-adds as libpinocchio_default does (tests/test_native.py), without the
+// sines, cosines and SE3 products of a new pass.
 #include "kernel.hpp"
 
 #include <pinocchio/algorithm/crba.hpp>
@@ -91,6 +92,7 @@ const Vec& rnea_pass(const pinocchio::Model& m, pinocchio::Data& d, const std::v
     d.tau[m.idx_vs[i]] += d.f[i].toVector()[axis[i]];
     if (parent > 0) d.f[parent] += liMi[i].act(d.f[i]);
   }
+  d.tau.array() += m.armature.array() * a.array();  // the rotor inertias, as rnea
   return d.tau;
 }
 

@@ -315,9 +315,10 @@ void Robot::at(const Vec& q) {
 }
 
 void Robot::keep_placements(const Vec& x) {
-  kept_x = x;
+  kept_x.resize(0);  // the key last: a copy that fails leaves no key
   kept_liMi = data.liMi;
   kept_oMi = data.oMi;
+  kept_x = x;
 }
 
 // Robot._bias: tree acceleration b with Jc (S ddq + b) + dJc v = 0; along v_i a component
@@ -326,6 +327,7 @@ void Robot::bias(const Vec& v, Vec& bv) {
   bv.setZero(nv);
   if (!M.closed || !v.any()) return;
   if (placements_kept()) {
+    ++kept_passes;
     data.oMi = kept_oMi;  // what the frame accelerations read, which other passes may overwrite
     pin::velocity_pass(model, data, M.axis, kept_liMi, v);
   } else {
@@ -522,14 +524,16 @@ void Robot::dynamics_terms(const Vec& q, const Vec& dq) {
   if (M.identity) fd_v = dq;
   else fd_v.noalias() = a.S * dq;
   bias(fd_v, fd_b);
-  fd_tree = placements_kept() ? pin::rnea_pass(model, data, M.axis, kept_liMi, fd_v, fd_b)
-                              : pin::rnea(model, data, a.x, fd_v, fd_b);
+  const bool kept = placements_kept();
+  kept_passes += kept ? 2 : 0;  // RNEA and CRBA
+  fd_tree = kept ? pin::rnea_pass(model, data, M.axis, kept_liMi, fd_v, fd_b)
+                 : pin::rnea(model, data, a.x, fd_v, fd_b);
   fd_tree += M.damping.cwiseProduct(fd_v);
   if (M.has_coulomb) fd_tree += M.coulomb.cwiseProduct((fd_v / M.v_c).array().tanh().matrix());
   if (M.has_offset) fd_tree += M.offset;
   if (M.identity) fd_h = fd_tree;
   else fd_h.noalias() = a.S.transpose() * fd_tree;
-  if (placements_kept()) pin::crba_pass(model, data, M.axis, kept_oMi);
+  if (kept) pin::crba_pass(model, data, M.axis, kept_oMi);
   else pin::crba(model, data, a.x);
   data.M.triangularView<Eigen::StrictlyLower>() = data.M.transpose().triangularView<Eigen::StrictlyLower>();
   if (M.identity) {
