@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from builders import chain, write
 from clic.control.native_clic import NativeCLIC
 from clic.errors import AssemblyError, NonFiniteError, SimulationError, UnknownNameError
 from clic.model.description import RobotModel, load_robot
@@ -22,8 +23,6 @@ from clic.scenarios.paper import paper_case
 from clic.sim.controllers import make_controller
 from clic.sim.run import run
 from clic.sim.simulator import Simulator
-
-from builders import chain, write
 
 # relative agreement of two exact evaluations of the same identity (rounding only)
 EXACT_TOL = 1e-10
