@@ -171,7 +171,7 @@ struct Model {
   double v_c = 0.01;                        // [rad/s] of the Coulomb term's tanh(v / v_c)
   bool has_coulomb = false, has_offset = false;
   std::vector<int> axis;                    // pin::axis_component of each joint (0: universe)
-  bool velocity_only = false;               // every joint has one: Robot::bias may reuse placements
+  bool velocity_only = false;               // every joint has one: Robot keeps placements
   std::vector<int> fric;                    // friction joints (tree indices)
   std::vector<int> kinds;                   // friction terms (codes of FRICTION_TERMS), column order
   std::vector<int> ii, fi, ai;              // base columns: inertial, friction block, armature block
@@ -214,8 +214,9 @@ struct Robot {
   Mat Sdot;
   Vec sd_e, sd_bp, sd_bm, bl_u, bl_w;
   // placements kept with the tree configuration they are at (the assembly's last Newton pass,
-  // or bias()'s whole pass): the bias and RNEA at that configuration need only the velocity
-  // and force recursions (pin::velocity_pass, pin::rnea_pass, pin::crba_pass)
+  // bias()'s whole pass, or dynamics_terms' own; only when M.velocity_only): the bias, RNEA and
+  // CRBA at that configuration need only their recursions (pin::velocity_pass, rnea_pass,
+  // crba_pass)
   Vec kept_x;
   decltype(pinocchio::Data::oMi) kept_oMi, kept_liMi;
   void keep_placements(const Vec& x);

@@ -49,6 +49,13 @@ int axis_component(const pinocchio::Model& m, int joint) {
   return -1;
 }
 
+// the motion `value` along the axis component k (S value for a joint of axis_component k)
+static pinocchio::Motion along(int k, double value) {
+  pinocchio::Motion m = pinocchio::Motion::Zero();
+  m.toVector()[k] = value;
+  return m;
+}
+
 // ForwardKinematicSecondStep with a = 0 on kept placements: v_i = S v_i + liMi^-1 v_parent,
 // a_i = S 0 + c + v_i x S v_i + liMi^-1 a_parent with c = 0 (the same operations, in its order)
 void velocity_pass(const pinocchio::Model& m, pinocchio::Data& d, const std::vector<int>& axis,
@@ -57,8 +64,7 @@ void velocity_pass(const pinocchio::Model& m, pinocchio::Data& d, const std::vec
   d.a[0].setZero();
   for (pinocchio::JointIndex i = 1; i < (pinocchio::JointIndex)m.njoints; ++i) {
     const pinocchio::JointIndex parent = m.parents[i];
-    pinocchio::Motion vj = pinocchio::Motion::Zero();
-    vj.toVector()[axis[i]] = v[m.idx_vs[i]];
+    const pinocchio::Motion vj = along(axis[i], v[m.idx_vs[i]]);
     d.v[i] = vj;
     if (parent > 0) d.v[i] += liMi[i].actInv(d.v[parent]);
     d.a[i] = d.v[i] ^ vj;
@@ -75,13 +81,11 @@ const Vec& rnea_pass(const pinocchio::Model& m, pinocchio::Data& d, const std::v
   d.a_gf[0] = -m.gravity;
   for (pinocchio::JointIndex i = 1; i < nj; ++i) {
     const pinocchio::JointIndex parent = m.parents[i];
-    pinocchio::Motion vj = pinocchio::Motion::Zero(), aj = pinocchio::Motion::Zero();
-    vj.toVector()[axis[i]] = v[m.idx_vs[i]];
-    aj.toVector()[axis[i]] = a[m.idx_vs[i]];
+    const pinocchio::Motion vj = along(axis[i], v[m.idx_vs[i]]);
     d.v[i] = vj;
     if (parent > 0) d.v[i] += liMi[i].actInv(d.v[parent]);
     d.a_gf[i] = d.v[i] ^ vj;
-    d.a_gf[i] += aj;
+    d.a_gf[i] += along(axis[i], a[m.idx_vs[i]]);
     d.a_gf[i] += liMi[i].actInv(d.a_gf[parent]);
     m.inertias[i].__mult__(d.v[i], d.h[i]);
     m.inertias[i].__mult__(d.a_gf[i], d.f[i]);
@@ -103,9 +107,7 @@ void crba_pass(const pinocchio::Model& m, pinocchio::Data& d, const std::vector<
   const pinocchio::JointIndex nj = (pinocchio::JointIndex)m.njoints;
   d.oYcrb[0].setZero();
   for (pinocchio::JointIndex i = 1; i < nj; ++i) {
-    pinocchio::Motion s = pinocchio::Motion::Zero();
-    s.toVector()[axis[i]] = 1.0;
-    d.J.middleCols<1>(m.idx_vs[i]) = oMi[i].act(s).toVector();
+    d.J.middleCols<1>(m.idx_vs[i]) = oMi[i].act(along(axis[i], 1.0)).toVector();
     d.oYcrb[i] = oMi[i].act(m.inertias[i]);
   }
   for (pinocchio::JointIndex i = nj - 1; i > 0; --i) {

@@ -213,7 +213,7 @@ bool Robot::solve(const Vec& q, const Vec& x_guess, const Mat* S_prev) {
   if (!have || !(best < M.tol.assembly_fail_tol)) return false;
   b.q = q;
   wrap(b.x);
-  if (M.velocity_only && b.x == sv_fk) keep_placements(b.x);  // data's placements are at b.x
+  if (b.x == sv_fk) keep_placements(b.x);  // data's placements are at b.x
   return true;
 }
 
@@ -315,6 +315,7 @@ void Robot::at(const Vec& q) {
 }
 
 void Robot::keep_placements(const Vec& x) {
+  if (!M.velocity_only) return;  // nothing would read them
   kept_x.resize(0);  // the key last: a copy that fails leaves no key
   kept_liMi = data.liMi;
   kept_oMi = data.oMi;
@@ -332,7 +333,7 @@ void Robot::bias(const Vec& v, Vec& bv) {
     pin::velocity_pass(model, data, M.axis, kept_liMi, v);
   } else {
     pin::forward_kinematics(model, data, a.x, v, zero_v);
-    if (M.velocity_only) keep_placements(a.x);
+    keep_placements(a.x);
   }
   double scale = 0.0;
   for (size_t k = 0; k < M.pairs.size(); ++k) {
