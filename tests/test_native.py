@@ -84,6 +84,46 @@ def test_bias_from_kept_placements_is_the_whole_pass(name: str) -> None:
             assert _rel(nat.acceleration_bias(q, 2.0 * dq), 4.0 * b) < EXACT_TOL
 
 
+# dS/dt by central differences over +-h dq and +-h/2 dq, Richardson-extrapolated: truncation
+# O(h^4), rounding ~eps |S| / h
+FD_STEP = 1e-4
+FD_TOL = 1e-9
+
+
+def _central_dS(robot: Robot, q: np.ndarray, dq: np.ndarray, h: float) -> np.ndarray:
+    return (robot.tangent_map(q + h * dq) - robot.tangent_map(q - h * dq)) / (2 * h)
+
+
+@pytest.mark.parametrize("name", ["five_bar", "five_bar_nonparallel", "five_bar_heavy", "four_bar"])
+def test_tangent_rate_is_the_polarised_bias_and_dS_dt(name: str) -> None:
+    """The kernel's S' (from the kinematic pass's dJ_c: J_p S'_p = -dJ_c(S dq) S) against two
+    other algorithms of the Python model: the polarised bias 1/4 [b(dq + e_i) - b(dq - e_i)]
+    to EXACT_TOL, and the derivative of the tangent map along dq by central differences.
+    Physical properties: linear in dq, zero on the independent joints, and zero on the
+    paper's parallelogram, where S is constant."""
+    robot = load_robot(name)
+    nat = NativeRobot(robot)
+    rng = np.random.default_rng(17)
+    q = robot.q_ref.copy()
+    eye = np.eye(robot.n)
+    for _ in range(8):
+        q = q + 0.04 * rng.standard_normal(robot.n)
+        dq = rng.standard_normal(robot.n)
+        Sd = nat.tangent_rate(q, dq)
+        polarised = np.column_stack([0.25 * (robot.acceleration_bias(q, dq + e)
+                                             - robot.acceleration_bias(q, dq - e)) for e in eye])
+        assert np.max(np.abs(Sd - polarised)) <= EXACT_TOL * max(1.0, np.max(np.abs(polarised)))
+        fd = (4.0 * _central_dS(robot, q, dq, FD_STEP / 2) - _central_dS(robot, q, dq, FD_STEP)) / 3.0
+        robot.tangent_map(q)  # back on the branch at q
+        assert np.max(np.abs(Sd - fd)) <= FD_TOL * max(1.0, np.max(np.abs(fd)))
+        assert _rel(nat.tangent_rate(q, -3.0 * dq), -3.0 * Sd) < EXACT_TOL
+        assert not Sd[robot.description.independent].any()
+        if name == "five_bar":
+            assert np.max(np.abs(Sd)) < EXACT_TOL
+        else:
+            assert np.max(np.abs(Sd)) > 1e-3
+
+
 def _with_armature(robot: Robot) -> Robot:
     """``robot`` with rotor inertia on every tree joint (a closed chain's passive ones too)."""
     model = robot.description.model.copy()
@@ -129,6 +169,45 @@ def test_forward_dynamics_on_kept_placements_is_pinocchios(name: str, tmp_path) 
             b = nat.acceleration_bias(q, dq)
             assert np.array_equal(b, nat.state.acceleration_bias(q=q, dq=dq, kept_placements=False))
         assert _rel(ddq, robot.forward_dynamics(q, dq, tau)) < EXACT_TOL
+
+
+@pytest.mark.parametrize("name", ["five_bar", "five_bar_nonparallel+armature", "four_bar", "panda",
+                                  "panda+armature", "ur5", "prismatic chain", "finger_edu"])
+def test_regressor_on_kept_placements_is_pinocchios(name: str, tmp_path) -> None:
+    """The Slotine-Li regressor's two joint-torque regressors run on the placements kept at the
+    assembly (a tree makes one pass for both), and W's kinematic pass after them: bitwise
+    Pinocchio's computeJointTorqueRegressor and computeJointJacobiansTimeVariation, also after
+    the plant's passes at other states, and Y the Python model's to EXACT_TOL. finger_edu takes
+    Pinocchio's passes."""
+    robot = _kept_case(name, tmp_path)
+    nat = NativeRobot(robot)
+    rng = np.random.default_rng(14)
+    q = robot.q_ref.copy()
+    closed = bool(robot.description.closures)
+    for _ in range(8):
+        q = q + 0.04 * rng.standard_normal(robot.n)
+        dq, phi1, phi2 = rng.standard_normal((3, robot.n))
+        before = nat.state.kept_passes
+        Y = nat.regressor(q, dq, phi1, phi2)
+        # two regressors (and a closed chain's two biases) on kept placements
+        assert nat.state.kept_passes - before == (0 if name == "finger_edu" else 2 + 2 * closed)
+        whole = nat.state.regressors(q=q, dq=dq, phi1=phi1, phi2=phi2, with_W=False,
+                                     kept_placements=False)[0]
+        assert np.array_equal(Y, whole)
+        # W's kinematic pass (pin::joint_jacobians_time_variation_pass) on the same placements
+        before = nat.state.kept_passes
+        kept = nat.state.regressors(q=q, dq=dq, phi1=phi1, phi2=phi2, with_W=True)
+        assert nat.state.kept_passes - before == (0 if name == "finger_edu" else 3 + 2 * closed)
+        whole_W = nat.state.regressors(q=q, dq=dq, phi1=phi1, phi2=phi2, with_W=True,
+                                       kept_placements=False)
+        for mine, theirs in zip(kept, whole_W, strict=True):
+            assert np.array_equal(mine, theirs)
+        nat.forward_dynamics(q + 0.01, dq, phi1)  # the placements of another state
+        nat.full_configuration(q)  # (a closed chain's assembly may differ in its last bits now)
+        assert np.array_equal(nat.regressor(q, dq, phi1, phi2),
+                              nat.state.regressors(q=q, dq=dq, phi1=phi1, phi2=phi2, with_W=False,
+                                                   kept_placements=False)[0])
+        assert _rel(Y, robot.regressor(q, dq, phi1, phi2)) < EXACT_TOL
 
 
 def test_native_regressors_satisfy_the_dynamics_identities() -> None:

@@ -159,6 +159,16 @@ class NativeRobot:
         q, dq = self._vec("q", q), self._vec("dq", dq)
         return finite_output("acceleration_bias", self.state.acceleration_bias(q=q, dq=dq), q, dq)
 
+    def tangent_rate(self, q: ArrayLike, dq: ArrayLike) -> NDArray[np.float64]:
+        """(nv, n) S' = dS/dt at (q, dq), from the remaining regressor's kinematic pass.
+
+        The Python model has no S' of its own (its remaining regressor polarises the tree
+        regressors instead): S' e_i is the polarised term 1/4 [b(dq + e_i) - b(dq - e_i)] of
+        :meth:`Robot.acceleration_bias`, and the derivative of :meth:`Robot.tangent_map` along dq.
+        """
+        q, dq = self._vec("q", q), self._vec("dq", dq)
+        return finite_output("tangent_rate", self.state.tangent_rate(q=q, dq=dq), q, dq)
+
     def forward_dynamics(self, q: ArrayLike, dq: ArrayLike, tau: ArrayLike) -> NDArray[np.float64]:
         """Acceleration ddq of M ddq + C dq + g + F = tau, as :meth:`Robot.forward_dynamics`."""
         return self.state.forward_dynamics(q=self._vec("q", q), dq=self._vec("dq", dq),

@@ -247,7 +247,8 @@ NB_MODULE(_kernel, m) {
   nb::class_<clic::Robot>(m, "Robot", "One state of a model: Pinocchio data and the assembly.")
       .def(nb::init<std::shared_ptr<clic::Model>>(), "model"_a)
       .def_ro("kept_passes", &clic::Robot::kept_passes,
-              "how many bias, RNEA and CRBA recursions ran on kept placements")
+              "how many bias, RNEA, CRBA and joint-torque regressor recursions ran on kept "
+              "placements")
       .def("full_configuration",
            [](clic::Robot& r, const Vec& q) {
              r.at(q);
@@ -256,8 +257,9 @@ NB_MODULE(_kernel, m) {
            "q"_a, "(x, S) at q: the tree configuration and the tangent map")
       .def("regressors",
            [](clic::Robot& r, const Vec& q, const Vec& dq, const Vec& phi1, const Vec& phi2,
-              bool with_W) {
+              bool with_W, bool kept_placements) {
              r.at(q);
+             const UseKept scope(r, kept_placements);
              Mat Y(r.n, r.M.pb), Yp, Yo;
              r.regressor(dq, phi1, phi2, Y);
              if (with_W) {
@@ -267,8 +269,10 @@ NB_MODULE(_kernel, m) {
              }
              return nb::make_tuple(RowMat(Y), RowMat(Yp), RowMat(Yo));
            },
-           "q"_a, "dq"_a, "phi1"_a, "phi2"_a, "with_W"_a,
-           "Slotine-Li Y and (with_W) the momentum and remaining regressors, base columns")
+           "q"_a, "dq"_a, "phi1"_a, "phi2"_a, "with_W"_a, "kept_placements"_a = true,
+           "Slotine-Li Y and (with_W) the momentum and remaining regressors, base columns "
+           "(kept_placements=False: Pinocchio's whole passes, not the placements kept with the "
+           "assembly)")
       .def("acceleration_bias",
            [](clic::Robot& r, const Vec& q, const Vec& dq, bool kept_placements) {
              if (q.size() != r.n || dq.size() != r.n)
@@ -283,6 +287,20 @@ NB_MODULE(_kernel, m) {
            "q"_a, "dq"_a, "kept_placements"_a = true,
            "b(x, S dq): the tree acceleration with ddx = S ddq + b (kept_placements=False: "
            "from a whole kinematic pass, not the placements kept with the assembly)")
+      .def("tangent_rate",
+           [](clic::Robot& r, const Vec& q, const Vec& dq) {
+             if (q.size() != r.n || dq.size() != r.n)
+               throw std::invalid_argument("tangent_rate: q and dq need " +
+                                           std::to_string(r.n) + " values each");
+             r.at(q);
+             Mat Yp(r.n, r.M.pb), Yo(r.n, r.M.pb);
+             r.momentum_remaining(dq, Yp, Yo);  // its kinematic pass computes S'
+             if (!r.M.closed) return RowMat(RowMat::Zero(r.nv, r.n));
+             return RowMat(r.Sdot);
+           },
+           "q"_a, "dq"_a,
+           "S' = dS/dt at (q, dq), (nv, n), as the remaining regressor computes it (zero on a "
+           "tree)")
       .def("forward_dynamics",
            [](clic::Robot& r, const Vec& q, const Vec& dq, const Vec& tau, bool kept_placements) {
              const UseKept scope(r, kept_placements);

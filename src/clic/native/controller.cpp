@@ -74,8 +74,8 @@ void Clic::restart_window() {
   for (auto& y : ybuf) y.setZero();
 }
 
-Vec Clic::xi_of(const Vec& qd, const Vec& dqd, const Vec& ddqd, const Vec& tau_e) const {
-  return ddqd + (k.bd.cwiseProduct(dqd) + k.kd.cwiseProduct(qd) + tau_e).cwiseQuotient(k.md);
+void Clic::xi_of(const Vec& qd, const Vec& dqd, const Vec& ddqd, const Vec& tau_e, Vec& out) const {
+  out = ddqd + (k.bd.cwiseProduct(dqd) + k.kd.cwiseProduct(qd) + tau_e).cwiseQuotient(k.md);
 }
 
 // CLIC._regressors_for_W: Y_p T and Z = (Y_o - alpha Y_p) T
@@ -95,7 +95,7 @@ void Clic::reset(const Vec& q, const Vec& dq, const Vec& tau_e, const Vec& qd, c
   reset_state();
   state << q, dq;
   if (cart) cart->update(qd, dqd, ddqd, tau_e, q, dq, true);
-  else xi = xi_of(qd, dqd, ddqd, tau_e);
+  else xi_of(qd, dqd, ddqd, tau_e, xi);
   r->at(q);
   regressors_for_W(dq);
   lpZ = -k.alpha * Yp;
@@ -235,28 +235,35 @@ void Clic::step(double t, const Vec& q, const Vec& dq, const Vec& tau_e, const V
   theta_logged = theta;  // the log holds the estimate before this tick's update
   if (has_u && cart) {  // CartesianReference.update
     cart->update(qd, dqd, ddqd, tau_e, q, dq, false);
-  } else if (has_u) {  // ReferenceGenerator.advance
-    Vec xi_next = xi_of(qd, dqd, ddqd, tau_e);
-    state = k.Phi * state + k.G0 * xi + k.G1 * (xi_next - xi);
-    xi = xi_next;
+  } else if (has_u) {  // ReferenceGenerator.advance: Phi state + G0 xi + G1 (xi_next - xi)
+    xi_of(qd, dqd, ddqd, tau_e, xi_next);
+    dxi = xi_next - xi;
+    st_next.noalias() = k.Phi * state;
+    st_next.noalias() += k.G0 * xi;
+    st_next.noalias() += k.G1 * dxi;
+    state.swap(st_next);
+    xi.swap(xi_next);
   }
   if (cart) state << cart->q_r, cart->dq_r;
-  const Vec q_r = state.head(n), dq_r = state.tail(n);
-  const Vec ddq_r = cart ? cart->ddq_r
-      : Vec(xi - (k.kd.cwiseProduct(q_r) + k.bd.cwiseProduct(dq_r)).cwiseQuotient(k.md));
-  const Vec e1 = q_r - q, de1 = dq_r - dq;
+  const auto q_r = state.head(n), dq_r = state.tail(n);
+  if (cart) ddq_r = cart->ddq_r;
+  else ddq_r = xi - (k.kd.cwiseProduct(q_r) + k.bd.cwiseProduct(dq_r)).cwiseQuotient(k.md);
+  e1 = q_r - q;
+  de1 = dq_r - dq;
   e2 = de1 + k.k1 * e1;
   r->at(q);
   {
     Section s(Profile::REGRESSOR);
-    r->regressor(dq, ddq_r + k.k1 * de1, dq + e2, Yb);
+    phi1 = ddq_r + k.k1 * de1;
+    phi2 = dq + e2;
+    r->regressor(dq, phi1, phi2, Yb);
   }
   if (T_identity) Y = Yb; else Y.noalias() = Yb * k.T;
   if (!k.encourage) {
     beta = tau_e;
   } else if (!k.beta_filtered) {
     const double s = e2.dot(tau_e);
-    beta = s >= 0.0 ? Vec((1.0 - std::tanh(s / k.eps)) * tau_e) : tau_e;
+    if (s >= 0.0) beta = (1.0 - std::tanh(s / k.eps)) * tau_e; else beta = tau_e;
   } else {  // CLIC.interaction
     if (!bf_started) {
       bf_e = e2;
@@ -273,9 +280,10 @@ void Clic::step(double t, const Vec& q, const Vec& dq, const Vec& tau_e, const V
     const double d = k.beta_deadzone
         ? k.beta_kappa * std::sqrt(bf_var * (1.0 - k.beta_a) / (1.0 + k.beta_a)) : 0.0;
     const double x = s - d;
-    beta = x >= 0.0 ? Vec((1.0 - std::tanh(x / k.eps)) * tau_e) : tau_e;
+    if (x >= 0.0) beta = (1.0 - std::tanh(x / k.eps)) * tau_e; else beta = tau_e;
   }
-  u = k.k2.cwiseProduct(e2) + Y * theta - beta;
+  Ytheta.noalias() = Y * theta;
+  u = k.k2.cwiseProduct(e2) + Ytheta - beta;
   // CLIC._filters
   Section filtered(Profile::FILTERED);
   regressors_for_W(dq);
@@ -298,11 +306,16 @@ void Clic::step(double t, const Vec& q, const Vec& dq, const Vec& tau_e, const V
     lpZ = -k.alpha * Yp;
     lpy.setZero();
   }
-  if (has_Te) e_p = Ne - Qe * theta; else e_p.setZero();
+  if (has_Te) {  // Ne - Qe theta, as Eigen evaluates it (Ne, then the product subtracted)
+    e_p = Ne;
+    e_p.noalias() -= Qe * theta;
+  } else {
+    e_p.setZero();
+  }
   // CLIC._update
   Section update(Profile::UPDATE);
   const double stp = k.dt * k.gamma;
-  const Vec grad = Y.transpose() * e2;
+  grad.noalias() = Y.transpose() * e2;
   if (!has_Te || k.k_p == 0.0) {
     theta += stp * grad;
   } else {
@@ -315,7 +328,7 @@ void Clic::step(double t, const Vec& q, const Vec& dq, const Vec& tau_e, const V
     }
     // the right-hand side first: lu.solve applies the row permutation in place, so a
     // right-hand side that reads theta would alias it once the LU pivots (large gamma k_p)
-    const Vec rhs = theta + stp * (grad + kp * Ne);
+    rhs = theta + stp * (grad + kp * Ne);
     theta = lu.solve(rhs);
   }
   u_prev = u;

@@ -122,6 +122,15 @@ void crba_pass(const pinocchio::Model& m, pinocchio::Data& d, const std::vector<
                const decltype(pinocchio::Data::oMi)& oMi);
 void joint_jacobians_time_variation(const pinocchio::Model& m, pinocchio::Data& d, const Vec& q,
                                     const Vec& v);
+// joint_jacobians_time_variation(q, v) on kept placements (liMi, oMi at q): d.v, d.ov, d.J, d.dJ
+// bitwise Pinocchio's, and d.liMi, d.oMi set to the kept ones
+void joint_jacobians_time_variation_pass(const pinocchio::Model& m, pinocchio::Data& d,
+                                         const std::vector<int>& axis,
+                                         const decltype(pinocchio::Data::liMi)& liMi,
+                                         const decltype(pinocchio::Data::oMi)& oMi, const Vec& v);
+// world-aligned frame Jacobian time variation from joint_jacobians_time_variation's d.dJ
+void frame_jacobian_time_variation_lwa(const pinocchio::Model& m, pinocchio::Data& d, int frame,
+                                       Matrix6x& dJ);
 // world-aligned frame Jacobian from the joint Jacobians already computed
 void frame_jacobian_lwa(const pinocchio::Model& m, pinocchio::Data& d, int frame, Matrix6x& J);
 // world-aligned frame Jacobian computed from q (computeFrameJacobian)
@@ -137,6 +146,11 @@ const Vec& rnea(const pinocchio::Model& m, pinocchio::Data& d, const Vec& q, con
                 const Vec& a);
 const Mat& joint_torque_regressor(const pinocchio::Model& m, pinocchio::Data& d, const Vec& q,
                                   const Vec& v, const Vec& a);
+// joint_torque_regressor(q, v, a) on the same terms: Pinocchio's without its placements, bitwise
+const Mat& joint_torque_regressor_pass(const pinocchio::Model& m, pinocchio::Data& d,
+                                       const std::vector<int>& axis,
+                                       const decltype(pinocchio::Data::liMi)& liMi, const Vec& v,
+                                       const Vec& a);
 Eigen::Matrix<double, 6, 10> body_regressor(const pinocchio::Motion& v, const pinocchio::Motion& a);
 pinocchio::Model model_from_string(const std::string& text);
 }  // namespace pin
@@ -211,17 +225,18 @@ struct Robot {
   Mat tg_Jp, tg_Jq, tg_Sp, tg_Sprev, tg_k, tg_kprev;
   Vec sv_x, sv_fk, sv_step, as_delta, as_qk, as_dq, as_guess, as_corr;
   Eigen::JacobiSVD<Mat> tg_svd;
-  Mat Sdot;
-  Vec sd_e, sd_bp, sd_bm, bl_u, bl_w;
+  Mat Sdot, sd_G, sd_K;  // S' (tangent_rate) and its workspace
+  Matrix6x sd_dJ;
+  Vec sd_scale, bl_u, bl_w, reg_v;
   // placements kept with the tree configuration they are at (the assembly's last Newton pass,
-  // bias()'s whole pass, or dynamics_terms' own; only when M.velocity_only): the bias, RNEA and
-  // CRBA at that configuration need only their recursions (pin::velocity_pass, rnea_pass,
-  // crba_pass)
+  // bias()'s whole pass, or dynamics_terms' and joint_regressor's own; only when
+  // M.velocity_only): the bias, RNEA, CRBA and joint-torque regressor at that configuration need
+  // only their recursions (pin::velocity_pass, rnea_pass, crba_pass, joint_torque_regressor_pass)
   Vec kept_x;
   decltype(pinocchio::Data::oMi) kept_oMi, kept_liMi;
   void keep_placements(const Vec& x);
   bool use_kept = true;  // false: Pinocchio's whole passes only (the bindings' check of the above)
-  long kept_passes = 0;  // the recursions run on kept placements (bias, RNEA, CRBA), for tests
+  long kept_passes = 0;  // the recursions run on kept placements (bias, RNEA, CRBA, Y_t), for tests
   bool placements_kept() const {
     return use_kept && M.velocity_only && kept_x.size() == a.x.size() && kept_x == a.x;
   }
@@ -239,10 +254,12 @@ struct Robot {
   void at(const Vec& q);
   void bias(const Vec& v, Vec& b);
   void balance(const Vec& u, const Vec& w, Vec& ub, Vec& wb) const;
+  const Mat& joint_regressor(const Vec& v, const Vec& ddx);
   void tree_regressor(const Vec& v, const Vec& ddx, Mat& out);
   void friction_columns(const Vec& dq, Eigen::Ref<Mat> out);
   void regressor(const Vec& dq, const Vec& phi1, const Vec& phi2, Eigen::Ref<Mat> Y);
   void kinematic_pass(const Vec& v, Mat& P, Mat& D, Mat& G);
+  void tangent_rate();
   void momentum_remaining(const Vec& dq, Eigen::Ref<Mat> Yp, Eigen::Ref<Mat> Yo);
   void dynamics_terms(const Vec& q, const Vec& dq);
   void solve_dynamics(const Vec& tau, Vec& ddq);
@@ -401,12 +418,13 @@ struct Clic {
   Vec theta, theta_logged, e2, beta, e_p;
   // workspace
   Mat Yb, Ypb, Yob, Y, Yp, Z, W, Qshift;
+  Vec xi_next, st_next, dxi, ddq_r, e1, de1, phi1, phi2, Ytheta, grad, rhs;  // step()'s, sized once
   Vec cert;                   // x with x^T (Q - level) x <= 0 at the last failed test (empty: none)
   bool exceeds(double level);  // Excitation._exceeds: lambda_min(Q) > level
 
   Clic(Robot* robot, ClicConstants constants);
   void reset_state();
-  Vec xi_of(const Vec& qd, const Vec& dqd, const Vec& ddqd, const Vec& tau_e) const;
+  void xi_of(const Vec& qd, const Vec& dqd, const Vec& ddqd, const Vec& tau_e, Vec& out) const;
   void regressors_for_W(const Vec& dq);
   void reset(const Vec& q, const Vec& dq, const Vec& tau_e, const Vec& qd, const Vec& dqd,
              const Vec& ddqd);

@@ -185,7 +185,7 @@ void simulate(Robot& P, Clic& C, World& W, const ChunkIO& io) {
   if (env) P.M.check_frame(io.fid);
   Vec q = MapVec(io.q, n), dq = MapVec(io.dq, n), u, u_cmd, u_prev = MapVec(io.u_prev, n), ddq,
       a1, tau_e(n), tau_s(n), tau_c(n), qd, dqd, ddqd, qc, dqc, tauc, coul(n), base;
-  Vec q2, v2, q3, v3, q4, v4, k1a, k2a, k3a, k4a;
+  Vec q2, v2, q3, v3, q4, v4, k1a, k2a, k3a, k4a, tau1, tau2;  // sized once, not per tick
   V3 p = V3::Zero(), v = V3::Zero(), f = V3::Zero(), fc = V3::Zero();
   Mat J3;
   // tau = J(qq)^T f_e(c, p, v) at the state (qq, vv), the world's time part c; zero without one
@@ -237,7 +237,9 @@ void simulate(Robot& P, Clic& C, World& W, const ChunkIO& io) {
     tau_c = tau_e + coul;
     {
       Section s(Profile::PLANT);
-      P.forward_dynamics2(q, dq, (k == 0 ? u : u_prev) + tau_c, u + tau_c, ddq, a1);
+      tau1 = (k == 0 ? u : u_prev) + tau_c;
+      tau2 = u + tau_c;
+      P.forward_dynamics2(q, dq, tau1, tau2, ddq, a1);
     }
     u_prev = u;
     double* o = io.out + (long)ow * i;
@@ -265,20 +267,24 @@ void simulate(Robot& P, Clic& C, World& W, const ChunkIO& io) {
         k1a = a1;
       } else {
         stage(q, dq, fs ? fs + sat[STAGE_START] : nullptr, tau_s);
-        P.forward_dynamics(q, dq, u + tau_s, k1a);
+        tau1 = u + tau_s;
+        P.forward_dynamics(q, dq, tau1, k1a);
       }
       q2 = q + 0.5 * h * dq;
       v2 = dq + 0.5 * h * k1a;
       stage(q2, v2, fs ? fs + sat[STAGE_MIDDLE] : nullptr, tau_s);
-      P.forward_dynamics(q2, v2, u + tau_s, k2a);
+      tau1 = u + tau_s;
+      P.forward_dynamics(q2, v2, tau1, k2a);
       q3 = q + 0.5 * h * v2;
       v3 = dq + 0.5 * h * k2a;
       stage(q3, v3, fs ? fs + sat[STAGE_MIDDLE] : nullptr, tau_s);
-      P.forward_dynamics(q3, v3, u + tau_s, k3a);
+      tau1 = u + tau_s;
+      P.forward_dynamics(q3, v3, tau1, k3a);
       q4 = q + h * v3;
       v4 = dq + h * k3a;
       stage(q4, v4, fs ? fs + sat[STAGE_END] : nullptr, tau_s);
-      P.forward_dynamics(q4, v4, u + tau_s, k4a);
+      tau1 = u + tau_s;
+      P.forward_dynamics(q4, v4, tau1, k4a);
       q += h / 6 * (dq + 2 * v2 + 2 * v3 + v4);
       dq += h / 6 * (k1a + 2 * k2a + 2 * k3a + k4a);
     }

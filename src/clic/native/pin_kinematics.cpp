@@ -1,8 +1,9 @@
 // The light Pinocchio algorithms (kinematics, Jacobians, CRBA, RNEA, the body regressor of one
 // link). Arguments are passed as the Eigen types Pinocchio instantiates in libpinocchio_default
 // (PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION), so that little is compiled here. For trees of joints
-// about one axis of their frame (every robot clic ships but finger_edu), the velocity, RNEA and
-// CRBA recursions also run on placements computed before (velocity_pass, rnea_pass, crba_pass):
+// about one axis of their frame (every robot clic ships but finger_edu), the velocity, RNEA, CRBA
+// and joint-torque regressor recursions also run on placements computed before (velocity_pass,
+// rnea_pass, crba_pass, joint_torque_regressor_pass):
 // Pinocchio's operations in Pinocchio's order, so their results are its own to the bit on a build
 // that contracts multiply-adds as libpinocchio_default does (tests/test_native.py), without the
 // sines, cosines and SE3 products of a new pass.
@@ -100,6 +101,38 @@ const Vec& rnea_pass(const pinocchio::Model& m, pinocchio::Data& d, const std::v
   return d.tau;
 }
 
+// computeJointTorqueRegressor on kept placements, in its order of operations: its forward step is
+// RneaForwardStep's motions; backwards, each body's regressor bodyRegressor(v_i, a_gf_i) gives
+// row axis[j] (S_j^T of it, a copy) to every joint j that supports the body, moved to j's parent
+// by forceSet::se3Action(liMi[j]) as it goes
+const Mat& joint_torque_regressor_pass(const pinocchio::Model& m, pinocchio::Data& d,
+                                       const std::vector<int>& axis,
+                                       const decltype(pinocchio::Data::liMi)& liMi, const Vec& v,
+                                       const Vec& a) {
+  const pinocchio::JointIndex nj = (pinocchio::JointIndex)m.njoints;
+  d.v[0].setZero();
+  d.a_gf[0] = -m.gravity;
+  d.jointTorqueRegressor.setZero();
+  for (pinocchio::JointIndex i = 1; i < nj; ++i) {
+    const pinocchio::JointIndex parent = m.parents[i];
+    const pinocchio::Motion vj = along(axis[i], v[m.idx_vs[i]]);
+    d.v[i] = vj;
+    if (parent > 0) d.v[i] += liMi[i].actInv(d.v[parent]);
+    d.a_gf[i] = d.v[i] ^ vj;
+    d.a_gf[i] += along(axis[i], a[m.idx_vs[i]]);
+    d.a_gf[i] += liMi[i].actInv(d.a_gf[parent]);
+  }
+  for (pinocchio::JointIndex i = nj - 1; i > 0; --i) {
+    pinocchio::bodyRegressor(d.v[i], d.a_gf[i], d.bodyRegressor);
+    for (pinocchio::JointIndex j = i; j > 0; j = m.parents[j]) {
+      d.jointTorqueRegressor.block<1, 10>(m.idx_vs[j], 10 * ((Eigen::Index)i - 1)) =
+          d.bodyRegressor.row(axis[j]);
+      if (m.parents[j] > 0) pinocchio::forceSet::se3Action(liMi[j], d.bodyRegressor, d.bodyRegressor);
+    }
+  }
+  return d.jointTorqueRegressor;
+}
+
 // CrbaWorldConventionForwardStep and BackwardStep on kept placements, in their order (a joint
 // of axis_component >= 0 has one velocity and no mimic)
 void crba_pass(const pinocchio::Model& m, pinocchio::Data& d, const std::vector<int>& axis,
@@ -127,8 +160,35 @@ void joint_jacobians_time_variation(const pinocchio::Model& m, pinocchio::Data& 
   pinocchio::computeJointJacobiansTimeVariation(m, d, CRef(q), CRef(v));
 }
 
+// JointJacobiansTimeVariationForwardStep on kept placements, in its order: d.v, d.ov, d.J, d.dJ
+// as Pinocchio's, and d.liMi, d.oMi the kept ones (what the frame Jacobians read after it)
+void joint_jacobians_time_variation_pass(const pinocchio::Model& m, pinocchio::Data& d,
+                                         const std::vector<int>& axis,
+                                         const decltype(pinocchio::Data::liMi)& liMi,
+                                         const decltype(pinocchio::Data::oMi)& oMi, const Vec& v) {
+  d.v[0].setZero();
+  for (pinocchio::JointIndex i = 1; i < (pinocchio::JointIndex)m.njoints; ++i) {
+    const pinocchio::JointIndex parent = m.parents[i];
+    d.liMi[i] = liMi[i];
+    d.oMi[i] = oMi[i];
+    d.v[i] = along(axis[i], v[m.idx_vs[i]]);
+    if (parent > 0) d.v[i] += liMi[i].actInv(d.v[parent]);
+    auto J_cols = d.J.middleCols<1>(m.idx_vs[i]);
+    auto dJ_cols = d.dJ.middleCols<1>(m.idx_vs[i]);
+    J_cols = oMi[i].act(along(axis[i], 1.0)).toVector();
+    d.ov[i] = oMi[i].act(d.v[i]);
+    pinocchio::motionSet::motionAction(d.ov[i], J_cols, dJ_cols);
+  }
+}
+
 void frame_jacobian_lwa(const pinocchio::Model& m, pinocchio::Data& d, int frame, Matrix6x& J) {
   pinocchio::getFrameJacobian(m, d, (pinocchio::FrameIndex)frame, pinocchio::LOCAL_WORLD_ALIGNED, J);
+}
+
+void frame_jacobian_time_variation_lwa(const pinocchio::Model& m, pinocchio::Data& d, int frame,
+                                       Matrix6x& dJ) {
+  pinocchio::getFrameJacobianTimeVariation(m, d, (pinocchio::FrameIndex)frame,
+                                           pinocchio::LOCAL_WORLD_ALIGNED, dJ);
 }
 
 Eigen::Vector3d frame_classical_acceleration_lwa(const pinocchio::Model& m, pinocchio::Data& d,

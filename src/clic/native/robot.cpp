@@ -371,18 +371,30 @@ void Robot::balance(const Vec& u, const Vec& w, Vec& ub, Vec& wb) const {
   wb = w.unaryExpr([k](double x) { return std::ldexp(x, k); });
 }
 
+// Pinocchio's joint-torque regressor Y_t(a.x, v, ddx), on the placements kept at a.x when the
+// joints allow it (a tree's first call makes them: the Slotine-Li regressor's two calls share them)
+const Mat& Robot::joint_regressor(const Vec& v, const Vec& ddx) {
+  if (use_kept && M.velocity_only && !placements_kept()) {
+    pin::forward_kinematics(model, data, a.x);
+    keep_placements(a.x);
+  }
+  if (!placements_kept()) return pin::joint_torque_regressor(model, data, a.x, v, ddx);
+  ++kept_passes;
+  return pin::joint_torque_regressor_pass(model, data, M.axis, kept_liMi, v, ddx);
+}
+
 // Robot._tree_regressor on the base inertial and armature columns:
 // [S^T Y_t(x, S v, S a + b)[:, ii], S_f^T (S a + b)_f for the armature joints f]
 void Robot::tree_regressor(const Vec& v, const Vec& ddx, Mat& out) {
   const Mat* Y;
   if (M.identity) {
-    Y = &pin::joint_torque_regressor(model, data, a.x, v, ddx);
+    Y = &joint_regressor(v, ddx);
   } else {
     vt.noalias() = a.S * v;
     bias(vt, tr_b);
     acc = tr_b;
     acc.noalias() += a.S * ddx;
-    Y = &pin::joint_torque_regressor(model, data, a.x, vt, acc);
+    Y = &joint_regressor(vt, acc);
   }
   const Index ni = M.ii.size();
   out.resize(n, ni + M.ai.size());
@@ -423,8 +435,10 @@ void Robot::regressor(const Vec& dq, const Vec& phi1, const Vec& phi2, Eigen::Re
   const Index ni = M.ii.size();
   const double c_ = 1.0 / std::sqrt(8.0), r2 = std::sqrt(2.0);
   balance(dq, phi2, bl_u, bl_w);
-  tree_regressor(c_ * (bl_u + bl_w), phi1, tmpA);
-  tree_regressor(r2 * c_ * (bl_u - bl_w), phi1, tmpB);
+  reg_v = c_ * (bl_u + bl_w);
+  tree_regressor(reg_v, phi1, tmpA);
+  reg_v = r2 * c_ * (bl_u - bl_w);
+  tree_regressor(reg_v, phi1, tmpB);
   const Index na = M.ai.size();
   Y.leftCols(ni) = 2.0 * tmpA.leftCols(ni) - tmpB.leftCols(ni);
   if (na) Y.rightCols(na) = 2.0 * tmpA.rightCols(na) - tmpB.rightCols(na);
@@ -437,7 +451,12 @@ void Robot::regressor(const Vec& dq, const Vec& phi1, const Vec& phi2, Eigen::Re
 // acceleration = sum_k dJ_k^T h_k + C v) and the gravity regressor G (dV/dx with
 // V = -g0 . (m p + R mc)). h_k = X_k^* I_k v_k = X_k^* A(v_k) pi_k, A = bodyRegressor(0, v_k).
 void Robot::kinematic_pass(const Vec& v, Mat& P, Mat& D, Mat& G) {
-  pin::joint_jacobians_time_variation(model, data, a.x, v);
+  if (placements_kept()) {  // the Slotine-Li regressor's, at the same assembly
+    ++kept_passes;
+    pin::joint_jacobians_time_variation_pass(model, data, M.axis, kept_liMi, kept_oMi, v);
+  } else {
+    pin::joint_jacobians_time_variation(model, data, a.x, v);
+  }
   const int nb = model.njoints - 1;
   full_P.setZero(nv, 10 * nb);
   full_D.setZero(nv, 10 * nb);
@@ -476,22 +495,9 @@ void Robot::kinematic_pass(const Vec& v, Mat& P, Mat& D, Mat& G) {
 // tangent map (S = dx/dq is a Hessian-symmetric map, b(dq) = S' dq its quadratic form).
 void Robot::momentum_remaining(const Vec& dq, Eigen::Ref<Mat> Yp, Eigen::Ref<Mat> Yo) {
   const Index ni = M.ii.size();
-  if (M.closed) {
-    Sdot.resize(nv, n);
-    sd_e.setZero(n);
-    for (int i = 0; i < n; ++i) {
-      sd_e[i] = 1.0;
-      balance(dq, sd_e, bl_u, bl_w);
-      vt.noalias() = a.S * (bl_u + bl_w);
-      bias(vt, sd_bp);
-      vt.noalias() = a.S * (bl_u - bl_w);
-      bias(vt, sd_bm);
-      sd_e[i] = 0.0;
-      Sdot.col(i) = 0.25 * (sd_bp - sd_bm);
-    }
-  }
   vt.noalias() = a.S * dq;
   kinematic_pass(vt, pass_P, pass_D, pass_G);
+  if (M.closed) tangent_rate();  // from the pass's dJ, before another pass overwrites it
   if (M.identity) {
     Yp.leftCols(ni) = pass_P;
     Yo.leftCols(ni) = pass_G - pass_D;
@@ -510,6 +516,55 @@ void Robot::momentum_remaining(const Vec& dq, Eigen::Ref<Mat> Yp, Eigen::Ref<Mat
     if (M.closed) Yo.col(off + k) = -Sdot.row(f).transpose() * vt[f];
     else Yo.col(off + k).setZero();
   }
+}
+
+// S' = dS/dt at the kinematic pass's tree velocity v = S dq, from its joint Jacobian time
+// variation: J_c S = 0 gives J_p S'_p = -dJ_c(v) S (S' is zero on the independent joints), and
+// dJ_c(u) w = dJ_c(w) u for u, w in the tangent space (a closure point's acceleration is the
+// second derivative of its position), so column i is the bias's polarised bilinear term
+// Gamma(S dq, S e_i) without its 2n bias evaluations. Along v_j a component within its rounding
+// noise is dropped as in bias(), with |dJ| |S e_i| of the closure points as column i's scale
+// (docs/design.md section 3)
+void Robot::tangent_rate() {
+  // plain loops: the sizes are a few joints, where Eigen's dynamic-size products cost more in
+  // dispatch than in arithmetic
+  const Index m3 = 3 * (Index)M.pairs.size(), np = (Index)M.pas.size(), rank = a.U.cols();
+  sd_G.setZero(m3, n);
+  sd_scale.setZero(n);
+  for (size_t k = 0; k < M.pairs.size(); ++k) {
+    for (int end = 0; end < 2; ++end) {
+      const int frame = end ? M.pairs[k].second : M.pairs[k].first;
+      sd_dJ.setZero(6, nv);
+      pin::frame_jacobian_time_variation_lwa(model, data, frame, sd_dJ);
+      for (Index r = 0; r < 3; ++r)
+        for (Index i = 0; i < n; ++i) {
+          double g = 0.0, bound = 0.0;  // (dJ S)_ri and (|dJ| |S|)_ri
+          for (Index j = 0; j < nv; ++j) {
+            g += sd_dJ(r, j) * a.S(j, i);
+            bound += std::abs(sd_dJ(r, j)) * std::abs(a.S(j, i));
+          }
+          if (end) sd_G(3 * (Index)k + r, i) -= g;
+          else sd_G(3 * (Index)k + r, i) = g;
+          sd_scale[i] = std::max(sd_scale[i], bound);
+        }
+    }
+  }
+  const double smax = (a.inv.size() && a.inv[0] > 0) ? 1.0 / a.inv[0] : 1.0;
+  sd_K.resize(rank, n);  // diag(inv) U^T G, filtered
+  for (Index j = 0; j < rank; ++j)
+    for (Index i = 0; i < n; ++i) {
+      double kji = 0.0;
+      for (Index r = 0; r < m3; ++r) kji += a.U(r, j) * sd_G(r, i);
+      kji *= a.inv[j];
+      sd_K(j, i) = std::abs(kji) <= a.noise[j] * (sd_scale[i] / smax) ? 0.0 : kji;
+    }
+  Sdot.setZero(nv, n);  // S'_p = -V K
+  for (Index p = 0; p < np; ++p)
+    for (Index i = 0; i < n; ++i) {
+      double s = 0.0;
+      for (Index j = 0; j < rank; ++j) s += a.V(p, j) * sd_K(j, i);
+      Sdot(M.pas[p], i) = -s;
+    }
 }
 
 // M_r (factorised) and h = C dq + g + F at (q, dq): what forward dynamics needs
