@@ -520,7 +520,7 @@ void Robot::momentum_remaining(const Vec& dq, Eigen::Ref<Mat> Yp, Eigen::Ref<Mat
 
 // S' = dS/dt at the kinematic pass's tree velocity v = S dq, from its joint Jacobian time
 // variation: J_c S = 0 gives J_p S'_p = -dJ_c(v) S (S' is zero on the independent joints), and
-// dJ_c(u) w = dJ_c(w) u for u, w in the tangent space (a closure point's acceleration is the
+// dJ_c(u) w = dJ_c(w) u for any tree velocities u, w (a closure point's acceleration is the
 // second derivative of its position), so column i is the bias's polarised bilinear term
 // Gamma(S dq, S e_i) without its 2n bias evaluations. Along v_j a component within its rounding
 // noise is dropped as in bias(), with |dJ| |S e_i| of the closure points as column i's scale
