@@ -73,6 +73,23 @@ void velocity_pass(const pinocchio::Model& m, pinocchio::Data& d, const std::vec
   }
 }
 
+// RneaForwardStep's motions of joint i on kept placements, which computeJointTorqueRegressor's
+// forward step shares: v_i = S v_i + liMi^-1 v_parent, a_gf_i = v_i x S v_i + S a_i +
+// liMi^-1 a_gf_parent (c = 0), in their order of operations
+// (inlined: a call per joint in the two hottest recursions costs 0.4 % of a Case 1 tick)
+[[gnu::always_inline]] static inline void forward_motions(
+    const pinocchio::Model& m, pinocchio::Data& d, const std::vector<int>& axis,
+    const decltype(pinocchio::Data::liMi)& liMi, const Vec& v, const Vec& a,
+    pinocchio::JointIndex i) {
+  const pinocchio::JointIndex parent = m.parents[i];
+  const pinocchio::Motion vj = along(axis[i], v[m.idx_vs[i]]);
+  d.v[i] = vj;
+  if (parent > 0) d.v[i] += liMi[i].actInv(d.v[parent]);
+  d.a_gf[i] = d.v[i] ^ vj;
+  d.a_gf[i] += along(axis[i], a[m.idx_vs[i]]);
+  d.a_gf[i] += liMi[i].actInv(d.a_gf[parent]);
+}
+
 // RneaForwardStep and RneaBackwardStep on kept placements, in their order of operations
 const Vec& rnea_pass(const pinocchio::Model& m, pinocchio::Data& d, const std::vector<int>& axis,
                      const decltype(pinocchio::Data::liMi)& liMi, const Vec& v, const Vec& a) {
@@ -81,13 +98,7 @@ const Vec& rnea_pass(const pinocchio::Model& m, pinocchio::Data& d, const std::v
   d.v[0].setZero();
   d.a_gf[0] = -m.gravity;
   for (pinocchio::JointIndex i = 1; i < nj; ++i) {
-    const pinocchio::JointIndex parent = m.parents[i];
-    const pinocchio::Motion vj = along(axis[i], v[m.idx_vs[i]]);
-    d.v[i] = vj;
-    if (parent > 0) d.v[i] += liMi[i].actInv(d.v[parent]);
-    d.a_gf[i] = d.v[i] ^ vj;
-    d.a_gf[i] += along(axis[i], a[m.idx_vs[i]]);
-    d.a_gf[i] += liMi[i].actInv(d.a_gf[parent]);
+    forward_motions(m, d, axis, liMi, v, a, i);
     m.inertias[i].__mult__(d.v[i], d.h[i]);
     m.inertias[i].__mult__(d.a_gf[i], d.f[i]);
     d.f[i] += d.v[i].cross(d.h[i]);
@@ -114,13 +125,7 @@ const Mat& joint_torque_regressor_pass(const pinocchio::Model& m, pinocchio::Dat
   d.a_gf[0] = -m.gravity;
   d.jointTorqueRegressor.setZero();
   for (pinocchio::JointIndex i = 1; i < nj; ++i) {
-    const pinocchio::JointIndex parent = m.parents[i];
-    const pinocchio::Motion vj = along(axis[i], v[m.idx_vs[i]]);
-    d.v[i] = vj;
-    if (parent > 0) d.v[i] += liMi[i].actInv(d.v[parent]);
-    d.a_gf[i] = d.v[i] ^ vj;
-    d.a_gf[i] += along(axis[i], a[m.idx_vs[i]]);
-    d.a_gf[i] += liMi[i].actInv(d.a_gf[parent]);
+    forward_motions(m, d, axis, liMi, v, a, i);
   }
   for (pinocchio::JointIndex i = nj - 1; i > 0; --i) {
     pinocchio::bodyRegressor(d.v[i], d.a_gf[i], d.bodyRegressor);

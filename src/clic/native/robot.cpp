@@ -316,7 +316,9 @@ void Robot::at(const Vec& q) {
 
 void Robot::keep_placements(const Vec& x) {
   if (!M.velocity_only) return;  // nothing would read them
-  kept_x.resize(0);  // the key last: a copy that fails leaves no key
+  // the key last: a copy that fails leaves a key of NaN, which equals no x (and is not
+  // re-allocated, as emptying it would be at every change of key)
+  kept_x.fill(std::numeric_limits<double>::quiet_NaN());
   kept_liMi = data.liMi;
   kept_oMi = data.oMi;
   kept_x = x;
