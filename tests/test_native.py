@@ -262,6 +262,88 @@ def test_native_tick_in_the_python_loop() -> None:
     assert np.all(np.isfinite(ctrl.theta_hat)) and ctrl.telemetry["theta_hat"].shape == (5,)
 
 
+# lambda_min without the other eigenvalues against LAPACK's: both are exact to the reduction's
+# rounding (eps |Q| times a few n); measured within 2e-15 |Q| on every family below
+EIG_TOL = 1e-13
+
+
+def _eigen_cases(rng: np.random.Generator):
+    """Symmetric matrices of every kind the T_e search can meet and a few it cannot."""
+    for n in (1, 2, 3, 5, 8, 13, 21, 34, 50, 60):
+        A = rng.normal(size=(n + 3, n))
+        Q = A.T @ A
+        V = np.linalg.qr(rng.normal(size=(n, n)))[0]
+        graded = 10.0 ** -np.linspace(0, 12, n) * (1 + 0.1 * rng.normal(size=n))
+        cluster = np.ones(n)
+        cluster[:3] = 1e-3 * (1 + np.array([0, 1e-13, 2e-13]))[: min(3, n)]
+        half = A[: max(1, n // 2)]
+        yield from (("gram", Q), ("cond 1e12", V @ np.diag(graded) @ V.T),
+                    ("cluster at lambda_min", V @ np.diag(cluster) @ V.T), ("identity", 3 * np.eye(n)),
+                    ("diagonal", np.diag(graded)), ("rank-deficient gram", half.T @ half),
+                    ("negative definite", -Q), ("indefinite", Q - np.trace(Q) / n * np.eye(n)),
+                    ("scaled 1e-200", 1e-200 * Q), ("scaled 1e200", 1e200 * Q))
+
+
+def test_smallest_eigenvalue_is_eigvalsh() -> None:
+    """The window's lambda_min (tridiagonal reduction, then Laguerre's method and Sturm counts
+    on it, smallest_eigenvalue.cpp) against numpy's eigvalsh, and against Cholesky: Q - (l - d) I
+    has a factor and Q - (l + d) I has none. Only the lower triangle is read."""
+    from clic.native import kernel
+
+    K = kernel()
+    rng = np.random.default_rng(3)
+    worst = 0.0
+    for kind, Q in _eigen_cases(rng):
+        ref = np.linalg.eigvalsh(Q)
+        scale = max(np.max(np.abs(ref)), np.finfo(float).tiny)
+        garbage = Q + np.triu(rng.normal(size=Q.shape), 1) * scale  # upper triangle ignored
+        got = K.smallest_eigenvalue(garbage)
+        err = abs(got - ref[0]) / scale
+        assert err < EIG_TOL, (kind, Q.shape, got, ref[0])
+        worst = max(worst, err)
+        if kind in ("gram", "cond 1e12", "identity") and Q.shape[0] > 1:  # the bracket, by Cholesky
+            d = 1e-9 * scale
+            np.linalg.cholesky(Q - (got - d) * np.eye(len(Q)))
+            with pytest.raises(np.linalg.LinAlgError):
+                np.linalg.cholesky(Q - (got + d) * np.eye(len(Q)))
+    assert worst > 0.0  # the two algorithms differ in rounding: the comparison is not vacuous
+    assert K.smallest_eigenvalue(np.zeros((4, 4))) == 0.0
+    bad = np.eye(3)
+    bad[2, 1] = np.nan
+    assert np.isnan(K.smallest_eigenvalue(bad))
+    bad[2, 1] = np.inf
+    assert np.isnan(K.smallest_eigenvalue(bad))
+    for shape in ((0, 0), (2, 3)):
+        with pytest.raises(ValueError, match="non-empty square"):
+            K.smallest_eigenvalue(np.zeros(shape))
+
+
+def test_small_svd_is_a_thin_svd() -> None:
+    """The closure's SVD (one-sided Jacobi, robot.cpp) against numpy's: A = U diag(s) V^T, U and
+    V orthonormal, s descending and numpy's singular values, on the shapes of closed chains
+    (3k x p, either way round); a rank-deficient or zero A keeps finite, orthonormal factors."""
+    from clic.native import kernel
+
+    K = kernel()
+    rng = np.random.default_rng(5)
+    for shape in ((3, 2), (6, 2), (6, 4), (9, 6), (3, 3), (2, 3), (1, 1)):
+        for A in (rng.normal(size=shape), rng.normal(size=shape) * np.logspace(0, -8, shape[1])):
+            U, s, V = K.small_svd(A)
+            r = min(shape)
+            assert U.shape == (shape[0], r) and V.shape == (shape[1], r) and s.shape == (r,)
+            scale = np.max(np.abs(A))
+            assert np.max(np.abs(U @ np.diag(s) @ V.T - A)) < 1e-14 * scale * max(shape)
+            assert np.max(np.abs(U.T @ U - np.eye(r))) < 1e-14
+            assert np.max(np.abs(V.T @ V - np.eye(r))) < 1e-14
+            assert np.all(np.diff(s) <= 0)
+            assert np.max(np.abs(s - np.linalg.svd(A, compute_uv=False))) < 1e-14 * scale * max(shape)
+    for A in (np.zeros((3, 2)), np.array([[1.0, 2.0], [2.0, 4.0], [0.0, 0.0]])):
+        U, s, V = K.small_svd(A)
+        assert np.all(np.isfinite(U)) and np.all(np.isfinite(V)) and s[-1] == 0.0
+        assert np.max(np.abs(U.T @ U - np.eye(2))) < 1e-14
+        assert np.max(np.abs(U @ np.diag(s) @ V.T - A)) < 1e-14
+
+
 def test_the_max_rule_searches_alike_on_both_backends() -> None:
     """te_rule="max" keeps searching after T_e with the level at lambda_e: the kernel's test
     (a Cholesky stopped at its first non-positive pivot, whose certificate decides the next

@@ -423,6 +423,19 @@ NB_MODULE(_kernel, m) {
            }),
            "model"_a, "settings"_a);
 
+  m.def("small_svd", [](const Mat& A) {
+    clic::SmallSVD svd;
+    svd.compute(A);
+    return nb::make_tuple(svd.U, svd.s, svd.V);
+  }, "A"_a, "(U, s, V) with A = U diag(s) V^T, thin, s descending: the closure's passive "
+            "Jacobian's SVD (robot.cpp, one-sided Jacobi)");
+  m.def("smallest_eigenvalue", [](const Mat& Q) {
+    if (Q.rows() != Q.cols() || Q.rows() == 0)
+      throw std::invalid_argument("smallest_eigenvalue: Q must be a non-empty square matrix");
+    clic::SmallestEigenvalue smallest;
+    return smallest(Q);
+  }, "Q"_a, "lambda_min of a symmetric Q from its lower triangle, as the window's T_e search "
+            "takes it (smallest_eigenvalue.cpp): numpy.linalg.eigvalsh(Q)[0] to rounding");
   m.def("profile_start", [] {
     clic::Profile& p = clic::profile();
     p = clic::Profile();

@@ -203,8 +203,7 @@ void Clic::excitation_push(double t, const Mat& Wk, const Vec& yk) {
   // a search tick: Excitation._exceeds, a Cholesky instead of eig
   if (ticks % k.stride && !exceeds(std::max(k.rho, lambda_e))) return;
   ++profile().eigensolves;
-  Eigen::SelfAdjointEigenSolver<Mat> es(Q, Eigen::EigenvaluesOnly);
-  lambda_min = es.eigenvalues()[0];
+  lambda_min = smallest(Q);
   if (full && lambda_min >= k.rho && (!has_Te || (k.rule_max && lambda_min > lambda_e))) {
     has_Te = true;
     Te = t;

@@ -16,7 +16,7 @@
 // Files: kernel.hpp (this), pin_*.cpp (the Pinocchio algorithms apart from the rest, so that no
 // compiler process needs more than ~2 GB; pin_frames.cpp and pin_regressor.cpp call theirs by
 // declaration only, see there; pin_kinematics.cpp also runs the velocity, RNEA and CRBA
-// recursions on kept placements), robot.cpp, controller.cpp, loop.cpp,
+// recursions on kept placements), robot.cpp, controller.cpp, smallest_eigenvalue.cpp, loop.cpp,
 // bindings.cpp (the nanobind module clic.native._kernel, which turns the exceptions below into
 // clic's Python errors).
 #pragma once
@@ -25,6 +25,7 @@
 #include <pinocchio/multibody/model.hpp>
 
 #include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <Eigen/SVD>
 
@@ -155,6 +156,18 @@ Eigen::Matrix<double, 6, 10> body_regressor(const pinocchio::Motion& v, const pi
 pinocchio::Model model_from_string(const std::string& text);
 }  // namespace pin
 
+// lambda_min of a symmetric matrix from its lower triangle, eigvalsh(Q)[0] to rounding, without
+// the other eigenvalues (smallest_eigenvalue.cpp); NaN for a non-finite or empty Q. Keeps its
+// workspace: one per user.
+struct SmallestEigenvalue {
+  double operator()(const Mat& Q);
+
+ private:
+  Eigen::Tridiagonalization<Mat> tri;
+  Mat scaled;
+  Vec d, e2;
+};
+
 // -- the numerical settings of clic.model.closure and clic.model.state, handed over at
 // construction: bound with named fields, each the Python constant of the same name in capitals
 struct Tolerances {
@@ -165,6 +178,21 @@ struct Tolerances {
 };
 
 // -- a solved configuration of the tree (clic.model.closure.Assembly) ------------------------------
+// The thin SVD A = U diag(s) V^T of a small m x p matrix (r = min(m, p) columns, s descending)
+// by one-sided Jacobi (robot.cpp): the closure's passive Jacobian, 3 x 2 on the five-bar. Eigen's
+// JacobiSVD with its QR preconditioner was a sixth of a five-bar tick's instructions and a quarter
+// of its instruction-cache misses (docs/speed.md). Keeps its workspace.
+struct SmallSVD {
+  Mat U, V;
+  Vec s;
+  void compute(const Mat& A);
+
+ private:
+  Mat W, R;
+  Vec norms;
+  std::vector<int> order;
+};
+
 struct Asm {
   Vec q, x;          // independent coordinates, tree configuration
   Mat S;             // tangent map
@@ -224,7 +252,7 @@ struct Robot {
   Eigen::PartialPivLU<Mat> fd_lu;
   Mat tg_Jp, tg_Jq, tg_Sp, tg_Sprev, tg_k, tg_kprev;
   Vec sv_x, sv_fk, sv_step, as_delta, as_qk, as_dq, as_guess, as_corr;
-  Eigen::JacobiSVD<Mat> tg_svd;
+  SmallSVD tg_svd;
   Mat Sdot, sd_G, sd_K;  // S' (tangent_rate) and its workspace
   Matrix6x sd_dJ;
   Vec sd_scale, bl_u, bl_w, reg_v;
@@ -421,6 +449,7 @@ struct Clic {
   Vec xi_next, st_next, dxi, ddq_r, e1, de1, phi1, phi2, Ytheta, grad, rhs;  // step()'s, sized once
   Vec cert;                   // x with x^T (Q - level) x <= 0 at the last failed test (empty: none)
   bool exceeds(double level);  // Excitation._exceeds: lambda_min(Q) > level
+  SmallestEigenvalue smallest;  // lambda_min(Q) at the stride ticks and when the test passes
 
   Clic(Robot* robot, ClicConstants constants);
   void reset_state();

@@ -84,7 +84,6 @@ Robot::Robot(std::shared_ptr<const Model> model_)
   tg_Jq.resize(m3, n);
   tg_Sp.resize(np, n);
   tg_Sprev.resize(np, n);
-  if (m3) tg_svd = Eigen::JacobiSVD<Mat>(m3, np, Eigen::ComputeThinU | Eigen::ComputeThinV);
   Jtmp = Matrix6x::Zero(6, nv);
   c.resize(m3);
   gam.resize(m3);
@@ -128,16 +127,83 @@ void Robot::jacobian() {
   }
 }
 
+// SmallSVD: Hestenes' one-sided Jacobi. Plane rotations from the right make every pair of W's
+// columns orthogonal to rounding (|w_i . w_j| <= eps |w_i| |w_j|), V accumulating them; s are the
+// column norms and U the normalised columns, sorted by s. A column of norm 0 gets a unit vector
+// orthogonal to the others in U (its s is 0: the tangent map drops the direction).
+void SmallSVD::compute(const Mat& A) {
+  const Index m = A.rows(), p = A.cols(), r = std::min(m, p);
+  const double eps = std::numeric_limits<double>::epsilon();
+  W = A;
+  R.setIdentity(p, p);
+  for (int sweep = 0; sweep < 64; ++sweep) {
+    bool rotated = false;
+    for (Index i = 0; i + 1 < p; ++i)
+      for (Index j = i + 1; j < p; ++j) {
+        double alpha = 0.0, beta = 0.0, gamma = 0.0;
+        for (Index k = 0; k < m; ++k) {
+          alpha += W(k, i) * W(k, i);
+          beta += W(k, j) * W(k, j);
+          gamma += W(k, i) * W(k, j);
+        }
+        if (!(std::abs(gamma) > eps * std::sqrt(alpha * beta))) continue;  // NaN: no rotation
+        rotated = true;
+        const double zeta = (beta - alpha) / (2.0 * gamma);
+        const double t = (zeta >= 0 ? 1.0 : -1.0) / (std::abs(zeta) + std::sqrt(1.0 + zeta * zeta));
+        const double c = 1.0 / std::sqrt(1.0 + t * t), sn = c * t;
+        for (Index k = 0; k < m; ++k) {
+          const double wi = W(k, i), wj = W(k, j);
+          W(k, i) = c * wi - sn * wj;
+          W(k, j) = sn * wi + c * wj;
+        }
+        for (Index k = 0; k < p; ++k) {
+          const double vi = R(k, i), vj = R(k, j);
+          R(k, i) = c * vi - sn * vj;
+          R(k, j) = sn * vi + c * vj;
+        }
+      }
+    if (!rotated) break;
+  }
+  norms.resize(p);
+  for (Index j = 0; j < p; ++j) norms[j] = W.col(j).norm();
+  order.resize(p);
+  for (Index j = 0; j < p; ++j) order[j] = (int)j;
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return norms[a] > norms[b]; });
+  s.resize(r);
+  U.resize(m, r);
+  V.resize(p, r);
+  for (Index k = 0; k < r; ++k) {
+    const int j = order[k];
+    s[k] = norms[j];
+    V.col(k) = R.col(j);
+    if (s[k] > 0) {
+      U.col(k) = W.col(j) / s[k];
+      continue;
+    }
+    // s = 0: the first unit vector e_i that stays longest against U's columns so far
+    double best = -1.0;
+    for (Index e = 0; e < m; ++e) {
+      Vec u = Vec::Unit(m, e);
+      for (Index l = 0; l < k; ++l) u -= U.col(l) * U(e, l);
+      const double len = u.norm();
+      if (len > best) {
+        best = len;
+        U.col(k) = u / len;
+      }
+    }
+  }
+}
+
 // ClosureSet.tangent: S along the right singular vectors of Jp, rows held from S_prev where
 // the solved ones are within their rounding noise (or Jp is singular there); the SVD factors
 void Robot::tangent(const Mat* S_prev, Asm& out) {
   const Index np = (Index)M.pas.size();
   for (Index j = 0; j < np; ++j) tg_Jp.col(j) = Jc.col(M.pas[j]);
   for (Index j = 0; j < n; ++j) tg_Jq.col(j) = Jc.col(M.ind[j]);
-  tg_svd.compute(tg_Jp, Eigen::ComputeThinU | Eigen::ComputeThinV);
-  const Vec& s = tg_svd.singularValues();
-  out.U = tg_svd.matrixU();
-  out.V = tg_svd.matrixV();
+  tg_svd.compute(tg_Jp);
+  const Vec& s = tg_svd.s;
+  out.U = tg_svd.U;
+  out.V = tg_svd.V;
   const double smax = (s.size() && s[0] > 0) ? s[0] : 1.0;
   const double eps = std::numeric_limits<double>::epsilon();
   out.inv.resize(s.size());
