@@ -263,7 +263,8 @@ def test_native_tick_in_the_python_loop() -> None:
 
 
 # lambda_min without the other eigenvalues against LAPACK's: both are exact to the reduction's
-# rounding (eps |Q| times a few n); measured within 2e-15 |Q| on every family below
+# rounding (eps |Q| times a few n); measured within 2e-15 |Q| on every family below with this
+# seed, 7e-15 over five other seeds
 EIG_TOL = 1e-13
 
 
@@ -302,7 +303,7 @@ def test_smallest_eigenvalue_is_eigvalsh() -> None:
         assert err < EIG_TOL, (kind, Q.shape, got, ref[0])
         worst = max(worst, err)
         if kind in ("gram", "cond 1e12", "identity") and Q.shape[0] > 1:  # the bracket, by Cholesky
-            d = 1e-9 * scale
+            d = 1e-12 * scale
             np.linalg.cholesky(Q - (got - d) * np.eye(len(Q)))
             with pytest.raises(np.linalg.LinAlgError):
                 np.linalg.cholesky(Q - (got + d) * np.eye(len(Q)))
@@ -321,12 +322,13 @@ def test_smallest_eigenvalue_is_eigvalsh() -> None:
 def test_small_svd_is_a_thin_svd() -> None:
     """The closure's SVD (one-sided Jacobi, robot.cpp) against numpy's: A = U diag(s) V^T, U and
     V orthonormal, s descending and numpy's singular values, on the shapes of closed chains
-    (3k x p, either way round); a rank-deficient or zero A keeps finite, orthonormal factors."""
+    (3k x p, p <= 3k); a rank-deficient or zero A keeps finite, orthonormal factors; a wide or
+    non-finite A is refused."""
     from clic.native import kernel
 
     K = kernel()
     rng = np.random.default_rng(5)
-    for shape in ((3, 2), (6, 2), (6, 4), (9, 6), (3, 3), (2, 3), (1, 1)):
+    for shape in ((3, 2), (6, 2), (6, 4), (9, 6), (3, 3), (1, 1)):
         for A in (rng.normal(size=shape), rng.normal(size=shape) * np.logspace(0, -8, shape[1])):
             U, s, V = K.small_svd(A)
             r = min(shape)
@@ -340,8 +342,11 @@ def test_small_svd_is_a_thin_svd() -> None:
     for A in (np.zeros((3, 2)), np.array([[1.0, 2.0], [2.0, 4.0], [0.0, 0.0]])):
         U, s, V = K.small_svd(A)
         assert np.all(np.isfinite(U)) and np.all(np.isfinite(V)) and s[-1] == 0.0
-        assert np.max(np.abs(U.T @ U - np.eye(2))) < 1e-14
+        assert np.max(np.abs(U.T @ U - np.eye(2))) < 1e-14 and np.max(np.abs(V.T @ V - np.eye(2))) < 1e-14
         assert np.max(np.abs(U @ np.diag(s) @ V.T - A)) < 1e-14
+    for bad in (np.zeros((2, 3)), np.zeros((3, 0)), np.array([[1.0, np.nan], [0.0, 1.0]])):
+        with pytest.raises(ValueError, match="at least as many rows"):
+            K.small_svd(bad)
 
 
 def test_the_max_rule_searches_alike_on_both_backends() -> None:

@@ -424,11 +424,14 @@ NB_MODULE(_kernel, m) {
            "model"_a, "settings"_a);
 
   m.def("small_svd", [](const Mat& A) {
+    if (A.rows() < A.cols() || A.cols() == 0 || !A.allFinite())
+      throw std::invalid_argument("small_svd: A must be finite, with at least as many rows as "
+                                  "columns (a passive closure Jacobian)");
     clic::SmallSVD svd;
     svd.compute(A);
     return nb::make_tuple(svd.U, svd.s, svd.V);
   }, "A"_a, "(U, s, V) with A = U diag(s) V^T, thin, s descending: the closure's passive "
-            "Jacobian's SVD (robot.cpp, one-sided Jacobi)");
+            "Jacobian's SVD (robot.cpp, one-sided Jacobi), for finite A of O(1) entries, rows >= columns");
   m.def("smallest_eigenvalue", [](const Mat& Q) {
     if (Q.rows() != Q.cols() || Q.rows() == 0)
       throw std::invalid_argument("smallest_eigenvalue: Q must be a non-empty square matrix");

@@ -130,7 +130,10 @@ void Robot::jacobian() {
 // SmallSVD: Hestenes' one-sided Jacobi. Plane rotations from the right make every pair of W's
 // columns orthogonal to rounding (|w_i . w_j| <= eps |w_i| |w_j|), V accumulating them; s are the
 // column norms and U the normalised columns, sorted by s. A column of norm 0 gets a unit vector
-// orthogonal to the others in U (its s is 0: the tangent map drops the direction).
+// orthogonal to the others in U (its s is 0: the tangent map drops the direction). Made for the
+// passive closure Jacobian: finite, O(1) entries, at least as many rows as columns (a wide A
+// cannot have all its columns orthogonal and runs every sweep; unscaled squares under- or
+// overflow beyond about 1e+-150).
 void SmallSVD::compute(const Mat& A) {
   const Index m = A.rows(), p = A.cols(), r = std::min(m, p);
   const double eps = std::numeric_limits<double>::epsilon();
@@ -167,8 +170,11 @@ void SmallSVD::compute(const Mat& A) {
   norms.resize(p);
   for (Index j = 0; j < p; ++j) norms[j] = W.col(j).norm();
   order.resize(p);
-  for (Index j = 0; j < p; ++j) order[j] = (int)j;
-  std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return norms[a] > norms[b]; });
+  for (Index j = 0; j < p; ++j) {  // insertion sort, stable (std::stable_sort allocates a buffer)
+    Index k = j;
+    for (; k > 0 && norms[j] > norms[order[k - 1]]; --k) order[k] = order[k - 1];
+    order[k] = (int)j;
+  }
   s.resize(r);
   U.resize(m, r);
   V.resize(p, r);

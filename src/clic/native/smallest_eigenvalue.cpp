@@ -8,9 +8,10 @@
 // converges to lambda_1 cubically where it is simple, and a count just above the point it
 // stalls at certifies it. Near lambda_1 the derivatives lose accuracy before the count does, so
 // a step that lands beyond lambda_1 is followed by counts stepping down (16 times further
-// each); a cluster at lambda_1, where Laguerre is linear, turns to bisection. The value is
-// lambda_1 of T to a few units of its last place (4 eps |lambda_1| + 1e-3 eps |T|), as
-// accurate as the reduction itself (eps |Q|), like numpy's eigvalsh.
+// each, then bisection once they reach the lower end); a cluster at lambda_1, where Laguerre
+// is linear, turns to bisection. The bracket's target width is 4 eps |lambda_1| + 1e-3 eps |T|;
+// the value is within 7e-15 |Q| of numpy's eigvalsh in tests/test_native.py, as accurate as the
+// reduction itself (eps |Q|).
 #include "kernel.hpp"
 
 #include <algorithm>
@@ -72,6 +73,10 @@ double smallest_of_tridiagonal(const double* a, const double* b2, int n, double 
     if (landed) {  // lambda_1 is below Laguerre's last point: count down from it
       probe = probe > 0 ? 16 * probe : tol(hi);
       next = hi - probe;
+      if (!(next > x)) {  // the counts reached x: bisect (x, hi] from here
+        landed = false;
+        next = hi;
+      }
     } else if (!bisect) {  // Laguerre's step, L <= lambda_1 - x
       const double L = n / (G + std::sqrt(std::max(0.0, (n - 1) * (n * H - G * G))));
       next = x + L;
