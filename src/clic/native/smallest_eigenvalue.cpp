@@ -1,8 +1,8 @@
 // lambda_min of the excitation window's Q without all of its eigenvalues (docs/speed.md).
 //
 // Eigen's SelfAdjointEigenSolver spends most of a 50 x 50 Q (Panda's window) in the QR sweeps of
-// the tridiagonal that find every eigenvalue: 111 us of a 136 us solve here, against 26 us for
-// the tridiagonalisation. Only the smallest is needed. From the tridiagonal T (same reduction
+// the tridiagonal that find every eigenvalue: in a standalone probe the whole solve took 111 us,
+// the tridiagonalisation 26 us of it (docs/speed.md). Only the smallest is needed. From the tridiagonal T (same reduction
 // and scaling as Eigen's), one pass of T - x I's pivots gives the number of eigenvalues below x
 // (Sturm) and the first two derivatives of log det(T - x I); Laguerre's method from below x
 // converges to lambda_1 cubically where it is simple, and a count just above the point it
