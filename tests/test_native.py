@@ -84,6 +84,31 @@ def test_bias_from_kept_placements_is_the_whole_pass(name: str) -> None:
             assert _rel(nat.acceleration_bias(q, 2.0 * dq), 4.0 * b) < EXACT_TOL
 
 
+@pytest.mark.parametrize("name", ["five_bar", "five_bar_nonparallel", "five_bar_heavy", "four_bar"])
+def test_closure_jacobian_from_the_joint_jacobians(name: str) -> None:
+    """The Newton pass's closure Jacobian, the linear rows translated straight from Pinocchio's
+    joint Jacobians (pin::frame_point_jacobian), is bitwise the one from getFrameJacobian, the
+    Python model's to EXACT_TOL, and annihilates the tangent map (Jc S = 0: the closure holds
+    along every admissible velocity)."""
+    import pinocchio as pin
+
+    robot = load_robot(name)
+    nat = NativeRobot(robot)
+    rng = np.random.default_rng(5)
+    q = robot.q_ref.copy()
+    for _ in range(10):
+        q = q + 0.04 * rng.standard_normal(robot.n)
+        direct = nat.state.closure_jacobian(q=q)
+        assert np.array_equal(direct, nat.state.closure_jacobian(q=q, pinocchio_call=True))
+        model, data = robot.model, robot.model.createData()
+        pin.computeJointJacobians(model, data, nat.full_configuration(q))
+        pin.updateFramePlacements(model, data)
+        assert _rel(direct, robot.closures.jacobian(model, data)) < EXACT_TOL
+        assert np.max(np.abs(direct @ nat.tangent_map(q))) < EXACT_TOL * max(1.0, np.abs(direct).max())
+    with pytest.raises(ValueError, match="closure_jacobian: q needs"):
+        nat.state.closure_jacobian(q=np.zeros(robot.n + 1))
+
+
 # dS/dt by central differences over +-h dq and +-h/2 dq, Richardson-extrapolated: truncation
 # O(h^4), rounding ~eps |S| / h
 FD_STEP = 1e-4

@@ -70,6 +70,10 @@ def test_benchmark_smoke(tmp_path):
                        ("panda", "floor_median_us"), ("panda", "tick_median_us"),
                        ("case1_1khz", "realtime_factor"), ("case1_10khz", "realtime_factor")]:
         assert data[group][key] > 0
+    for group in ("five_bar", "panda"):  # each tick's faster of two replays is no slower
+        g = data[group]
+        assert 0 < g["tick_fastest_median_us"] <= g["tick_median_us"]
+        assert g["tick_fastest_median_us"] <= g["tick_fastest_p99_us"] <= g["tick_p99_us"]
 
 
 def test_benchmark_robot_table(tmp_path):

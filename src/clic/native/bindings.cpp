@@ -273,6 +273,24 @@ NB_MODULE(_kernel, m) {
            "Slotine-Li Y and (with_W) the momentum and remaining regressors, base columns "
            "(kept_placements=False: Pinocchio's whole passes, not the placements kept with the "
            "assembly)")
+      .def("closure_jacobian",
+           [](clic::Robot& r, const Vec& q, bool pinocchio_call) {
+             if (q.size() != r.n)
+               throw std::invalid_argument("closure_jacobian: q needs " + std::to_string(r.n) +
+                                           " values");
+             r.at(q);
+             clic::pin::joint_jacobians(r.model, r.data, r.a.x);
+             for (auto [p, c] : r.M.pairs) {
+               clic::pin::update_frame_placement(r.model, r.data, p);
+               clic::pin::update_frame_placement(r.model, r.data, c);
+             }
+             r.jacobian(pinocchio_call);
+             return RowMat(r.Jc);
+           },
+           "q"_a, "pinocchio_call"_a = false,
+           "the closure points' Jacobian d(p_parent - p_child)/dx at the assembly of q, (3 x "
+           "pairs, nv), as the Newton pass computes it (pinocchio_call=True: from Pinocchio's "
+           "getFrameJacobian, the check of the direct rows)")
       .def("acceleration_bias",
            [](clic::Robot& r, const Vec& q, const Vec& dq, bool kept_placements) {
              if (q.size() != r.n || dq.size() != r.n)

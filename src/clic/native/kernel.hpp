@@ -134,6 +134,10 @@ void frame_jacobian_time_variation_lwa(const pinocchio::Model& m, pinocchio::Dat
                                        Matrix6x& dJ);
 // world-aligned frame Jacobian from the joint Jacobians already computed
 void frame_jacobian_lwa(const pinocchio::Model& m, pinocchio::Data& d, int frame, Matrix6x& J);
+// the linear rows of frame_jacobian_lwa at data.oMf[frame] (updated before), written into the
+// columns that support the frame (subtract: subtracted from them); a model without mimic joints
+void frame_point_jacobian(const pinocchio::Model& m, const pinocchio::Data& d, int frame, bool subtract,
+                          Eigen::Ref<Mat> J3);
 // world-aligned frame Jacobian computed from q (computeFrameJacobian)
 void compute_frame_jacobian_lwa(const pinocchio::Model& m, pinocchio::Data& d, const Vec& q,
                                 int frame, Matrix6x& J);
@@ -272,7 +276,7 @@ struct Robot {
   explicit Robot(std::shared_ptr<const Model> model);
 
   void residual();
-  void jacobian();
+  void jacobian(bool pinocchio_call = false);  // Jc at data's placements (true: getFrameJacobian)
   double size() const;
   void tangent(const Mat* S_prev, Asm& out);
   void wrap(Vec& x) const;

@@ -190,6 +190,24 @@ void frame_jacobian_lwa(const pinocchio::Model& m, pinocchio::Data& d, int frame
   pinocchio::getFrameJacobian(m, d, (pinocchio::FrameIndex)frame, pinocchio::LOCAL_WORLD_ALIGNED, J);
 }
 
+// getFrameJacobian's LOCAL_WORLD_ALIGNED translation of data.J (details::translateJointJacobian),
+// its linear rows only and in its order of operations: v - p x w along the frame's support, p the
+// frame's origin (the same product oMi * placement updateFramePlacement stores in oMf). The
+// closure Jacobian needs no angular rows, no 6 x nv zeroing and copy per point, no SE3 product.
+void frame_point_jacobian(const pinocchio::Model& m, const pinocchio::Data& d, int frame, bool subtract,
+                          Eigen::Ref<Mat> J3) {
+  const pinocchio::JointIndex joint = m.frames[frame].parentJoint;
+  const Eigen::Vector3d& p = d.oMf[frame].translation();
+  for (Eigen::Index j = m.idx_vExtendeds[joint] + m.nvExtendeds[joint] - 1; j >= 0;
+       j = d.non_mimic_parents_fromRow[(size_t)j]) {
+    const auto col = d.J.col(j);
+    const Eigen::Vector3d lin = col.head<3>() - p.cross(col.tail<3>());
+    const Eigen::Index c = d.idx_vExtended_to_idx_v_fromRow[(size_t)j];
+    if (subtract) J3.col(c) -= lin;
+    else J3.col(c) = lin;
+  }
+}
+
 void frame_jacobian_time_variation_lwa(const pinocchio::Model& m, pinocchio::Data& d, int frame,
                                        Matrix6x& dJ) {
   pinocchio::getFrameJacobianTimeVariation(m, d, (pinocchio::FrameIndex)frame,

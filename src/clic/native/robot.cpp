@@ -115,8 +115,15 @@ double Robot::size() const {
   return s;
 }
 
-void Robot::jacobian() {
+void Robot::jacobian(bool pinocchio_call) {
   Jc.setZero();
+  if (!pinocchio_call && model.mimicking_joints.empty()) {  // the rows from data.J directly
+    for (size_t k = 0; k < M.pairs.size(); ++k) {
+      pin::frame_point_jacobian(model, data, M.pairs[k].first, false, Jc.middleRows<3>(3 * k));
+      pin::frame_point_jacobian(model, data, M.pairs[k].second, true, Jc.middleRows<3>(3 * k));
+    }
+    return;
+  }
   for (size_t k = 0; k < M.pairs.size(); ++k) {
     Jtmp.setZero();
     pin::frame_jacobian_lwa(model, data, M.pairs[k].first, Jtmp);
@@ -202,14 +209,71 @@ void SmallSVD::compute(const Mat& A) {
 
 // ClosureSet.tangent: S along the right singular vectors of Jp, rows held from S_prev where
 // the solved ones are within their rounding noise (or Jp is singular there); the SVD factors
+// C = A^T B and C = A B, each entry summed in order from its first product: what Eigen's
+// coefficient-based product gives at the closure's sizes (inner dimension <= 3), without the
+// dispatch of a dynamic-size product, which cost ten times the arithmetic in tangent()
+static void product_tn(const Mat& A, const Mat& B, Mat& C) {
+  const Index r = A.cols(), c = B.cols(), k = A.rows();
+  C.resize(r, c);
+  for (Index j = 0; j < c; ++j)
+    for (Index i = 0; i < r; ++i) {
+      double s = k ? A(0, i) * B(0, j) : 0.0;
+      for (Index l = 1; l < k; ++l) s += A(l, i) * B(l, j);
+      C(i, j) = s;
+    }
+}
+
+static void product_nn(const Mat& A, const Mat& B, Mat& C) {
+  const Index r = A.rows(), c = B.cols(), k = A.cols();
+  C.resize(r, c);
+  for (Index j = 0; j < c; ++j)
+    for (Index i = 0; i < r; ++i) {
+      double s = k ? A(i, 0) * B(0, j) : 0.0;
+      for (Index l = 1; l < k; ++l) s += A(i, l) * B(l, j);
+      C(i, j) = s;
+    }
+}
+
+// y = A x, y += A x and y = A^T x the same way, for the closure's matrix-vector products (S v,
+// the predictor, U^T c, V k): Eigen's column-major kernel sums a row from its first column in
+// order, and its row-major one agrees with that order up to an inner dimension of 3
+static void mat_vec(const Mat& A, const Vec& x, Vec& y) {
+  const Index r = A.rows(), k = A.cols();
+  y.resize(r);
+  for (Index i = 0; i < r; ++i) {
+    double s = k ? A(i, 0) * x[0] : 0.0;
+    for (Index l = 1; l < k; ++l) s += A(i, l) * x[l];
+    y[i] = s;
+  }
+}
+
+static void mat_vec_add(const Mat& A, const Vec& x, Vec& y) {
+  const Index r = A.rows(), k = A.cols();
+  for (Index i = 0; i < r; ++i) {
+    double s = k ? A(i, 0) * x[0] : 0.0;
+    for (Index l = 1; l < k; ++l) s += A(i, l) * x[l];
+    y[i] += s;
+  }
+}
+
+static void mat_tvec(const Mat& A, const Vec& x, Vec& y) {
+  const Index r = A.cols(), k = A.rows();
+  y.resize(r);
+  for (Index i = 0; i < r; ++i) {
+    double s = k ? A(0, i) * x[0] : 0.0;
+    for (Index l = 1; l < k; ++l) s += A(l, i) * x[l];
+    y[i] = s;
+  }
+}
+
 void Robot::tangent(const Mat* S_prev, Asm& out) {
   const Index np = (Index)M.pas.size();
   for (Index j = 0; j < np; ++j) tg_Jp.col(j) = Jc.col(M.pas[j]);
   for (Index j = 0; j < n; ++j) tg_Jq.col(j) = Jc.col(M.ind[j]);
   tg_svd.compute(tg_Jp);
   const Vec& s = tg_svd.s;
-  out.U = tg_svd.U;
-  out.V = tg_svd.V;
+  out.U.swap(tg_svd.U);  // the factors' storage changes hands (compute writes all of U and V)
+  out.V.swap(tg_svd.V);
   const double smax = (s.size() && s[0] > 0) ? s[0] : 1.0;
   const double eps = std::numeric_limits<double>::epsilon();
   out.inv.resize(s.size());
@@ -221,17 +285,17 @@ void Robot::tangent(const Mat* S_prev, Asm& out) {
     out.noise[i] = keep ? M.tol.noise_ulps * eps * (smax / weakest) * (smax / s[i])
                         : std::numeric_limits<double>::infinity();
   }
-  tg_k.noalias() = out.U.transpose() * tg_Jq;
+  product_tn(out.U, tg_Jq, tg_k);
   for (Index i = 0; i < s.size(); ++i) tg_k.row(i) *= -out.inv[i];
   if (S_prev) {
     for (Index j = 0; j < np; ++j) tg_Sprev.row(j) = S_prev->row(M.pas[j]);
-    tg_kprev.noalias() = out.V.transpose() * tg_Sprev;
+    product_tn(out.V, tg_Sprev, tg_kprev);
     const double unit = std::max(1.0, tg_k.size() ? tg_k.cwiseAbs().maxCoeff() : 1.0);
     for (Index i = 0; i < s.size(); ++i)
       if (out.inv[i] == 0.0 || (tg_k.row(i) - tg_kprev.row(i)).cwiseAbs().maxCoeff() <= out.noise[i] * unit)
         tg_k.row(i) = tg_kprev.row(i);
   }
-  tg_Sp.noalias() = out.V * tg_k;
+  product_nn(out.V, tg_k, tg_Sp);
   out.S.setZero(nv, n);
   for (int j = 0; j < n; ++j) out.S(M.ind[j], j) = 1.0;
   for (Index j = 0; j < np; ++j) out.S.row(M.pas[j]) = tg_Sp.row(j);
@@ -278,7 +342,7 @@ bool Robot::solve(const Vec& q, const Vec& x_guess, const Mat* S_prev) {
     best = res;
     have = true;
     if (res <= M.tol.residual_floor_ulps * eps * size()) break;
-    sv_step.noalias() = b.U.transpose() * c;
+    mat_tvec(b.U, c, sv_step);
     sv_step.array() *= b.inv.array();
     for (size_t j = 0; j < M.pas.size(); ++j) x[M.pas[j]] -= b.V.row(j).dot(sv_step);
   }
@@ -290,13 +354,18 @@ bool Robot::solve(const Vec& q, const Vec& x_guess, const Mat* S_prev) {
 }
 
 // clic.model.closure._walk: predictor-corrector continuation from `from` to q; the result in w
+// (each accepted step's solve is swapped into w, which `cur` then points to: no copies)
 bool Robot::walk(const Asm& from, const Vec& q) {
-  w = from;
+  const Asm* cur = &from;  // the last accepted step
+  auto stop = [&] {  // w.q is where the walk stopped (the failure's message reads it)
+    if (cur != &w) w = *cur;
+    return false;
+  };
   as_delta = q - from.q;
   const double length = as_delta.cwiseAbs().maxCoeff();
   if (length == 0.0) {
-    if (!solve(q, from.x, &from.S)) return false;
-    w = b;
+    if (!solve(q, from.x, &from.S)) return stop();
+    std::swap(w, b);
     w_kappa = kappa(w);
     return true;
   }
@@ -305,14 +374,14 @@ bool Robot::walk(const Asm& from, const Vec& q) {
   bool probed = false;
   const long budget = (long)std::ceil(length / M.tol.continuation_step) + M.tol.max_continuation_solves;
   for (long solves = 0; t < 1.0; ++solves) {
-    if (solves == budget) return false;
+    if (solves == budget) return stop();
     const double t_next = std::min(1.0, t + h);
     if (t_next == 1.0) as_qk = q; else as_qk = from.q + as_delta * t_next;
-    as_dq = as_qk - w.q;
-    as_guess = w.x;
-    as_guess.noalias() += w.S * as_dq;
+    as_dq = as_qk - cur->q;
+    as_guess = cur->x;
+    mat_vec_add(cur->S, as_dq, as_guess);
     double corr = std::numeric_limits<double>::infinity();
-    if (solve(as_qk, as_guess, &w.S)) {
+    if (solve(as_qk, as_guess, &cur->S)) {
       as_corr = b.x - as_guess;
       wrap(as_corr);
       corr = 0.0;
@@ -320,14 +389,15 @@ bool Robot::walk(const Asm& from, const Vec& q) {
     }
     if (!(corr <= 0.5 * as_dq.cwiseAbs().maxCoeff())) {
       h *= 0.5;  // Newton went far from the predictor: likely another branch (or none)
-      if (h * length < M.tol.min_continuation_step) return false;
+      if (h * length < M.tol.min_continuation_step) return stop();
       if (h * length < M.tol.fold_probe_step && !probed) {
         probed = true;  // creeping towards a fold: is q beyond it?
-        if (!solve(q, w.x, &w.S)) return false;
+        if (!solve(q, cur->x, &cur->S)) return stop();
       }
       continue;
     }
-    w = b;
+    std::swap(w, b);
+    cur = &w;
     w_kappa = std::max(w_kappa, kappa(w));
     t = t_next;
     h = std::min(2.0 * h, M.tol.continuation_step / length);
@@ -417,12 +487,13 @@ void Robot::bias(const Vec& v, Vec& bv) {
     scale = std::max({scale, ap.cwiseAbs().maxCoeff(), ac.cwiseAbs().maxCoeff()});
   }
   const double smax = (a.inv.size() && a.inv[0] > 0) ? 1.0 / a.inv[0] : 1.0;
-  bias_k.noalias() = a.U.transpose() * gam;
+  mat_tvec(a.U, gam, bias_k);
   for (Index i = 0; i < bias_k.size(); ++i) {
     bias_k[i] *= a.inv[i];
     if (std::abs(bias_k[i]) <= a.noise[i] * (scale / smax)) bias_k[i] = 0.0;
   }
-  bias_p.noalias() = -a.V * bias_k;
+  mat_vec(a.V, bias_k, bias_p);
+  bias_p = -bias_p;
   for (size_t j = 0; j < M.pas.size(); ++j) bv[M.pas[j]] = bias_p[j];
 }
 
@@ -464,10 +535,10 @@ void Robot::tree_regressor(const Vec& v, const Vec& ddx, Mat& out) {
   if (M.identity) {
     Y = &joint_regressor(v, ddx);
   } else {
-    vt.noalias() = a.S * v;
+    mat_vec(a.S, v, vt);
     bias(vt, tr_b);
     acc = tr_b;
-    acc.noalias() += a.S * ddx;
+    mat_vec_add(a.S, ddx, acc);
     Y = &joint_regressor(vt, acc);
   }
   const Index ni = M.ii.size();
@@ -569,7 +640,7 @@ void Robot::kinematic_pass(const Vec& v, Mat& P, Mat& D, Mat& G) {
 // tangent map (S = dx/dq is a Hessian-symmetric map, b(dq) = S' dq its quadratic form).
 void Robot::momentum_remaining(const Vec& dq, Eigen::Ref<Mat> Yp, Eigen::Ref<Mat> Yo) {
   const Index ni = M.ii.size();
-  vt.noalias() = a.S * dq;
+  mat_vec(a.S, dq, vt);
   kinematic_pass(vt, pass_P, pass_D, pass_G);
   if (M.closed) tangent_rate();  // from the pass's dJ, before another pass overwrites it
   if (M.identity) {
@@ -652,7 +723,7 @@ void Robot::dynamics_terms(const Vec& q, const Vec& dq) {
   }
   // a tree with S = I (M.identity) skips the products with S: they would give the same bits
   if (M.identity) fd_v = dq;
-  else fd_v.noalias() = a.S * dq;
+  else mat_vec(a.S, dq, fd_v);
   bias(fd_v, fd_b);
   const bool kept = placements_kept();
   kept_passes += kept ? 2 : 0;  // RNEA and CRBA

@@ -82,18 +82,23 @@ def replay(controller: CLIC, result: Result) -> dict[str, float]:
 
     Unlike a synthetic sequence this goes through everything a run does: the window filling,
     the T_e search (lambda_min every tick while searching) and the composite updates after
-    it. A first untimed replay warms up (caches, the compiled kernel's first calls).
+    it. A first replay warms up (caches, the compiled kernel's first calls); the statistics are
+    the second's. ``fastest_median_us`` and ``fastest_p99_us`` take each tick's faster of the
+    two: an interruption of the process rarely hits the same tick twice, so these are the
+    tick's own tail (the ticks that do more work) rather than the machine's.
     """
     t, q, dq, tau_e = result.t, result.q, result.dq, result.tau_e
     clock = time.perf_counter_ns
-    samples = np.empty(t.size - 1)
-    for _ in range(2):  # the second pass overwrites the warm-up's samples
+    samples = np.empty((2, t.size - 1))
+    for rep in range(2):
         controller.reset(t[0], q[0], dq[0], tau_e[0])
         for k in range(1, t.size):
             t0 = clock()
             controller.step(t[k], q[k], dq[k], tau_e[k])
-            samples[k - 1] = clock() - t0
-    return {**_stats(samples), "ticks": int(samples.size)}
+            samples[rep, k - 1] = clock() - t0
+    fastest = _stats(samples.min(axis=0))
+    return {**_stats(samples[1]), "fastest_median_us": fastest["median_us"],
+            "fastest_p99_us": fastest["p99_us"], "ticks": int(samples.shape[1])}
 
 
 def _sim(scenario: Scenario, rate: int, duration: float, backend: str) -> tuple[Result, dict[str, Any]]:
@@ -170,6 +175,8 @@ def run_benchmarks(reps: int = 3000, sim_duration: float = 18.0, python: bool = 
         "floor_median_us": floor, "tick_median_us": tick["median_us"], "tick_p99_us": tick["p99_us"],
         "tick_max_us": tick["max_us"], "tick_over_floor": tick["median_us"] / floor,
         "p99_over_median": tick["p99_us"] / tick["median_us"],
+        "tick_fastest_median_us": tick["fastest_median_us"], "tick_fastest_p99_us": tick["fastest_p99_us"],
+        "fastest_p99_over_median": tick["fastest_p99_us"] / tick["fastest_median_us"],
         "closed_form_tick_median_us": tick_cf["median_us"], "closed_form_tick_p99_us": tick_cf["p99_us"],
         "ticks": tick["ticks"],
     }
@@ -188,7 +195,10 @@ def run_benchmarks(reps: int = 3000, sim_duration: float = 18.0, python: bool = 
     out["panda"] = {
         "floor_median_us": pfloor, "tick_median_us": ptick["median_us"], "tick_p99_us": ptick["p99_us"],
         "tick_max_us": ptick["max_us"], "tick_over_floor": ptick["median_us"] / pfloor,
-        "p99_over_median": ptick["p99_us"] / ptick["median_us"], "parameters": panda.base.rank,
+        "p99_over_median": ptick["p99_us"] / ptick["median_us"],
+        "tick_fastest_median_us": ptick["fastest_median_us"], "tick_fastest_p99_us": ptick["fastest_p99_us"],
+        "fastest_p99_over_median": ptick["fastest_p99_us"] / ptick["fastest_median_us"],
+        "parameters": panda.base.rank,
         "ticks": ptick["ticks"], "T_e": pres.T_e,
     }
     if python:
@@ -296,6 +306,8 @@ TARGETS: tuple[tuple[str, str, str, str | None, str, tuple[str, float] | None], 
     ("five-bar tick / floor", "five_bar", "tick_over_floor", "python_tick_over_floor", "{:.2f}",
      ("<=", 5.0)),
     ("five-bar tick p99 / median", "five_bar", "p99_over_median", None, "{:.2f}", ("<=", 2.0)),
+    ("five-bar tick p99 / median, each tick's faster of two replays", "five_bar",
+     "fastest_p99_over_median", None, "{:.2f}", None),
     ("five-bar tick, paper's closed form (Python) [us]", "five_bar", "closed_form_tick_median_us",
      None, "{:.1f}", None),
     ("Panda floor [us]", "panda", "floor_median_us", None, "{:.2f}", None),
@@ -304,6 +316,8 @@ TARGETS: tuple[tuple[str, str, str, str | None, str, tuple[str, float] | None], 
     ("Panda tick / floor", "panda", "tick_over_floor", "python_tick_over_floor", "{:.2f}",
      ("<=", 5.0)),
     ("Panda tick p99 / median", "panda", "p99_over_median", None, "{:.2f}", ("<=", 2.0)),
+    ("Panda tick p99 / median, each tick's faster of two replays", "panda",
+     "fastest_p99_over_median", None, "{:.2f}", None),
     ("Case 1 at 1 kHz, 18 s: wall time [s]", "case1_1khz", "wall_s", "python_wall_s", "{:.2f}", None),
     ("Case 1 at 1 kHz: real-time factor", "case1_1khz", "realtime_factor", "python_realtime_factor",
      "{:.1f}x", (">=", 60.0)),
