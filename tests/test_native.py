@@ -84,27 +84,49 @@ def test_bias_from_kept_placements_is_the_whole_pass(name: str) -> None:
             assert _rel(nat.acceleration_bias(q, 2.0 * dq), 4.0 * b) < EXACT_TOL
 
 
+# central differences of the closure residual: truncation O(h^2) of O(1) second derivatives,
+# rounding ~eps / h
+JC_FD_STEP = 1e-6
+JC_FD_TOL = 1e-9
+
+
 @pytest.mark.parametrize("name", ["five_bar", "five_bar_nonparallel", "five_bar_heavy", "four_bar"])
 def test_closure_jacobian_from_the_joint_jacobians(name: str) -> None:
     """The Newton pass's closure Jacobian, the linear rows translated straight from Pinocchio's
     joint Jacobians (pin::frame_point_jacobian), is bitwise the one from getFrameJacobian, the
-    Python model's to EXACT_TOL, and annihilates the tangent map (Jc S = 0: the closure holds
-    along every admissible velocity)."""
+    Python model's to EXACT_TOL, central differences of the closure residual to JC_FD_TOL, and
+    annihilates the Python model's tangent map (the closure holds along every admissible
+    velocity)."""
     import pinocchio as pin
 
     robot = load_robot(name)
+    model = robot.model
+    assert len(model.mimicking_joints) == 0  # the direct rows, not Pinocchio's call, are tested
     nat = NativeRobot(robot)
+    data = model.createData()
+    pairs = robot.closures.pairs
+
+    def residual(x: np.ndarray) -> np.ndarray:
+        pin.forwardKinematics(model, data, x)
+        pin.updateFramePlacements(model, data)
+        return np.concatenate([data.oMf[p].translation - data.oMf[c].translation for p, c in pairs])
+
     rng = np.random.default_rng(5)
     q = robot.q_ref.copy()
     for _ in range(10):
         q = q + 0.04 * rng.standard_normal(robot.n)
         direct = nat.state.closure_jacobian(q=q)
         assert np.array_equal(direct, nat.state.closure_jacobian(q=q, pinocchio_call=True))
-        model, data = robot.model, robot.model.createData()
-        pin.computeJointJacobians(model, data, nat.full_configuration(q))
+        x = nat.full_configuration(q)
+        pin.computeJointJacobians(model, data, x)
         pin.updateFramePlacements(model, data)
         assert _rel(direct, robot.closures.jacobian(model, data)) < EXACT_TOL
-        assert np.max(np.abs(direct @ nat.tangent_map(q))) < EXACT_TOL * max(1.0, np.abs(direct).max())
+        fd = np.column_stack([
+            (residual(pin.integrate(model, x, JC_FD_STEP * e)) -
+             residual(pin.integrate(model, x, -JC_FD_STEP * e))) / (2 * JC_FD_STEP)
+            for e in np.eye(model.nv)])
+        assert _rel(direct, fd) < JC_FD_TOL
+        assert np.max(np.abs(direct @ robot.tangent_map(q))) < EXACT_TOL * max(1.0, np.abs(direct).max())
     with pytest.raises(ValueError, match="closure_jacobian: q needs"):
         nat.state.closure_jacobian(q=np.zeros(robot.n + 1))
 

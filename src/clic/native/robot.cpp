@@ -207,11 +207,11 @@ void SmallSVD::compute(const Mat& A) {
   }
 }
 
-// ClosureSet.tangent: S along the right singular vectors of Jp, rows held from S_prev where
-// the solved ones are within their rounding noise (or Jp is singular there); the SVD factors
-// C = A^T B and C = A B, each entry summed in order from its first product: what Eigen's
-// coefficient-based product gives at the closure's sizes (inner dimension <= 3), without the
-// dispatch of a dynamic-size product, which cost ten times the arithmetic in tangent()
+// C = A^T B and C = A B, each entry summed in order from its first product, without the
+// dispatch of a dynamic-size Eigen product, which cost ten times the arithmetic in tangent().
+// Eigen's coefficient-based product sums in the same order while the inner dimension is at most
+// 3 (one closure pair): the same bits there, up to the sign of an exact zero (Eigen's sums
+// start from +0); more closure pairs round differently, not less accurately
 static void product_tn(const Mat& A, const Mat& B, Mat& C) {
   const Index r = A.cols(), c = B.cols(), k = A.rows();
   C.resize(r, c);
@@ -235,8 +235,9 @@ static void product_nn(const Mat& A, const Mat& B, Mat& C) {
 }
 
 // y = A x, y += A x and y = A^T x the same way, for the closure's matrix-vector products (S v,
-// the predictor, U^T c, V k): Eigen's column-major kernel sums a row from its first column in
-// order, and its row-major one agrees with that order up to an inner dimension of 3
+// the predictor, U^T c, V k): Eigen's column-major kernel sums a row in column order (below 128
+// columns), and its row-major one (A^T x) in that order up to an inner dimension of 3 (one
+// closure pair); the same bits there, up to the sign of an exact zero
 static void mat_vec(const Mat& A, const Vec& x, Vec& y) {
   const Index r = A.rows(), k = A.cols();
   y.resize(r);
@@ -266,13 +267,17 @@ static void mat_tvec(const Mat& A, const Vec& x, Vec& y) {
   }
 }
 
+// ClosureSet.tangent: S along the right singular vectors of Jp, rows held from S_prev where
+// the solved ones are within their rounding noise (or Jp is singular there); the SVD factors
+// are left in `out` for the bias and Newton's step
 void Robot::tangent(const Mat* S_prev, Asm& out) {
   const Index np = (Index)M.pas.size();
   for (Index j = 0; j < np; ++j) tg_Jp.col(j) = Jc.col(M.pas[j]);
   for (Index j = 0; j < n; ++j) tg_Jq.col(j) = Jc.col(M.ind[j]);
   tg_svd.compute(tg_Jp);
   const Vec& s = tg_svd.s;
-  out.U.swap(tg_svd.U);  // the factors' storage changes hands (compute writes all of U and V)
+  out.U.swap(tg_svd.U);  // the storage changes hands: compute writes all of U and V (finite Jp;
+                         // a non-finite one never gets here, its residual stops the solve first)
   out.V.swap(tg_svd.V);
   const double smax = (s.size() && s[0] > 0) ? s[0] : 1.0;
   const double eps = std::numeric_limits<double>::epsilon();

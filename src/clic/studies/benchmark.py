@@ -84,8 +84,9 @@ def replay(controller: CLIC, result: Result) -> dict[str, float]:
     the T_e search (lambda_min every tick while searching) and the composite updates after
     it. A first replay warms up (caches, the compiled kernel's first calls); the statistics are
     the second's. ``fastest_median_us`` and ``fastest_p99_us`` take each tick's faster of the
-    two: an interruption of the process rarely hits the same tick twice, so these are the
-    tick's own tail (the ticks that do more work) rather than the machine's.
+    two: an interruption of the process rarely hits the same tick twice, so these leave out
+    most interruptions and keep the ticks that do more work (a load lasting through both
+    passes stays in them).
     """
     t, q, dq, tau_e = result.t, result.q, result.dq, result.tau_e
     clock = time.perf_counter_ns
