@@ -104,12 +104,11 @@ def test_closure_jacobian_from_the_joint_jacobians(name: str) -> None:
     assert len(model.mimicking_joints) == 0  # the direct rows, not Pinocchio's call, are tested
     nat = NativeRobot(robot)
     data = model.createData()
-    pairs = robot.closures.pairs
 
     def residual(x: np.ndarray) -> np.ndarray:
         pin.forwardKinematics(model, data, x)
         pin.updateFramePlacements(model, data)
-        return np.concatenate([data.oMf[p].translation - data.oMf[c].translation for p, c in pairs])
+        return robot.closures.residual(data)
 
     rng = np.random.default_rng(5)
     q = robot.q_ref.copy()

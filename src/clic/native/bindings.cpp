@@ -279,11 +279,7 @@ NB_MODULE(_kernel, m) {
                throw std::invalid_argument("closure_jacobian: q needs " + std::to_string(r.n) +
                                            " values");
              r.at(q);
-             clic::pin::joint_jacobians(r.model, r.data, r.a.x);
-             for (auto [p, c] : r.M.pairs) {
-               clic::pin::update_frame_placement(r.model, r.data, p);
-               clic::pin::update_frame_placement(r.model, r.data, c);
-             }
+             r.closure_pass(r.a.x);
              r.jacobian(pinocchio_call);
              return RowMat(r.Jc);
            },

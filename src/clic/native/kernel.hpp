@@ -275,6 +275,7 @@ struct Robot {
 
   explicit Robot(std::shared_ptr<const Model> model);
 
+  void closure_pass(const Vec& x);  // the placements and Jacobians the three below read
   void residual();
   void jacobian(bool pinocchio_call = false);  // Jc at data's placements (true: getFrameJacobian)
   double size() const;

@@ -115,6 +115,16 @@ double Robot::size() const {
   return s;
 }
 
+// what residual(), size() and jacobian() read at x: the joint placements and Jacobians (forward
+// kinematics included) and the closure points' frames only
+void Robot::closure_pass(const Vec& x) {
+  pin::joint_jacobians(model, data, x);
+  for (auto [p, c] : M.pairs) {
+    pin::update_frame_placement(model, data, p);
+    pin::update_frame_placement(model, data, c);
+  }
+}
+
 void Robot::jacobian(bool pinocchio_call) {
   Jc.setZero();
   if (!pinocchio_call && model.mimicking_joints.empty()) {  // the rows from data.J directly
@@ -207,64 +217,26 @@ void SmallSVD::compute(const Mat& A) {
   }
 }
 
-// C = A^T B and C = A B, each entry summed in order from its first product, without the
-// dispatch of a dynamic-size Eigen product, which cost ten times the arithmetic in tangent().
-// Eigen's coefficient-based product sums in the same order while the inner dimension is at most
-// 3 (one closure pair): the same bits there, up to the sign of an exact zero (Eigen's sums
-// start from +0); more closure pairs round differently, not less accurately
-static void product_tn(const Mat& A, const Mat& B, Mat& C) {
-  const Index r = A.cols(), c = B.cols(), k = A.rows();
-  C.resize(r, c);
-  for (Index j = 0; j < c; ++j)
+// C = op(A) B, or C += op(A) B (op: A^T when transposed), for the closure's small products (the
+// tangent map's U^T Jq, V^T S_prev, V k; S v, the predictor x + S dq, U^T c, U^T gamma, V k)
+// without the dispatch of a dynamic-size Eigen product, which cost ten times the arithmetic in
+// tangent(). Each entry is summed in order from its first product: what Eigen's column-major
+// matrix-vector kernel does (below 128 columns), and its row-major one and its coefficient-based
+// product up to an inner dimension of 3 (one closure pair); the same bits there, up to the sign
+// of an exact zero (Eigen's sums start from +0). More closure pairs round differently, not less
+// accurately. B and C are matrices or vectors (one column).
+template <bool transposed, bool add = false, class MatB, class MatC>
+static void product(const Mat& A, const MatB& B, MatC& C) {
+  const Index r = transposed ? A.cols() : A.rows(), k = transposed ? A.rows() : A.cols();
+  auto a = [&](Index i, Index l) { return transposed ? A(l, i) : A(i, l); };
+  if (!add) C.resize(r, B.cols());
+  for (Index j = 0; j < B.cols(); ++j)
     for (Index i = 0; i < r; ++i) {
-      double s = k ? A(0, i) * B(0, j) : 0.0;
-      for (Index l = 1; l < k; ++l) s += A(l, i) * B(l, j);
-      C(i, j) = s;
+      double s = k ? a(i, 0) * B(0, j) : 0.0;
+      for (Index l = 1; l < k; ++l) s += a(i, l) * B(l, j);
+      if (add) C(i, j) += s;
+      else C(i, j) = s;
     }
-}
-
-static void product_nn(const Mat& A, const Mat& B, Mat& C) {
-  const Index r = A.rows(), c = B.cols(), k = A.cols();
-  C.resize(r, c);
-  for (Index j = 0; j < c; ++j)
-    for (Index i = 0; i < r; ++i) {
-      double s = k ? A(i, 0) * B(0, j) : 0.0;
-      for (Index l = 1; l < k; ++l) s += A(i, l) * B(l, j);
-      C(i, j) = s;
-    }
-}
-
-// y = A x, y += A x and y = A^T x the same way, for the closure's matrix-vector products (S v,
-// the predictor, U^T c, V k): Eigen's column-major kernel sums a row in column order (below 128
-// columns), and its row-major one (A^T x) in that order up to an inner dimension of 3 (one
-// closure pair); the same bits there, up to the sign of an exact zero
-static void mat_vec(const Mat& A, const Vec& x, Vec& y) {
-  const Index r = A.rows(), k = A.cols();
-  y.resize(r);
-  for (Index i = 0; i < r; ++i) {
-    double s = k ? A(i, 0) * x[0] : 0.0;
-    for (Index l = 1; l < k; ++l) s += A(i, l) * x[l];
-    y[i] = s;
-  }
-}
-
-static void mat_vec_add(const Mat& A, const Vec& x, Vec& y) {
-  const Index r = A.rows(), k = A.cols();
-  for (Index i = 0; i < r; ++i) {
-    double s = k ? A(i, 0) * x[0] : 0.0;
-    for (Index l = 1; l < k; ++l) s += A(i, l) * x[l];
-    y[i] += s;
-  }
-}
-
-static void mat_tvec(const Mat& A, const Vec& x, Vec& y) {
-  const Index r = A.cols(), k = A.rows();
-  y.resize(r);
-  for (Index i = 0; i < r; ++i) {
-    double s = k ? A(0, i) * x[0] : 0.0;
-    for (Index l = 1; l < k; ++l) s += A(l, i) * x[l];
-    y[i] = s;
-  }
 }
 
 // ClosureSet.tangent: S along the right singular vectors of Jp, rows held from S_prev where
@@ -290,17 +262,17 @@ void Robot::tangent(const Mat* S_prev, Asm& out) {
     out.noise[i] = keep ? M.tol.noise_ulps * eps * (smax / weakest) * (smax / s[i])
                         : std::numeric_limits<double>::infinity();
   }
-  product_tn(out.U, tg_Jq, tg_k);
+  product<true>(out.U, tg_Jq, tg_k);
   for (Index i = 0; i < s.size(); ++i) tg_k.row(i) *= -out.inv[i];
   if (S_prev) {
     for (Index j = 0; j < np; ++j) tg_Sprev.row(j) = S_prev->row(M.pas[j]);
-    product_tn(out.V, tg_Sprev, tg_kprev);
+    product<true>(out.V, tg_Sprev, tg_kprev);
     const double unit = std::max(1.0, tg_k.size() ? tg_k.cwiseAbs().maxCoeff() : 1.0);
     for (Index i = 0; i < s.size(); ++i)
       if (out.inv[i] == 0.0 || (tg_k.row(i) - tg_kprev.row(i)).cwiseAbs().maxCoeff() <= out.noise[i] * unit)
         tg_k.row(i) = tg_kprev.row(i);
   }
-  product_nn(out.V, tg_k, tg_Sp);
+  product<false>(out.V, tg_k, tg_Sp);
   out.S.setZero(nv, n);
   for (int j = 0; j < n; ++j) out.S(M.ind[j], j) = 1.0;
   for (Index j = 0; j < np; ++j) out.S.row(M.pas[j]) = tg_Sp.row(j);
@@ -332,12 +304,8 @@ bool Robot::solve(const Vec& q, const Vec& x_guess, const Mat* S_prev) {
   ++prof.solves;
   for (int it = 0; it < M.tol.max_newton; ++it) {
     ++prof.iterations;
-    pin::joint_jacobians(model, data, x);  // forward kinematics included
+    closure_pass(x);
     sv_fk = x;
-    for (auto [p, c] : M.pairs) {  // only the closure points' frames: all the pass reads
-      pin::update_frame_placement(model, data, p);
-      pin::update_frame_placement(model, data, c);
-    }
     residual();
     const double res = c.cwiseAbs().maxCoeff();
     if (!std::isfinite(res) || (have && res >= best)) break;
@@ -347,7 +315,7 @@ bool Robot::solve(const Vec& q, const Vec& x_guess, const Mat* S_prev) {
     best = res;
     have = true;
     if (res <= M.tol.residual_floor_ulps * eps * size()) break;
-    mat_tvec(b.U, c, sv_step);
+    product<true>(b.U, c, sv_step);
     sv_step.array() *= b.inv.array();
     for (size_t j = 0; j < M.pas.size(); ++j) x[M.pas[j]] -= b.V.row(j).dot(sv_step);
   }
@@ -384,7 +352,7 @@ bool Robot::walk(const Asm& from, const Vec& q) {
     if (t_next == 1.0) as_qk = q; else as_qk = from.q + as_delta * t_next;
     as_dq = as_qk - cur->q;
     as_guess = cur->x;
-    mat_vec_add(cur->S, as_dq, as_guess);
+    product<false, true>(cur->S, as_dq, as_guess);
     double corr = std::numeric_limits<double>::infinity();
     if (solve(as_qk, as_guess, &cur->S)) {
       as_corr = b.x - as_guess;
@@ -492,12 +460,12 @@ void Robot::bias(const Vec& v, Vec& bv) {
     scale = std::max({scale, ap.cwiseAbs().maxCoeff(), ac.cwiseAbs().maxCoeff()});
   }
   const double smax = (a.inv.size() && a.inv[0] > 0) ? 1.0 / a.inv[0] : 1.0;
-  mat_tvec(a.U, gam, bias_k);
+  product<true>(a.U, gam, bias_k);
   for (Index i = 0; i < bias_k.size(); ++i) {
     bias_k[i] *= a.inv[i];
     if (std::abs(bias_k[i]) <= a.noise[i] * (scale / smax)) bias_k[i] = 0.0;
   }
-  mat_vec(a.V, bias_k, bias_p);
+  product<false>(a.V, bias_k, bias_p);
   bias_p = -bias_p;
   for (size_t j = 0; j < M.pas.size(); ++j) bv[M.pas[j]] = bias_p[j];
 }
@@ -540,10 +508,10 @@ void Robot::tree_regressor(const Vec& v, const Vec& ddx, Mat& out) {
   if (M.identity) {
     Y = &joint_regressor(v, ddx);
   } else {
-    mat_vec(a.S, v, vt);
+    product<false>(a.S, v, vt);
     bias(vt, tr_b);
     acc = tr_b;
-    mat_vec_add(a.S, ddx, acc);
+    product<false, true>(a.S, ddx, acc);
     Y = &joint_regressor(vt, acc);
   }
   const Index ni = M.ii.size();
@@ -645,7 +613,7 @@ void Robot::kinematic_pass(const Vec& v, Mat& P, Mat& D, Mat& G) {
 // tangent map (S = dx/dq is a Hessian-symmetric map, b(dq) = S' dq its quadratic form).
 void Robot::momentum_remaining(const Vec& dq, Eigen::Ref<Mat> Yp, Eigen::Ref<Mat> Yo) {
   const Index ni = M.ii.size();
-  mat_vec(a.S, dq, vt);
+  product<false>(a.S, dq, vt);
   kinematic_pass(vt, pass_P, pass_D, pass_G);
   if (M.closed) tangent_rate();  // from the pass's dJ, before another pass overwrites it
   if (M.identity) {
@@ -728,7 +696,7 @@ void Robot::dynamics_terms(const Vec& q, const Vec& dq) {
   }
   // a tree with S = I (M.identity) skips the products with S: they would give the same bits
   if (M.identity) fd_v = dq;
-  else mat_vec(a.S, dq, fd_v);
+  else product<false>(a.S, dq, fd_v);
   bias(fd_v, fd_b);
   const bool kept = placements_kept();
   kept_passes += kept ? 2 : 0;  // RNEA and CRBA
