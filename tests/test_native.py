@@ -365,6 +365,39 @@ def test_smallest_eigenvalue_is_eigvalsh() -> None:
             K.smallest_eigenvalue(np.zeros(shape))
 
 
+def test_window_gram_sums_in_order() -> None:
+    """The sliding window's W^T W (controller.cpp's gram_lower, packets of rows, two columns at a
+    time) is, entry by entry, the sum over W's rows in order from +0: bitwise the same loop in
+    numpy, on shapes that leave every remainder of the blocks; with add=True the sum is added
+    to F's entry once; the upper triangle is never written; wrong shapes are refused."""
+    from clic.native import kernel
+
+    K = kernel()
+    rng = np.random.default_rng(11)
+    for n in (1, 2, 3, 6, 7, 8, 9, 13):
+        for p in (1, 2, 3, 7, 8, 9, 16, 17, 25, 50, 61):
+            W = rng.normal(size=(n, p)) * 10.0 ** rng.integers(-4, 5, size=(n, p))
+            W[:, rng.integers(p)] = 0.0  # an exact zero column
+            ordered = np.zeros((p, p))
+            for k in range(n):
+                ordered = ordered + np.outer(W[k], W[k])
+            F = rng.normal(size=(p, p))
+            low = np.tril_indices(p)
+            up = np.triu_indices(p, 1)
+            got = K.window_gram(W, F)
+            assert np.array_equal(got[low], ordered[low]), (n, p)
+            assert np.array_equal(got[up], F[up]), (n, p)
+            added = K.window_gram(W, F, add=True)
+            assert np.array_equal(added[low], F[low] + ordered[low]), (n, p)
+            assert np.array_equal(added[up], F[up]), (n, p)
+            exact = W.T @ W  # BLAS's order: to rounding only
+            assert np.allclose(got[low], exact[low], rtol=1e-12, atol=1e-12 * np.abs(exact).max()), (n, p)
+    for W, F in ((np.zeros((0, 3)), np.zeros((3, 3))), (np.ones((2, 3)), np.zeros((2, 2))),
+                 (np.ones((2, 3)), np.zeros((3, 4)))):
+        with pytest.raises(ValueError, match="window_gram"):
+            K.window_gram(W, F)
+
+
 def test_small_svd_is_a_thin_svd() -> None:
     """The closure's SVD (one-sided Jacobi, robot.cpp) against numpy's: A = U diag(s) V^T, U and
     V orthonormal, s descending and numpy's singular values, on the shapes of closed chains

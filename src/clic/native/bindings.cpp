@@ -383,10 +383,11 @@ NB_MODULE(_kernel, m) {
                      std::to_string(x->rows()) + ", " + std::to_string(x->cols()) + "), expected (" +
                      std::to_string(count) + ", " + std::to_string(n) + "): one row per tick");
              RowMat e(count, n);
-             for (Eigen::Index i = 0; i < count; ++i)
-               e.row(i) = te(q.row(i).transpose(), dq.row(i).transpose(), ddq.row(i).transpose(),
-                             qd.row(i).transpose(), dqd.row(i).transpose(),
-                             ddqd.row(i).transpose(), tau_e.row(i).transpose()).transpose();
+             Vec row[7];  // one tick's q, dq, ddq, q_d, dq_d, ddq_d, tau_e
+             for (Eigen::Index i = 0; i < count; ++i) {
+               for (int s = 0; s < 7; ++s) row[s] = series[s].second->row(i).transpose();
+               e.row(i) = te(row[0], row[1], row[2], row[3], row[4], row[5], row[6]).transpose();
+             }
              return e;
            },
            "q"_a, "dq"_a, "ddq"_a, "q_d"_a, "dq_d"_a, "ddq_d"_a, "tau_e"_a,
@@ -446,6 +447,17 @@ NB_MODULE(_kernel, m) {
     return nb::make_tuple(svd.U, svd.s, svd.V);
   }, "A"_a, "(U, s, V) with A = U diag(s) V^T, thin, s descending: the closure's passive "
             "Jacobian's SVD (robot.cpp, one-sided Jacobi), for finite A of O(1) entries, rows >= columns");
+  m.def("window_gram", [](const Mat& W, const Mat& F, bool add) {
+    if (W.size() == 0 || F.rows() != W.cols() || F.cols() != W.cols())
+      throw std::invalid_argument("window_gram: W must be non-empty (n x p) and F p x p");
+    Mat out = F, Wt;
+    if (add) clic::gram_lower<true>(W, Wt, out);
+    else clic::gram_lower<false>(W, Wt, out);
+    return out;
+  }, "W"_a, "F"_a, "add"_a = false,
+     "F with its lower triangle set to (add: increased by) W^T W, each entry summed over W's rows "
+     "in order from +0, as the sliding window's sums take it (controller.cpp); the upper triangle "
+     "is F's");
   m.def("smallest_eigenvalue", [](const Mat& Q) {
     if (Q.rows() != Q.cols() || Q.rows() == 0)
       throw std::invalid_argument("smallest_eigenvalue: Q must be a non-empty square matrix");

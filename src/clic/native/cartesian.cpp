@@ -53,10 +53,9 @@ void CartesianRef::rows_of(const Mat& J, Mat& Jr) const {
 // Robot.frame_bias: J' dq, the classical acceleration at ddq = 0 (passive joints' bias included)
 Vector6 CartesianRef::bias(const Vec& q, const Vec& dq) {
   r->at(q);
-  const Vec v = r->a.S * dq;
-  Vec b;
-  r->bias(v, b);
-  pin::forward_kinematics(r->model, r->data, r->a.x, v, b);
+  bias_v_.noalias() = r->a.S * dq;
+  r->bias(bias_v_, bias_b_);
+  pin::forward_kinematics(r->model, r->data, r->a.x, bias_v_, bias_b_);
   return pin::frame_classical_acceleration6_lwa(r->model, r->data, k.fid);
 }
 
@@ -66,32 +65,37 @@ Vector6 CartesianRef::bias(const Vec& q, const Vec& dq) {
 // Q R^-T from J^T = Q R (the error of cond(J), not of cond(J)^2); inside the band s_min comes
 // from J J^T's eigenvalues and J J^T + lambda^2 I (condition (s_max^2 + lambda^2) / (s_min^2 +
 // lambda^2) <= 1 + s_max^2 / band^2, that of the lambda = 0 side at the band's edge) is
-// factorised. A J for which none of this is finite falls back to the SVD.
-double CartesianRef::damping(const Mat& A) const {
-  Mat B = A;
-  B.diagonal().array() -= k.band * k.band;
-  if (Eigen::LLT<Mat>(B).info() == Eigen::Success) return 0.0;
+// factorised. A J for which none of this is finite falls back to the SVD. The decompositions
+// and products are the workspace's (A_, llt_, qr_, Qm_, X_), each the same call as on a temporary.
+double CartesianRef::damping(const Mat& A) {
+  B_ = A;
+  B_.diagonal().array() -= k.band * k.band;
+  if (llt_.compute(B_).info() == Eigen::Success) return 0.0;
   Eigen::SelfAdjointEigenSolver<Mat> es(A, Eigen::EigenvaluesOnly);
   const double s_min = A.rows() ? std::sqrt(std::max(es.eigenvalues()[0], 0.0)) : 0.0;
   return s_min >= k.band ? 0.0
       : k.max_damping * k.max_damping * (1.0 - (s_min / k.band) * (s_min / k.band));
 }
 
-double CartesianRef::damped_inverse(const Mat& J, Mat& Jp) const {
+double CartesianRef::damped_inverse(const Mat& J, Mat& Jp) {
   const Eigen::Index rows = J.rows();
-  Mat A = J * J.transpose();
-  const double lam2 = damping(A);
+  A_.noalias() = J * J.transpose();
+  const double lam2 = damping(A_);
   bool ok = true;
   if (lam2 == 0.0) {
-    const Eigen::HouseholderQR<Mat> qr(J.transpose());
-    const Mat Q = qr.householderQ() * Mat::Identity(J.cols(), rows);
-    Jp = qr.matrixQR().topRows(rows).triangularView<Eigen::Upper>().solve(Mat(Q.transpose()))
-             .transpose();
+    qr_.compute(J.transpose());
+    // Q's first columns: householderQ() * Identity(n, rows), which applies the reflectors to the
+    // identity, telling them it is one when it is square
+    Qm_.setIdentity(J.cols(), rows);
+    qr_.householderQ().applyThisOnTheLeft(Qm_, work_, Qm_.rows() == Qm_.cols());
+    X_ = Qm_.transpose();
+    qr_.matrixQR().topRows(rows).triangularView<Eigen::Upper>().solveInPlace(X_);
+    Jp = X_.transpose();
   } else {
-    A.diagonal().array() += lam2;
-    const Eigen::LLT<Mat> llt(A);
-    ok = llt.info() == Eigen::Success;
-    if (ok) Jp = llt.solve(J).transpose();
+    A_.diagonal().array() += lam2;
+    llt_.compute(A_);
+    ok = llt_.info() == Eigen::Success;
+    if (ok) Jp = llt_.solve(J).transpose();
   }
   if (ok && Jp.allFinite()) return lam2;
   Eigen::JacobiSVD<Mat> svd(J, Eigen::ComputeThinU | Eigen::ComputeThinV);
@@ -145,11 +149,10 @@ void CartesianRef::task(const Vec& q, const Vec& dq, const Vec& ddq, V3& p, M3& 
 }
 
 // _Kinematics.difference: (p, R) - x(q) with x(q) = (pq, Rq): positions, then log(R Rq^T)
-Vec CartesianRef::difference(const V3& p, const M3& R, const V3& pq, const M3& Rq) const {
-  Vec e(m);
+void CartesianRef::difference(const V3& p, const M3& R, const V3& pq, const M3& Rq, Vec& e) const {
+  e.resize(m);
   for (int i = 0; i < lin; ++i) e[i] = p[k.rows[i]] - pq[k.rows[i]];
   if (rot) e.tail<3>() = pinocchio::log3(M3(R * Rq.transpose()));
-  return e;
 }
 
 Vec CartesianRef::force(const Vec& q, const Vec& tau_e) {
@@ -160,61 +163,65 @@ Vec CartesianRef::force(const Vec& q, const Vec& tau_e) {
 // f_e = (J J^T + lambda^2 I)^-1 J tau_e with the J of Jfull (left in J)
 Vec CartesianRef::force_at(const Vec& tau_e) {
   rows_of(Jfull, J);
-  Mat A = J * J.transpose();
-  A.diagonal().array() += damping(A);
-  return A.partialPivLu().solve(J * tau_e);
+  A_.noalias() = J * J.transpose();
+  A_.diagonal().array() += damping(A_);
+  lu_.compute(A_);
+  jtau_.noalias() = J * tau_e;
+  return lu_.solve(jtau_);
 }
 
 void CartesianRef::update(const Vec& qd, const Vec& dqd, const Vec& ddqd, const Vec& tau_e,
                           const Vec& q, const Vec& dq, bool first) {
   const Vec f = force(q, tau_e);
-  const Vec xi_next = k.Mi * f;
-  V3 pd; M3 Rd; Vec vd, ad;
-  task(qd, dqd, ddqd, pd, Rd, vd, ad);
-  Vec q_pred, dq_pred;
+  xi_next_.noalias() = k.Mi * f;
+  V3 pd; M3 Rd;
+  task(qd, dqd, ddqd, pd, Rd, vd_, ad_);
   if (first) {
-    q_pred = q; dq_pred = dq;
+    q_pred_ = q; dq_pred_ = dq;
     V3 p0; M3 R0; Vec v0, a0, z0, dz0, ddz0;
     task(q, dq, Vec::Zero(n), p0, R0, v0, a0);
-    deviation(p0, R0, v0, a0, pd, Rd, vd, ad, z0, dz0, ddz0);
+    deviation(p0, R0, v0, a0, pd, Rd, vd_, ad_, z0, dz0, ddz0);
     z << z0, dz0;
   } else {
     const double dt = k.dt;
-    q_pred = q_r + dt * dq_r + 0.5 * dt * dt * ddq_r;
-    dq_pred = dq_r + dt * ddq_r;
-    z = k.Phi * z + k.G0 * xi + k.G1 * (xi_next - xi);
+    q_pred_ = q_r + dt * dq_r + 0.5 * dt * dt * ddq_r;
+    dq_pred_ = dq_r + dt * ddq_r;
+    z = k.Phi * z + k.G0 * xi + k.G1 * (xi_next_ - xi);
   }
-  xi = xi_next;
-  const Vec zz = z.head(m), dz = z.tail(m);
-  const Vec ddz = xi - k.Mi * (k.kd * zz + k.bd * dz);
+  xi = xi_next_;
+  zz_ = z.head(m);
+  dz_ = z.tail(m);
+  const Vec ddz = xi - k.Mi * (k.kd * zz_ + k.bd * dz_);
   // _reference_task: x_r = x_d + z
   V3 p = pd; M3 R = Rd;
-  Vec v = vd + dz, a = ad + ddz;
-  for (int i = 0; i < lin; ++i) p[k.rows[i]] += zz[i];
+  v_ = vd_ + dz_;
+  a_ = ad_ + ddz;
+  for (int i = 0; i < lin; ++i) p[k.rows[i]] += zz_[i];
   if (rot) {
-    const V3 zw = zz.segment<3>(lin), dzw = dz.segment<3>(lin), ddzw = ddz.segment<3>(lin);
+    const V3 zw = zz_.segment<3>(lin), dzw = dz_.segment<3>(lin), ddzw = ddz.segment<3>(lin);
     const M3 E = pinocchio::exp3(zw);
     M3 Jr;
     pinocchio::Jexp3(zw, Jr);
     const M3 Jl = Jr.transpose();  // d/dt Exp(z) = [Jl z']x Exp(z)
-    const V3 w_z = Jl * dzw, w_d = E * vd.segment<3>(lin), al_d = E * ad.segment<3>(lin);
-    v.segment<3>(lin) = w_z + w_d;
-    a.segment<3>(lin) = Jl * ddzw + w_z.cross(w_d) + al_d;
+    const V3 w_z = Jl * dzw, w_d = E * vd_.segment<3>(lin), al_d = E * ad_.segment<3>(lin);
+    v_.segment<3>(lin) = w_z + w_d;
+    a_.segment<3>(lin) = Jl * ddzw + w_z.cross(w_d) + al_d;
     R = E * Rd;
   }
   // _solve: Gauss-Newton from the prediction; each iterate's pose and Jacobian from one pass
-  Vec qr = q_pred;
+  Vec& qr = q_it_;
+  qr = q_pred_;
   bool at_qr = false;  // Jfull holds J(qr)
   if (!first) {
     V3 pq; M3 Rq;
     for (int it = 0; it < k.ik_iterations; ++it) {
       kinematics(qr, pq, Rq, Jfull);
       at_qr = true;
-      const Vec e = difference(p, R, pq, Rq);
-      if (e.cwiseAbs().maxCoeff() < k.ik_tol) break;
+      difference(p, R, pq, Rq, e_);
+      if (e_.cwiseAbs().maxCoeff() < k.ik_tol) break;
       rows_of(Jfull, J);
       damped_inverse(J, Jp);
-      qr += Jp * e;
+      qr += Jp * e_;
       at_qr = false;
     }
   }
@@ -222,17 +229,17 @@ void CartesianRef::update(const Vec& qd, const Vec& dqd, const Vec& ddqd, const 
   rows_of(Jfull, J);
   damped_inverse(J, Jp);
   const Mat N = Mat::Identity(n, n) - Jp * J;
-  const Vec dqr = Jp * v + N * dq_pred;
+  const Vec dqr = Jp * v_ + N * dq_pred_;
   const Vector6 b6 = bias(qr, dqr);
-  Vec b(m);
-  for (int i = 0; i < m; ++i) b[i] = b6[k.rows[i]];
+  b_.resize(m);
+  for (int i = 0; i < m; ++i) b_[i] = b6[k.rows[i]];
   // _posture
   Vec a_null;
   if (k.home.size() == 0) a_null = ddqd + k.dn * (dqd - dqr) + k.kn * (qd - qr);
   else a_null = -k.dn * dqr + k.kn * (k.home - qr);
   q_r = qr;
   dq_r = dqr;
-  ddq_r = Jp * (a - b) + N * a_null;
+  ddq_r = Jp * (a_ - b_) + N * a_null;
 }
 
 TaskError::TaskError(Robot* robot, CartesianConstants constants, Mat md_)
@@ -244,12 +251,12 @@ TaskError::TaskError(Robot* robot, CartesianConstants constants, Mat md_)
 // TaskError.error: e_x = f_e - (Md z'' + Bd z' + Kd z) with (z, z', z'') = deviation(now, desired)
 Vec TaskError::operator()(const Vec& q, const Vec& dq, const Vec& ddq, const Vec& qd,
                           const Vec& dqd, const Vec& ddqd, const Vec& tau_e) {
-  V3 p, pd; M3 R, Rd; Vec v, a, vd, ad, z, dz, ddz;
-  ref.task(q, dq, ddq, p, R, v, a);  // in Python's order: a closed chain assembles q, then q_d
+  V3 p, pd; M3 R, Rd;
+  ref.task(q, dq, ddq, p, R, v_, a_);  // in Python's order: a closed chain assembles q, then q_d
   const Vec f = ref.force_at(tau_e);  // leaves J(q)'s task rows in ref.J (task() does not touch it)
-  ref.task(qd, dqd, ddqd, pd, Rd, vd, ad);
-  ref.deviation(p, R, v, a, pd, Rd, vd, ad, z, dz, ddz);
-  return ref.J.transpose() * (f - (md * ddz + ref.k.bd * dz + ref.k.kd * z));
+  ref.task(qd, dqd, ddqd, pd, Rd, vd_, ad_);
+  ref.deviation(p, R, v_, a_, pd, Rd, vd_, ad_, z_, dz_, ddz_);
+  return ref.J.transpose() * (f - (md * ddz_ + ref.k.bd * dz_ + ref.k.kd * z_));
 }
 
 }  // namespace clic

@@ -68,7 +68,7 @@ void Clic::reset_state() {
 // a new, empty sliding window (SlidingWindow(...) anew)
 void Clic::restart_window() {
   count = 0;
-  SQ = Mat::Zero(p, p); Q = SQ; Ffirst = SQ; F_new = SQ;
+  SQ = Mat::Zero(p, p); Q = SQ; Ffirst = SQ; F_new = SQ; F_next = SQ;
   SN = Vec::Zero(p); N = SN; Gfirst = SN; G_new = SN;
   for (auto& w : Wbuf) w.setZero();
   for (auto& y : ybuf) y.setZero();
@@ -104,45 +104,115 @@ void Clic::reset(const Vec& q, const Vec& dq, const Vec& tau_e, const Vec& qd, c
   tau_prev = tau_e;
 }
 
-// SlidingWindow.push. Q, SQ, F are symmetric: only their lower triangles are kept (rank-n
-// updates); Q_e is stored whole when it is frozen.
+// The lower triangle of F = W^T W (Add: F += W^T W) for W (n x p), without Eigen's packing for a
+// depth of n (a few rows): entry (i, j) is W's column i times column j summed over the rows k =
+// 0..n-1 in order from +0, and then stored or added. That is the order of Eigen's rankUpdate for
+// n <= 7 (its kernel peels the depth by 8; checked on random W up to p = 130), so for those
+// robots the window is bitwise what rankUpdate gave. Rows in blocks of four SIMD packets, two
+// columns at a time.
+template <bool Add>
+void gram_lower(const Mat& W, Mat& Wt, Mat& F) {
+  using namespace Eigen::internal;
+  using Packet = packet_traits<double>::type;
+  constexpr Index PS = packet_traits<double>::size, R = 4 * PS;  // rows per block
+  const Index n = W.rows(), p = W.cols();
+  Wt = W.transpose();
+  const double* T = Wt.data();  // T[i + k p] = W(k, i)
+  auto put = [](double* f, double s) { if (Add) *f += s; else *f = s; };
+  for (Index j = 0; j < p; j += 2) {
+    const bool two = j + 1 < p;
+    double* f0 = F.col(j).data();
+    double* f1 = two ? F.col(j + 1).data() : nullptr;
+    const Index jj = two ? j + 1 : j;  // the second column (row j + 1 is its diagonal)
+    double s = 0.0;
+    for (Index k = 0; k < n; ++k) s += T[j + k * p] * T[j + k * p];
+    put(f0 + j, s);
+    Index i = j + 1;
+    for (; i + R <= p; i += R) {
+      Packet a0 = pset1<Packet>(0.0), a1 = a0, a2 = a0, a3 = a0, b0 = a0, b1 = a0, b2 = a0, b3 = a0;
+      for (Index k = 0; k < n; ++k) {
+        const double* t = T + i + k * p;
+        const Packet w0 = ploadu<Packet>(t), w1 = ploadu<Packet>(t + PS),
+                     w2 = ploadu<Packet>(t + 2 * PS), w3 = ploadu<Packet>(t + 3 * PS),
+                     x = pset1<Packet>(T[j + k * p]), y = pset1<Packet>(T[jj + k * p]);
+        a0 = padd(a0, pmul(w0, x)); a1 = padd(a1, pmul(w1, x));
+        a2 = padd(a2, pmul(w2, x)); a3 = padd(a3, pmul(w3, x));
+        b0 = padd(b0, pmul(w0, y)); b1 = padd(b1, pmul(w1, y));
+        b2 = padd(b2, pmul(w2, y)); b3 = padd(b3, pmul(w3, y));
+      }
+      double a[R], b[R];
+      pstoreu(a, a0); pstoreu(a + PS, a1); pstoreu(a + 2 * PS, a2); pstoreu(a + 3 * PS, a3);
+      pstoreu(b, b0); pstoreu(b + PS, b1); pstoreu(b + 2 * PS, b2); pstoreu(b + 3 * PS, b3);
+      for (Index r = 0; r < R; ++r) put(f0 + i + r, a[r]);
+      if (two) for (Index r = 0; r < R; ++r) put(f1 + i + r, b[r]);
+    }
+    for (; i < p; ++i) {
+      double a = 0.0, b = 0.0;
+      for (Index k = 0; k < n; ++k) {
+        a += T[i + k * p] * T[j + k * p];
+        b += T[i + k * p] * T[jj + k * p];
+      }
+      put(f0 + i, a);
+      if (two) put(f1 + i, b);
+    }
+  }
+}
+template void gram_lower<false>(const Mat&, Mat&, Mat&);
+template void gram_lower<true>(const Mat&, Mat&, Mat&);
+
+// SlidingWindow.push. Q, SQ, F are symmetric: only their lower triangles are kept (F_new, the new
+// oldest F_next and, once per window, the exact sums from gram_lower); Q_e is stored whole when it
+// is frozen. SQ's and Q's updates are one pass over the triangle, each entry's arithmetic that of
+// the separate passes: SQ - F_first + F_new, then dt (SQ - (F_first + F_new) / 2).
 void Clic::window_push(const Mat& Wk, const Vec& yk) {
   const int slots = k.window + 1;
   const int slot = (int)(count % slots);
-  F_new.setZero();
-  F_new.selfadjointView<Eigen::Lower>().rankUpdate(Wk.transpose());
+  const bool slide = count > k.window;  // the oldest sample leaves the sums
+  gram_lower<false>(Wk, Wt, F_new);
   G_new.noalias() = Wk.transpose() * yk;
-  if (count > k.window) {
-    SQ.triangularView<Eigen::Lower>() -= Ffirst;
-    SN -= Gfirst;
-  }
+  if (slide) SN -= Gfirst;
   Wbuf[slot] = Wk;
   ybuf[slot] = yk;
-  SQ.triangularView<Eigen::Lower>() += F_new;
   SN += G_new;
   count += 1;
-  if (count % slots == 0) {  // once per window: exact sums
+  const bool resum = count % slots == 0;
+  if (resum) {  // once per window: exact sums
     SQ.setZero();
     SN.setZero();
     for (int j = 0; j < slots; ++j) {
-      SQ.selfadjointView<Eigen::Lower>().rankUpdate(Wbuf[j].transpose());
+      gram_lower<true>(Wbuf[j], Wt, SQ);
       SN.noalias() += Wbuf[j].transpose() * ybuf[j];
     }
   }
+  const Index P = SQ.rows();
   if (count == 1) {
+    if (!resum)
+      for (Index j = 0; j < P; ++j)
+        for (Index i = j; i < P; ++i) SQ(i, j) += F_new(i, j);
     Ffirst = F_new;
     Gfirst = G_new;
     Q.setZero();
     N.setZero();
     return;
   }
-  if (count > k.window) {
+  const bool next = count > k.window;  // the oldest changes
+  if (next) {
     const int first = (int)(count % slots);
-    Ffirst.setZero();
-    Ffirst.selfadjointView<Eigen::Lower>().rankUpdate(Wbuf[first].transpose());
+    gram_lower<false>(Wbuf[first], Wt, F_next);
     Gfirst.noalias() = Wbuf[first].transpose() * ybuf[first];
   }
-  Q.triangularView<Eigen::Lower>() = k.dt * (SQ - 0.5 * (Ffirst + F_new));
+  const Mat& oldest = next ? F_next : Ffirst;  // the oldest sample's F after this push
+  const double dt = k.dt;
+  for (Index j = 0; j < P; ++j) {
+    const double *left = Ffirst.col(j).data(), *fn = F_new.col(j).data(),
+                 *fo = oldest.col(j).data();  // left: the F that leaves the sums when sliding
+    double *sq = SQ.col(j).data(), *q = Q.col(j).data();
+    for (Index i = j; i < P; ++i) {
+      if (!resum) sq[i] = slide ? (sq[i] - left[i]) + fn[i] : sq[i] + fn[i];
+      q[i] = dt * (sq[i] - 0.5 * (fo[i] + fn[i]));
+    }
+  }
+  if (next) Ffirst.swap(F_next);
   N = k.dt * (SN - 0.5 * (Gfirst + G_new));
 }
 

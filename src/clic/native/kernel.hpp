@@ -160,6 +160,11 @@ Eigen::Matrix<double, 6, 10> body_regressor(const pinocchio::Motion& v, const pi
 pinocchio::Model model_from_string(const std::string& text);
 }  // namespace pin
 
+// the sliding window's Gram matrices (controller.cpp): F's lower triangle = W^T W (Add: +=),
+// entry (i, j) summed over W's rows in order from +0; Wt is scratch; F must be p x p
+template <bool Add>
+void gram_lower(const Mat& W, Mat& Wt, Mat& F);
+
 // lambda_min of a symmetric matrix from its lower triangle, eigvalsh(Q)[0] to rounding, without
 // the other eigenvalues (smallest_eigenvalue.cpp); NaN for a non-finite or empty Q. Keeps its
 // workspace: one per user.
@@ -389,13 +394,13 @@ struct CartesianRef {
   void jacobian6(const Vec& q, Mat& J);
   void rows_of(const Mat& J, Mat& Jr) const;
   Vector6 bias(const Vec& q, const Vec& dq);
-  double damping(const Mat& A) const;  // lambda^2 of damped_inverse from A = J J^T
-  double damped_inverse(const Mat& J, Mat& Jp) const;
+  double damping(const Mat& A);  // lambda^2 of damped_inverse from A = J J^T
+  double damped_inverse(const Mat& J, Mat& Jp);
   void kinematics(const Vec& q, Eigen::Vector3d& p, Eigen::Matrix3d& R, Mat& J);
   void task(const Vec& q, const Vec& dq, const Vec& ddq, Eigen::Vector3d& p, Eigen::Matrix3d& R,
             Vec& v, Vec& a);
-  Vec difference(const Eigen::Vector3d& p, const Eigen::Matrix3d& R, const Eigen::Vector3d& pq,
-                 const Eigen::Matrix3d& Rq) const;
+  void difference(const Eigen::Vector3d& p, const Eigen::Matrix3d& R, const Eigen::Vector3d& pq,
+                  const Eigen::Matrix3d& Rq, Vec& e) const;
   void deviation(const Eigen::Vector3d& p, const Eigen::Matrix3d& R, const Vec& v, const Vec& a,
                  const Eigen::Vector3d& pd, const Eigen::Matrix3d& Rd, const Vec& vd,
                  const Vec& ad, Vec& z, Vec& dz, Vec& ddz) const;
@@ -403,6 +408,20 @@ struct CartesianRef {
   Vec force_at(const Vec& tau_e);
   void update(const Vec& qd, const Vec& dqd, const Vec& ddqd, const Vec& tau_e, const Vec& q,
               const Vec& dq, bool first);
+
+ private:
+  // the workspace of damping, damped_inverse, force_at and bias (sized once, no state): the same
+  // decompositions and products as temporaries would be, without their allocations
+  Mat A_, B_, Qm_, X_;
+  Eigen::LLT<Mat> llt_;
+  Eigen::HouseholderQR<Mat> qr_;
+  Eigen::PartialPivLU<Mat> lu_;
+  Eigen::Matrix<double, 1, Eigen::Dynamic, Eigen::RowMajor> work_;
+  Vec jtau_, bias_v_, bias_b_;
+  // update()'s: the force's admittance image, the desired task's velocity and acceleration, the
+  // prediction, the deviation's halves, the reference task's v and a, the Gauss-Newton iterate
+  // and its error, the reference's bias rows
+  Vec xi_next_, vd_, ad_, q_pred_, dq_pred_, zz_, dz_, v_, a_, q_it_, e_, b_;
 };
 
 // clic.control.cartesian.TaskError: the Cartesian impedance error of logged ticks, J^T e_x
@@ -412,6 +431,9 @@ struct TaskError {
   TaskError(Robot* robot, CartesianConstants constants, Mat md);
   Vec operator()(const Vec& q, const Vec& dq, const Vec& ddq, const Vec& qd, const Vec& dqd,
                  const Vec& ddqd, const Vec& tau_e);
+
+ private:
+  Vec v_, a_, vd_, ad_, z_, dz_, ddz_;  // operator()'s workspace
 };
 
 struct Clic {
@@ -434,7 +456,7 @@ struct Clic {
   std::vector<Mat> Wbuf;
   std::vector<Vec> ybuf;
   long count = 0;
-  Mat SQ, Ffirst, Q, F_new;
+  Mat SQ, Ffirst, Q, F_new, F_next, Wt;  // F_next: the next oldest sample's; Wt: W^T, scratch
   Vec SN, Gfirst, N, G_new;
   // excitation
   bool has_Te = false;

@@ -752,7 +752,7 @@ void Robot::frame_jacobian3(const Vec& q, int fid, Mat& J3) {
   at(q);
   Jtmp.setZero();
   pin::compute_frame_jacobian_lwa(model, data, a.x, fid, Jtmp);
-  J3 = Jtmp.topRows<3>() * a.S;
+  J3.noalias() = Jtmp.topRows<3>() * a.S;
 }
 
 }  // namespace clic
