@@ -59,8 +59,11 @@ def _listening_addresses(port: int) -> list[str]:
 
 
 def _servers() -> list[str]:
+    """The Meshcat servers started from this interpreter (clic-animate run from another
+    environment on the same machine, while the tests run, is not theirs)."""
     ps = subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True).stdout
-    return [line for line in ps.splitlines() if "clic_viz._server_main" in line]
+    return [line for line in ps.splitlines()
+            if "clic_viz._server_main" in line and line.startswith(sys.executable + " ")]
 
 
 def test_meshcat_server_is_shut_down(saved_page):

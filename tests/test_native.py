@@ -365,6 +365,20 @@ def test_smallest_eigenvalue_is_eigvalsh() -> None:
             K.smallest_eigenvalue(np.zeros(shape))
 
 
+def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
+    """Bitwise equality (+0 and -0 differ, as array_equal does not tell)."""
+    return a.shape == b.shape and np.array_equal(np.ascontiguousarray(a).view(np.uint64),
+                                                 np.ascontiguousarray(b).view(np.uint64))
+
+
+def _ordered_gram(W: np.ndarray) -> np.ndarray:
+    """W^T W with each entry summed over W's rows in order from +0 (gram_lower's order)."""
+    F = np.zeros((W.shape[1], W.shape[1]))
+    for k in range(W.shape[0]):
+        F = F + np.outer(W[k], W[k])
+    return F
+
+
 def test_window_gram_sums_in_order() -> None:
     """The sliding window's W^T W (controller.cpp's gram_lower, packets of rows, two columns at a
     time) is, entry by entry, the sum over W's rows in order from +0: bitwise the same loop in
@@ -385,17 +399,69 @@ def test_window_gram_sums_in_order() -> None:
             low = np.tril_indices(p)
             up = np.triu_indices(p, 1)
             got = K.window_gram(W, F)
-            assert np.array_equal(got[low], ordered[low]), (n, p)
-            assert np.array_equal(got[up], F[up]), (n, p)
+            assert _same_bits(got[low], ordered[low]), (n, p)
+            assert _same_bits(got[up], F[up]), (n, p)
             added = K.window_gram(W, F, add=True)
-            assert np.array_equal(added[low], F[low] + ordered[low]), (n, p)
-            assert np.array_equal(added[up], F[up]), (n, p)
+            assert _same_bits(added[low], F[low] + ordered[low]), (n, p)
+            assert _same_bits(added[up], F[up]), (n, p)
             exact = W.T @ W  # BLAS's order: to rounding only
             assert np.allclose(got[low], exact[low], rtol=1e-12, atol=1e-12 * np.abs(exact).max()), (n, p)
     for W, F in ((np.zeros((0, 3)), np.zeros((3, 3))), (np.ones((2, 3)), np.zeros((2, 2))),
                  (np.ones((2, 3)), np.zeros((3, 4)))):
         with pytest.raises(ValueError, match="window_gram"):
             K.window_gram(W, F)
+
+
+@pytest.mark.parametrize("case", ["five_bar", "panda"])
+def test_window_push_is_its_ordered_sums_and_the_python_window(case: str) -> None:
+    """The kernel's sliding window (Clic::window_push: the new sample's and the new oldest's
+    W^T W, SQ and Q in one pass over the triangle, the exact resummation once per window)
+    against the same scheme in numpy with every W^T W summed in order (_ordered_gram): Q's
+    lower triangle bitwise at every push through three and a half windows, the ticks that
+    slide and those that sum again included; and against Python's SlidingWindow (BLAS
+    products) to rounding, Q and N. A wrong-sized sample is refused."""
+    from clic.control.excitation import SlidingWindow
+
+    dt = 0.05  # a short window (tau_d / dt samples), so that it slides and sums again
+    sc = (paper_case(1) if case == "five_bar" else
+          generic_scenario("panda", duration=1.0, excitation="none", rate=None))
+    ctrl = make_controller("clic", sc, sc.load_robot(), dt, backend="native")
+    assert isinstance(ctrl, NativeCLIC)
+    k, n, p = ctrl.kernel, ctrl.robot.n, ctrl.p
+    py = SlidingWindow(n, p, dt, ctrl.gains.tau_d)
+    m = py.m
+    slots = m + 1
+    rng = np.random.default_rng(5)
+    buf = np.zeros((slots, n, p))
+    SQ, F_first = np.zeros((p, p)), np.zeros((p, p))
+    low = np.tril_indices(p)
+    for count in range(int(3.5 * slots)):
+        W, y = rng.normal(size=(n, p)), rng.normal(size=n)
+        k._window_push(W, y)
+        py.push(W, y)
+        # the scheme of window_push, entry by entry
+        F_new = _ordered_gram(W)
+        buf[count % slots] = W
+        SQ = (SQ - F_first) + F_new if count > m else SQ + F_new
+        if (count + 1) % slots == 0:
+            SQ = np.zeros((p, p))
+            for j in range(slots):
+                SQ = SQ + _ordered_gram(buf[j])
+        if count == 0:
+            F_first, Q = F_new, np.zeros((p, p))
+        else:
+            if count + 1 > m:
+                F_first = _ordered_gram(buf[(count + 1) % slots])
+            Q = dt * (SQ - 0.5 * (F_first + F_new))
+        got_Q, got_N, pushed = k._window_sums()
+        assert pushed == count + 1
+        assert _same_bits(got_Q[low], Q[low]), (case, count)
+        scale = max(np.abs(py.Q).max(), 1e-300)
+        assert np.abs(got_Q - py.Q).max() <= 1e-12 * scale, (case, count)
+        assert np.abs(got_N - py.N).max() <= 1e-12 * max(np.abs(py.N).max(), 1e-300), (case, count)
+    assert count + 1 > 3 * slots  # three resummations and the slides between them ran
+    with pytest.raises(ValueError, match="_window_push"):
+        k._window_push(np.zeros((n, p + 1)), np.zeros(n))
 
 
 def test_small_svd_is_a_thin_svd() -> None:

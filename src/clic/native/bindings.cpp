@@ -428,6 +428,21 @@ NB_MODULE(_kernel, m) {
       .def_prop_rw("theta", [](const clic::Clic& c) { return Vec(c.theta); },
                    [](clic::Clic& c, const Vec& th) { c.set_theta(th); })
       .def_ro("p", &clic::Clic::p)
+      .def("_window_push",
+           [](clic::Clic& c, const Mat& W, const Vec& y) {
+             if (W.rows() != c.n || W.cols() != c.p || y.size() != c.n)
+               throw std::invalid_argument("_window_push: W must be (n, p) = (" +
+                                           std::to_string(c.n) + ", " + std::to_string(c.p) +
+                                           ") and y (n,)");
+             c.window_push(W, y);
+           },
+           "W"_a, "y"_a, "for tests: push one sample into the sliding window (SlidingWindow.push)")
+      .def("_window_sums",
+           [](const clic::Clic& c) {
+             Mat Q = c.Q.selfadjointView<Eigen::Lower>();
+             return nb::make_tuple(Q, Vec(c.N), c.count);
+           },
+           "for tests: the window's (Q, N, samples pushed), Q whole from its lower triangle")
       .def_ro("rearms", &clic::Clic::rearms, "instants the re-learning rule re-armed the window")
       .def_ro("residual", &clic::Clic::residual, "the re-learning rule's last relative residual");
 

@@ -105,11 +105,12 @@ void Clic::reset(const Vec& q, const Vec& dq, const Vec& tau_e, const Vec& qd, c
 }
 
 // The lower triangle of F = W^T W (Add: F += W^T W) for W (n x p), without Eigen's packing for a
-// depth of n (a few rows): entry (i, j) is W's column i times column j summed over the rows k =
-// 0..n-1 in order from +0, and then stored or added. That is the order of Eigen's rankUpdate for
-// n <= 7 (its kernel peels the depth by 8; checked on random W up to p = 130), so for those
-// robots the window is bitwise what rankUpdate gave. Rows in blocks of four SIMD packets, two
-// columns at a time.
+// depth of n (a few rows): entry (i, j) is W's column i times column j summed over W's rows k =
+// 0..n-1 in order from +0, and then stored or added. With SSE2 packets and no FMA (the default
+// build) that is the order of Eigen's rankUpdate for n <= 7 (its kernel peels the depth by 8;
+// checked on random W up to p = 140), so for those robots the window is bitwise what rankUpdate
+// gave; with AVX or FMA (-march=native) Eigen's order differs already from n = 4. F's rows (W's
+// columns) go in blocks of four SIMD packets, two of F's columns at a time.
 template <bool Add>
 void gram_lower(const Mat& W, Mat& Wt, Mat& F) {
   using namespace Eigen::internal;
@@ -163,7 +164,8 @@ template void gram_lower<true>(const Mat&, Mat&, Mat&);
 // SlidingWindow.push. Q, SQ, F are symmetric: only their lower triangles are kept (F_new, the new
 // oldest F_next and, once per window, the exact sums from gram_lower); Q_e is stored whole when it
 // is frozen. SQ's and Q's updates are one pass over the triangle, each entry's arithmetic that of
-// the separate passes: SQ - F_first + F_new, then dt (SQ - (F_first + F_new) / 2).
+// the separate passes: SQ = (SQ - F_left) + F_new, with F_left the oldest sample's F before this
+// push, then Q = dt (SQ - 0.5 (F_oldest + F_new)), with F_oldest the oldest's after it.
 void Clic::window_push(const Mat& Wk, const Vec& yk) {
   const int slots = k.window + 1;
   const int slot = (int)(count % slots);
@@ -185,10 +187,9 @@ void Clic::window_push(const Mat& Wk, const Vec& yk) {
     }
   }
   const Index P = SQ.rows();
-  if (count == 1) {
-    if (!resum)
-      for (Index j = 0; j < P; ++j)
-        for (Index i = j; i < P; ++i) SQ(i, j) += F_new(i, j);
+  if (count == 1) {  // (no resummation here: window >= 1, so there are at least two slots)
+    for (Index j = 0; j < P; ++j)
+      for (Index i = j; i < P; ++i) SQ(i, j) += F_new(i, j);
     Ffirst = F_new;
     Gfirst = G_new;
     Q.setZero();
