@@ -392,9 +392,7 @@ def test_window_gram_sums_in_order() -> None:
         for p in (1, 2, 3, 7, 8, 9, 16, 17, 25, 50, 61):
             W = rng.normal(size=(n, p)) * 10.0 ** rng.integers(-4, 5, size=(n, p))
             W[:, rng.integers(p)] = 0.0  # an exact zero column
-            ordered = np.zeros((p, p))
-            for k in range(n):
-                ordered = ordered + np.outer(W[k], W[k])
+            ordered = _ordered_gram(W)
             F = rng.normal(size=(p, p))
             low = np.tril_indices(p)
             up = np.triu_indices(p, 1)
