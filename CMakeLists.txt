@@ -31,7 +31,8 @@ set(KERNEL src/clic/native)
 nanobind_add_module(_kernel NB_STATIC NOMINSIZE
   ${KERNEL}/bindings.cpp ${KERNEL}/robot.cpp ${KERNEL}/controller.cpp ${KERNEL}/loop.cpp
   ${KERNEL}/pin_kinematics.cpp ${KERNEL}/pin_regressor.cpp ${KERNEL}/pin_frames.cpp
-  ${KERNEL}/pin_serialization.cpp ${KERNEL}/cartesian.cpp ${KERNEL}/smallest_eigenvalue.cpp)
+  ${KERNEL}/pin_serialization.cpp ${KERNEL}/cartesian.cpp ${KERNEL}/smallest_eigenvalue.cpp
+  ${KERNEL}/motion.cpp)
 target_link_libraries(_kernel PRIVATE pinocchio::pinocchio_default)
 target_compile_definitions(_kernel PRIVATE CLIC_PINOCCHIO_VERSION="${pinocchio_VERSION}")
 

@@ -11,6 +11,8 @@ regressor, the window, T_e and the parameter update (``tests/test_native.py``).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -26,7 +28,8 @@ from .clic import NOISE_TIME, CLICGains, CLICLoopGains, clic_gains
 from .excitation import LAMBDA_STRIDE, window_periods
 from .filters import first_order_weights
 from .impedance import ImpedanceModel, reference_matrices
-from .trajectory import Trajectory
+from .native_motion import compile_motion
+from .trajectory import Desired, Trajectory
 
 __all__ = ["NativeCLIC"]
 
@@ -75,6 +78,8 @@ class NativeCLIC(CLICLoopGains, ImpedanceSetup):
                                      K, robot, cartesian, dt))
         self._telemetry = K.TELEMETRY
         self._last: NDArray[np.float64] | None = None  # the last tick's telemetry row
+        self._motion: Any | None = None  # the kernel's copy of self.trajectory, if it has one
+        self._motion_of: Trajectory | None = None  # the trajectory it was compiled from
 
     # read from the kernel: a tick only copies the state in and the torque out
     @property
@@ -125,9 +130,30 @@ class NativeCLIC(CLICLoopGains, ImpedanceSetup):
         self.kernel.reset(q=q, dq=dq, tau_e=tau_e, q_d=d.q, dq_d=d.dq, ddq_d=d.ddq)
         self._last = None
 
+    @property
+    def desired(self) -> Desired:
+        """The desired motion at the last tick (read from the kernel when it evaluated it)."""
+        if self._desired is None:
+            self._desired = Desired(*self.kernel.last_desired)
+        return self._desired
+
+    @desired.setter
+    def desired(self, value: Desired) -> None:
+        self._desired = value
+
     def step(self, t: float, q: NDArray, dq: NDArray, tau_e: NDArray) -> NDArray[np.float64]:
-        """Torque for the period starting at t, then the parameter update (compiled)."""
+        """Torque for the period starting at t, then the parameter update (compiled).
+
+        A trajectory of :mod:`clic.control.trajectory`'s families is evaluated in the kernel
+        (:mod:`clic.control.native_motion`), any other in Python.
+        """
         q, dq, tau_e = self.measured(q, dq, tau_e)
+        if self.trajectory is not self._motion_of:  # compiled once per trajectory object
+            self._motion, self._motion_of = compile_motion(self.trajectory), self.trajectory
+        if self._motion is not None:
+            u, self._last = self.kernel.step_motion(self._motion, t, q, dq, tau_e)
+            self._desired = None
+            return u
         self.desired = d = self.trajectory(t)
         u, self._last = self.kernel.step(t=t, q=q, dq=dq, tau_e=tau_e, q_d=d.q, dq_d=d.dq,
                                          ddq_d=d.ddq)

@@ -393,6 +393,37 @@ NB_MODULE(_kernel, m) {
            "q"_a, "dq"_a, "ddq"_a, "q_d"_a, "dq_d"_a, "ddq_d"_a, "tau_e"_a,
            "e of every row (tick): the same as TaskError.error on them");
 
+  nb::class_<clic::Motion>(m, "Motion",
+                           "a desired motion of clic.control.trajectory's families, evaluated "
+                           "in the kernel (clic.control.native_motion.compile_motion builds one)")
+      .def_static("sines", &clic::Motion::sines, "center"_a, "a0"_a, "a1"_a, "a2"_a, "w"_a,
+                  "phase"_a,
+                  "SumOfSines: q = center + sum a0 sin(w t + phase), dq = sum a1 cos(...), "
+                  "ddq = sum a2 sin(...), coefficients (n, K)")
+      .def_static("paper", &clic::Motion::paper, "PaperTrajectory, Eq. (37)")
+      .def_static("phased", &clic::Motion::phased, "first"_a, "second"_a, "t_switch"_a,
+                  "blend"_a, "Phased: first, then second, blended over blend seconds")
+      .def_static("sum", &clic::Motion::sum, "first"_a, "second"_a, "Sum: first + second")
+      .def_ro("n", &clic::Motion::n)
+      .def("at",
+           [](const clic::Motion& mo, double t) {
+             Vec q, dq, ddq;
+             mo.at(t, q, dq, ddq);
+             return std::make_tuple(q, dq, ddq);
+           },
+           "t"_a, "(q_d, dq_d, ddq_d) at t")
+      .def("sample",
+           [](const clic::Motion& mo, const Vec& t) {
+             RowMat q(t.size(), mo.n), dq(t.size(), mo.n), ddq(t.size(), mo.n);
+             Vec a, b, c;
+             for (Eigen::Index i = 0; i < t.size(); ++i) {
+               mo.at(t[i], a, b, c);
+               q.row(i) = a.transpose(); dq.row(i) = b.transpose(); ddq.row(i) = c.transpose();
+             }
+             return std::make_tuple(q, dq, ddq);
+           },
+           "t"_a, "(len(t), n) arrays q_d, dq_d, ddq_d at every time of t");
+
   nb::class_<clic::Clic>(m, "Clic", "The CLIC tick (clic.control.clic.CLIC), compiled.")
       .def(nb::new_([](clic::Robot& robot, clic::ClicConstants constants) {
              return new clic::Clic(&robot, std::move(constants));
@@ -423,6 +454,28 @@ NB_MODULE(_kernel, m) {
            },
            "t"_a, "q"_a, "dq"_a, "tau_e"_a, "q_d"_a, "dq_d"_a, "ddq_d"_a,
            "(u, telemetry row) for the period starting at t, then the parameter update")
+      .def("step_motion",
+           [](clic::Clic& c, const clic::Motion& motion, double t, const Vec& q, const Vec& dq,
+              const Vec& tau_e) {
+             if (motion.n != c.n)
+               throw std::invalid_argument("Clic.step_motion: the motion moves " +
+                                           std::to_string(motion.n) + " joints, the robot has " +
+                                           std::to_string(c.n));
+             motion.at(t, c.qd_m, c.dqd_m, c.ddqd_m);
+             Vec u;
+             c.step(t, q, dq, tau_e, c.qd_m, c.dqd_m, c.ddqd_m, u);
+             Vec row(clic::width(clic::TELEMETRY, c.n, c.p));
+             c.telemetry(row.data());
+             return std::make_pair(u, row);
+           },
+           "motion"_a, "t"_a, "q"_a, "dq"_a, "tau_e"_a,
+           "step with the desired motion at t from `motion` (a compiled one): no call back "
+           "into Python; the desired it used is `last_desired`")
+      .def_prop_ro("last_desired",
+                   [](const clic::Clic& c) {
+                     return std::make_tuple(Vec(c.qd_m), Vec(c.dqd_m), Vec(c.ddqd_m));
+                   },
+                   "(q_d, dq_d, ddq_d) of the last step_motion (empty before one)")
       .def("applied", [](clic::Clic& c, const Vec& u) { c.applied(u); }, "u"_a,
            "the torque that acts over the period just commanded (learn_from='applied')")
       .def_prop_rw("theta", [](const clic::Clic& c) { return Vec(c.theta); },

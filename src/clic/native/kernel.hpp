@@ -177,6 +177,33 @@ struct SmallestEigenvalue {
   Vec d, e2;
 };
 
+// -- the desired motion (clic.control.trajectory), evaluated in the kernel so that a tick with a
+// compiled motion makes no call back into Python (motion.cpp): the families the scenarios are
+// built of, composed as in Python. q, dq, ddq as the Python family's __call__ gives them.
+struct Motion {
+  enum Kind { SINES, PAPER, PHASED, SUM };
+  Kind kind = SINES;
+  int n = 0;
+  // SINES (SumOfSines): arg = w t + phase, q = center + sum_k a0 sin(arg), dq = sum_k a1 cos(arg),
+  // ddq = sum_k a2 sin(arg), with a0 = amplitude, a1 = amplitude w, a2 = -amplitude w^2 (n, K)
+  Vec center;
+  Mat a0, a1, a2, w, phase;
+  // PHASED (first until t_switch, then second, blended by the quintic smoothstep over blend
+  // seconds) and SUM (first + second): the two parts
+  std::vector<Motion> parts;
+  double t_switch = 0.0, blend = 1.0;
+
+  static Motion sines(Vec center, Mat a0, Mat a1, Mat a2, Mat w, Mat phase);
+  static Motion paper();  // PaperTrajectory, Eq. (37) of the paper
+  static Motion phased(Motion first, Motion second, double t_switch, double blend);
+  static Motion sum(Motion first, Motion second);
+  // the desired motion at t into q, dq, ddq (resized to n); NonFiniteError for a non-finite t
+  void at(double t, Vec& q, Vec& dq, Vec& ddq) const;
+
+ private:
+  void eval(double t, double* q, double* dq, double* ddq) const;
+};
+
 // -- the numerical settings of clic.model.closure and clic.model.state, handed over at
 // construction: bound with named fields, each the Python constant of the same name in capitals
 struct Tolerances {
@@ -475,6 +502,7 @@ struct Clic {
   Mat Yb, Ypb, Yob, Y, Yp, Z, W, Qshift;
   Vec xi_next, st_next, dxi, ddq_r, e1, de1, phi1, phi2, Ytheta, grad, rhs;  // step()'s, sized once
   Vec cert;                   // x with x^T (Q - level) x <= 0 at the last failed test (empty: none)
+  Vec qd_m, dqd_m, ddqd_m;    // the desired motion of the last step with a compiled Motion
   bool exceeds(double level);  // Excitation._exceeds: lambda_min(Q) > level
   SmallestEigenvalue smallest;  // lambda_min(Q) at the stride ticks and when the test passes
 

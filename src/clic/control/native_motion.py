@@ -1,0 +1,55 @@
+"""The desired motion compiled for the kernel, so that a compiled tick makes no call into Python.
+
+:func:`compile_motion` turns a trajectory built of :mod:`clic.control.trajectory`'s families
+(:class:`~clic.control.trajectory.SumOfSines`, :class:`~clic.control.trajectory.PaperTrajectory`,
+:class:`~clic.control.trajectory.Phased`, :class:`~clic.control.trajectory.Sum`, nested in any
+way) into the kernel's ``Motion``, which evaluates it as the families' ``__call__`` do: the same
+formulas, summed in another order than numpy's matrix product, so to rounding
+(``tests/test_motion.py``). A trajectory with any other part (a class of the user's, a subclass)
+gives None, and the caller evaluates it in Python as before.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..native import kernel
+from .trajectory import PaperTrajectory, Phased, Sum, SumOfSines, Trajectory
+
+__all__ = ["compile_motion"]
+
+
+def compile_motion(trajectory: Trajectory) -> Any | None:
+    """The kernel's ``Motion`` for ``trajectory``, or None if a part of it is not a family's."""
+    K = kernel()
+
+    def build(tr: object) -> Any | None:
+        kind = type(tr)  # exact types: a subclass may compute its motion otherwise
+        if kind is SumOfSines:
+            assert isinstance(tr, SumOfSines)
+            amp = np.asarray(tr.amplitude, dtype=float)
+            w = 2 * np.pi / np.asarray(tr.period, dtype=float)  # SumOfSines' own expression
+            phase = np.broadcast_to(np.asarray(tr.phase, dtype=float), amp.shape)
+            # the rows of SumOfSines._G: amplitude, amplitude w, -amplitude w^2
+            return K.Motion.sines(center=np.asarray(tr.center, dtype=float), a0=amp,
+                                  a1=amp * w, a2=-amp * w**2, w=w, phase=phase)
+        if kind is PaperTrajectory:
+            return K.Motion.paper()
+        if kind is Phased:
+            assert isinstance(tr, Phased)
+            first, second = build(tr.first), build(tr.second)
+            if first is None or second is None:
+                return None
+            return K.Motion.phased(first=first, second=second, t_switch=float(tr.t_switch),
+                                   blend=float(tr.blend))
+        if kind is Sum:
+            assert isinstance(tr, Sum)
+            first, second = build(tr.task), build(tr.dither)
+            if first is None or second is None:
+                return None
+            return K.Motion.sum(first=first, second=second)
+        return None
+
+    return build(trajectory)
