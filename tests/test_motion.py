@@ -25,7 +25,7 @@ from tolerances import FINITE_DIFF
 pytestmark = pytest.mark.skipif(not available(), reason="CLIC_DISABLE_NATIVE=1: no compiled kernel")
 
 #: the compiled motion against Python's, relative to max(1, |q|), max(1, |dq|), max(1, |ddq|): a
-#: few ulps of the sums (measured at most 4.5e-16 against __call__, 2.7e-15 against sample, on
+#: few ulps of the sums (measured at most 6.5e-16 against __call__, 2.7e-15 against sample, on
 #: every scenario)
 ROUNDING = 1e-14
 
@@ -99,6 +99,26 @@ def test_each_family_compiles_alone_and_nested() -> None:
             assert np.array_equal(x, y)
 
 
+def test_a_blend_for_ever_and_frozen_sines() -> None:
+    """Phased with blend = inf stays in its first part (as Python's does); a SumOfSines' arrays
+    are read-only, so the kernel's copy cannot part from the motion it was built as."""
+    a = SumOfSines(np.zeros(2), np.ones((2, 1)), np.ones((2, 1)), np.zeros((2, 1)))
+    b = SumOfSines(np.ones(2), np.zeros((2, 1)), np.ones((2, 1)), np.zeros((2, 1)))
+    traj = Phased(a, b, 0.5, np.inf)
+    motion = compile_motion(traj)
+    assert motion is not None
+    for tk in (0.0, 0.5, 0.75, 3.0, 1e6):
+        assert _worst(traj(tk), motion.at(tk)) < ROUNDING
+        assert _worst(a(tk), motion.at(tk)) < ROUNDING
+    for name in ("center", "amplitude", "period", "phase"):
+        with pytest.raises(ValueError, match="read-only"):
+            getattr(a, name)[0] = 2.0
+    given = np.zeros(2)
+    c = SumOfSines(given, np.ones((2, 1)), np.ones((2, 1)), np.zeros((2, 1)))
+    given[:] = 5.0  # the caller's array: the motion keeps its own copy
+    assert np.array_equal(c(0.0).q, [0.0, 0.0])
+
+
 class _Ramp:
     """A trajectory of the user's own (not one of the families)."""
 
@@ -143,6 +163,9 @@ def test_compiled_motion_refuses_bad_input() -> None:
         K.Motion.phased(first=motion, second=compile_motion(
             SumOfSines(np.zeros(3), np.ones((3, 1)), np.ones((3, 1)), np.zeros((3, 1)))),
             t_switch=0.0, blend=1.0)
+    with pytest.raises(ValueError, match="task moves 2 joints and the dither 3"):
+        K.Motion.sum(first=motion, second=compile_motion(
+            SumOfSines(np.zeros(3), np.ones((3, 1)), np.ones((3, 1)), np.zeros((3, 1)))))
     with pytest.raises(ValueError, match=r"\(n, K\)"):
         K.Motion.sines(center=np.zeros(2), a0=np.ones((3, 1)), a1=np.ones((3, 1)),
                        a2=np.ones((3, 1)), w=np.ones((3, 1)), phase=np.ones((3, 1)))
@@ -199,3 +222,49 @@ def test_a_new_trajectory_is_compiled_again() -> None:
     ctrl.trajectory = other
     ctrl.step(1.001, q, dq, np.zeros(2))
     assert np.array_equal(ctrl.desired.q, [1.0, 2.0])
+
+
+_MISUSE = """
+import numpy as np
+from clic.scenarios import paper_case
+from clic.sim.controllers import make_controller
+from clic.control.native_motion import compile_motion
+sc = paper_case(1)
+ctrl = make_controller("clic", sc, sc.load_robot(), 1e-3, backend="native")
+K, m, q = ctrl.kernel, compile_motion(sc.trajectory), np.array([0.3, 0.2])
+z = np.zeros(2)
+calls = {{
+    "step_motion before reset": lambda: K.step_motion(m, 0.0, q, z, z),
+    "step before reset": lambda: K.step(t=0.0, q=q, dq=z, tau_e=z, q_d=q, dq_d=z, ddq_d=z),
+    "NativeCLIC.step before reset": lambda: ctrl.step(0.0, q, z, z),
+    "reset with a short q_d": lambda: K.reset(q=q, dq=z, tau_e=z, q_d=q[:1], dq_d=z, ddq_d=z),
+    "step_motion with a short tau_e": lambda: (ctrl.reset(0.0, q, z, z), K.step_motion(m, 1e-3, q, z, z[:1])),
+    "step with a long dq": lambda: K.step(t=0.0, q=q, dq=np.zeros(3), tau_e=z, q_d=q, dq_d=z, ddq_d=z),
+}}
+for name, call in calls.items():
+    try:
+        call()
+    except (RuntimeError, ValueError) as exc:
+        print(name, "->", type(exc).__name__, exc)
+    else:
+        print(name, "-> no error")
+"""
+
+
+def test_the_kernels_tick_refuses_misuse_without_crashing(tmp_path) -> None:
+    """A step before reset or vectors of the wrong size: a clear error, not a read out of
+    bounds (run in a subprocess: a crash must not take the test session with it)."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "misuse.py"
+    script.write_text(_MISUSE.format())
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    lines = dict(line.split(" -> ", 1) for line in out.stdout.strip().splitlines())
+    assert len(lines) == 6 and not any(v == "no error" for v in lines.values()), out.stdout
+    for name in ("step_motion before reset", "step before reset", "NativeCLIC.step before reset"):
+        assert lines[name].startswith("RuntimeError") and "call reset(" in lines[name], lines[name]
+    assert "q_d has 1 entries; the robot has n = 2" in lines["reset with a short q_d"]
+    assert "tau_e has 1 entries" in lines["step_motion with a short tau_e"]
+    assert "dq has 3 entries" in lines["step with a long dq"]

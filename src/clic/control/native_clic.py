@@ -151,7 +151,12 @@ class NativeCLIC(CLICLoopGains, ImpedanceSetup):
         if self.trajectory is not self._motion_of:  # compiled once per trajectory object
             self._motion, self._motion_of = compile_motion(self.trajectory), self.trajectory
         if self._motion is not None:
-            u, self._last = self.kernel.step_motion(self._motion, t, q, dq, tau_e)
+            try:
+                u, self._last = self.kernel.step_motion(self._motion, t, q, dq, tau_e)
+            except BaseException:  # desired: what the kernel evaluated last, if it did
+                if len(self.kernel.last_desired[0]):
+                    self._desired = None
+                raise
             self._desired = None
             return u
         self.desired = d = self.trajectory(t)

@@ -22,7 +22,19 @@ __all__ = ["compile_motion"]
 
 
 def compile_motion(trajectory: Trajectory) -> Any | None:
-    """The kernel's ``Motion`` for ``trajectory``, or None if a part of it is not a family's."""
+    """The kernel's ``Motion`` for ``trajectory``, or None if a part of it is not a family's.
+
+    None too if the kernel refuses a part that Python accepted (then Python evaluates it, as
+    for any other trajectory: the same motion, only slower).
+    """
+    try:
+        return _build(trajectory)
+    except ValueError:  # the kernel's refusals (its NonFiniteError is a ValueError)
+        return None
+
+
+def _build(trajectory: Trajectory) -> Any | None:
+    """The kernel's ``Motion``, None for a part that is not a family's; raises if refused."""
     K = kernel()
 
     def build(tr: object) -> Any | None:

@@ -79,6 +79,11 @@ class SumOfSines:
                 raise NonFiniteError(f"SumOfSines.{name} holds non-finite values")
         if np.any(np.asarray(self.period, dtype=float) <= 0):
             raise InvalidGainError(f"SumOfSines.period={self.period} must be > 0")
+        for name in ("center", "amplitude", "period", "phase"):
+            # read-only copies: the motion stays the one built (its G below, the kernel's copy)
+            value = np.array(getattr(self, name), dtype=float)
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
         # per call: one sin, one cos and one matrix product [q - center; dq; ddq] = G [s; c]
         amp = np.asarray(self.amplitude, dtype=float)
         w = 2 * np.pi / np.asarray(self.period, dtype=float)

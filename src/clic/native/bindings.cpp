@@ -12,6 +12,7 @@
 #include <nanobind/stl/vector.h>
 
 #include <functional>
+#include <initializer_list>
 #include <optional>
 
 #include "kernel.hpp"
@@ -25,6 +26,22 @@ using clic::Vec;
 namespace {
 
 using Array = nb::ndarray<double, nb::c_contig, nb::device::cpu>;
+
+// Clic's per-tick calls: the vectors must have the robot's size and reset must have come first
+// (the workspace is sized there); otherwise a clear error instead of reading out of bounds
+void check_tick(const clic::Clic& c, const char* call,
+                std::initializer_list<std::pair<const char*, const Vec*>> vectors,
+                bool needs_reset = true) {
+  for (const auto& [name, v] : vectors)
+    if (v->size() != c.n)
+      throw std::invalid_argument(std::string("Clic.") + call + ": " + name + " has " +
+                                  std::to_string(v->size()) + " entries; the robot has n = " +
+                                  std::to_string(c.n));
+  if (needs_reset && !c.started)
+    throw std::runtime_error(std::string("Clic.") + call +
+                             " before reset: call reset(q, dq, tau_e, q_d, dq_d, ddq_d) first");
+}
+
 using IntArray = nb::ndarray<int, nb::c_contig, nb::device::cpu>;
 
 // map a C++ exception type onto the clic.errors class of the same name
@@ -441,11 +458,17 @@ NB_MODULE(_kernel, m) {
            "the state `reference` (a state of the controller's model of its own)")
       .def("reset",
            [](clic::Clic& c, const Vec& q, const Vec& dq, const Vec& tau_e, const Vec& qd,
-              const Vec& dqd, const Vec& ddqd) { c.reset(q, dq, tau_e, qd, dqd, ddqd); },
+              const Vec& dqd, const Vec& ddqd) {
+             check_tick(c, "reset", {{"q", &q}, {"dq", &dq}, {"tau_e", &tau_e}, {"q_d", &qd},
+                                     {"dq_d", &dqd}, {"ddq_d", &ddqd}}, false);
+             c.reset(q, dq, tau_e, qd, dqd, ddqd);
+           },
            "q"_a, "dq"_a, "tau_e"_a, "q_d"_a, "dq_d"_a, "ddq_d"_a)
       .def("step",
            [](clic::Clic& c, double t, const Vec& q, const Vec& dq, const Vec& tau_e,
               const Vec& qd, const Vec& dqd, const Vec& ddqd) {
+             check_tick(c, "step", {{"q", &q}, {"dq", &dq}, {"tau_e", &tau_e}, {"q_d", &qd},
+                                    {"dq_d", &dqd}, {"ddq_d", &ddqd}});
              Vec u;
              c.step(t, q, dq, tau_e, qd, dqd, ddqd, u);
              Vec row(clic::width(clic::TELEMETRY, c.n, c.p));
@@ -461,6 +484,7 @@ NB_MODULE(_kernel, m) {
                throw std::invalid_argument("Clic.step_motion: the motion moves " +
                                            std::to_string(motion.n) + " joints, the robot has " +
                                            std::to_string(c.n));
+             check_tick(c, "step_motion", {{"q", &q}, {"dq", &dq}, {"tau_e", &tau_e}});
              motion.at(t, c.qd_m, c.dqd_m, c.ddqd_m);
              Vec u;
              c.step(t, q, dq, tau_e, c.qd_m, c.dqd_m, c.ddqd_m, u);

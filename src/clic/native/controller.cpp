@@ -102,6 +102,7 @@ void Clic::reset(const Vec& q, const Vec& dq, const Vec& tau_e, const Vec& qd, c
   lpy = Vec::Zero(n);
   Zprev = Z;
   tau_prev = tau_e;
+  started = true;
 }
 
 // The lower triangle of F = W^T W (Add: F += W^T W) for W (n x p), without Eigen's packing for a

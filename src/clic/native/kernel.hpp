@@ -191,16 +191,19 @@ struct Motion {
   // PHASED (first until t_switch, then second, blended by the quintic smoothstep over blend
   // seconds) and SUM (first + second): the two parts
   std::vector<Motion> parts;
-  double t_switch = 0.0, blend = 1.0;
+  double t_switch = 0.0, blend = 1.0;  // blend may be +inf: first for ever, as in Python
 
   static Motion sines(Vec center, Mat a0, Mat a1, Mat a2, Mat w, Mat phase);
   static Motion paper();  // PaperTrajectory, Eq. (37) of the paper
   static Motion phased(Motion first, Motion second, double t_switch, double blend);
   static Motion sum(Motion first, Motion second);
-  // the desired motion at t into q, dq, ddq (resized to n); NonFiniteError for a non-finite t
+  // the desired motion at t into q, dq, ddq (resized to n); NonFiniteError for a non-finite t.
+  // Not for concurrent use: a composite keeps its parts' values in a scratch of its own (the
+  // bindings call it with the interpreter's lock held)
   void at(double t, Vec& q, Vec& dq, Vec& ddq) const;
 
  private:
+  mutable Vec scratch;  // PHASED, SUM: the parts' q, dq, ddq (sized at construction)
   void eval(double t, double* q, double* dq, double* ddq) const;
 };
 
@@ -503,6 +506,7 @@ struct Clic {
   Vec xi_next, st_next, dxi, ddq_r, e1, de1, phi1, phi2, Ytheta, grad, rhs;  // step()'s, sized once
   Vec cert;                   // x with x^T (Q - level) x <= 0 at the last failed test (empty: none)
   Vec qd_m, dqd_m, ddqd_m;    // the desired motion of the last step with a compiled Motion
+  bool started = false;       // reset() has sized the state (the bindings refuse a step before)
   bool exceeds(double level);  // Excitation._exceeds: lambda_min(Q) > level
   SmallestEigenvalue smallest;  // lambda_min(Q) at the stride ticks and when the test passes
 

@@ -37,7 +37,7 @@ Motion Motion::phased(Motion first, Motion second, double t_switch, double blend
   if (first.n != second.n)
     throw std::invalid_argument("kernel motion: the two phases move " + std::to_string(first.n) +
                                 " and " + std::to_string(second.n) + " joints");
-  if (!(std::isfinite(t_switch) && std::isfinite(blend) && blend > 0.0))
+  if (!(std::isfinite(t_switch) && blend > 0.0))  // blend = +inf: Phased stays in first
     throw std::invalid_argument("kernel motion: t_switch must be finite and blend > 0");
   Motion m;
   m.kind = PHASED;
@@ -46,6 +46,7 @@ Motion Motion::phased(Motion first, Motion second, double t_switch, double blend
   m.blend = blend;
   m.parts.push_back(std::move(first));
   m.parts.push_back(std::move(second));
+  m.scratch.resize(6 * m.n);
   return m;
 }
 
@@ -58,6 +59,7 @@ Motion Motion::sum(Motion first, Motion second) {
   m.n = first.n;
   m.parts.push_back(std::move(first));
   m.parts.push_back(std::move(second));
+  m.scratch.resize(3 * m.n);
   return m;
 }
 
@@ -96,16 +98,15 @@ void Motion::eval(double t, double* q, double* dq, double* ddq) const {
     }
     case SUM: {
       parts[0].eval(t, q, dq, ddq);
-      Vec b(3 * n);
-      parts[1].eval(t, b.data(), b.data() + n, b.data() + 2 * n);
+      double* b = scratch.data();
+      parts[1].eval(t, b, b + n, b + 2 * n);
       for (int j = 0; j < n; ++j) { q[j] += b[j]; dq[j] += b[n + j]; ddq[j] += b[2 * n + j]; }
       return;
     }
     case PHASED: {
       if (t <= t_switch) return parts[0].eval(t, q, dq, ddq);  // Phased.__call__'s fast paths
       if (t >= t_switch + blend) return parts[1].eval(t, q, dq, ddq);
-      Vec b(6 * n);
-      double *qa = b.data(), *dqa = qa + n, *ddqa = dqa + n, *qb = ddqa + n, *dqb = qb + n,
+      double *qa = scratch.data(), *dqa = qa + n, *ddqa = dqa + n, *qb = ddqa + n, *dqb = qb + n,
              *ddqb = dqb + n;
       parts[0].eval(t, qa, dqa, ddqa);
       parts[1].eval(t, qb, dqb, ddqb);
