@@ -13,8 +13,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
 from ..native import kernel
 from .trajectory import PaperTrajectory, Phased, Sum, SumOfSines, Trajectory
 
@@ -28,40 +26,31 @@ def compile_motion(trajectory: Trajectory) -> Any | None:
     for any other trajectory: the same motion, only slower).
     """
     try:
-        return _build(trajectory)
+        return _build(trajectory, kernel())
     except ValueError:  # the kernel's refusals (its NonFiniteError is a ValueError)
         return None
 
 
-def _build(trajectory: Trajectory) -> Any | None:
-    """The kernel's ``Motion``, None for a part that is not a family's; raises if refused."""
-    K = kernel()
-
-    def build(tr: object) -> Any | None:
-        kind = type(tr)  # exact types: a subclass may compute its motion otherwise
-        if kind is SumOfSines:
-            assert isinstance(tr, SumOfSines)
-            amp = np.asarray(tr.amplitude, dtype=float)
-            w = 2 * np.pi / np.asarray(tr.period, dtype=float)  # SumOfSines' own expression
-            phase = np.broadcast_to(np.asarray(tr.phase, dtype=float), amp.shape)
-            # the rows of SumOfSines._G: amplitude, amplitude w, -amplitude w^2
-            return K.Motion.sines(center=np.asarray(tr.center, dtype=float), a0=amp,
-                                  a1=amp * w, a2=-amp * w**2, w=w, phase=phase)
-        if kind is PaperTrajectory:
-            return K.Motion.paper()
-        if kind is Phased:
-            assert isinstance(tr, Phased)
-            first, second = build(tr.first), build(tr.second)
-            if first is None or second is None:
-                return None
-            return K.Motion.phased(first=first, second=second, t_switch=float(tr.t_switch),
-                                   blend=float(tr.blend))
-        if kind is Sum:
-            assert isinstance(tr, Sum)
-            first, second = build(tr.task), build(tr.dither)
-            if first is None or second is None:
-                return None
-            return K.Motion.sum(first=first, second=second)
-        return None
-
-    return build(trajectory)
+def _build(tr: object, K: Any) -> Any | None:
+    """The kernel's ``Motion`` for ``tr``, None for a part that is not a family's."""
+    kind = type(tr)  # exact types: a subclass may compute its motion otherwise
+    if kind is SumOfSines:
+        assert isinstance(tr, SumOfSines)
+        w, a0, a1, a2 = tr.coefficients()
+        return K.Motion.sines(center=tr.center, a0=a0, a1=a1, a2=a2, w=w, phase=tr.phase)
+    if kind is PaperTrajectory:
+        return K.Motion.paper()
+    if kind is Phased:
+        assert isinstance(tr, Phased)
+        first, second = _build(tr.first, K), _build(tr.second, K)
+        if first is None or second is None:
+            return None
+        return K.Motion.phased(first=first, second=second, t_switch=float(tr.t_switch),
+                               blend=float(tr.blend))
+    if kind is Sum:
+        assert isinstance(tr, Sum)
+        first, second = _build(tr.task, K), _build(tr.dither, K)
+        if first is None or second is None:
+            return None
+        return K.Motion.sum(first=first, second=second)
+    return None

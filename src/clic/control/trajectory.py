@@ -85,17 +85,27 @@ class SumOfSines:
             value.setflags(write=False)
             object.__setattr__(self, name, value)
         # per call: one sin, one cos and one matrix product [q - center; dq; ddq] = G [s; c]
-        amp = np.asarray(self.amplitude, dtype=float)
-        w = 2 * np.pi / np.asarray(self.period, dtype=float)
-        n, k = amp.shape
+        w, a0, a1, a2 = self.coefficients()
+        n, k = a0.shape
         G = np.zeros((3 * n, 2 * n * k))
         for j in range(n):
             cols = slice(j * k, (j + 1) * k)
-            G[j, cols] = amp[j]
-            G[n + j, n * k + j * k:n * k + (j + 1) * k] = amp[j] * w[j]
-            G[2 * n + j, cols] = -amp[j] * w[j] ** 2
+            G[j, cols] = a0[j]
+            G[n + j, n * k + j * k:n * k + (j + 1) * k] = a1[j]
+            G[2 * n + j, cols] = a2[j]
         object.__setattr__(self, "_w", w)
         object.__setattr__(self, "_G", G)
+
+    def coefficients(self) -> tuple[NDArray[np.float64], ...]:
+        """(w, a0, a1, a2), each (n, K): the frequencies and the sines' coefficients.
+
+        w = 2 pi / period, q - center = sum_k a0 sin(w t + phase), dq = sum_k a1 cos(w t +
+        phase), ddq = sum_k a2 sin(w t + phase). What ``__call__`` evaluates (its matrix G
+        holds a0, a1, a2) and what the kernel's copy is built from
+        (:mod:`clic.control.native_motion`).
+        """
+        w = 2 * np.pi / self.period
+        return w, self.amplitude, self.amplitude * w, -self.amplitude * w**2
 
     def __call__(self, t: float) -> Desired:
         """Desired position, velocity and acceleration at t [s]."""

@@ -26,6 +26,7 @@ using clic::Vec;
 namespace {
 
 using Array = nb::ndarray<double, nb::c_contig, nb::device::cpu>;
+using IntArray = nb::ndarray<int, nb::c_contig, nb::device::cpu>;
 
 // Clic's per-tick calls: the vectors must have the robot's size and reset must have come first
 // (the workspace is sized there); otherwise a clear error instead of reading out of bounds
@@ -42,7 +43,12 @@ void check_tick(const clic::Clic& c, const char* call,
                              " before reset: call reset(q, dq, tau_e, q_d, dq_d, ddq_d) first");
 }
 
-using IntArray = nb::ndarray<int, nb::c_contig, nb::device::cpu>;
+// a tick's result for Python: the torque and the telemetry row the tick left
+std::pair<Vec, Vec> tick_result(const clic::Clic& c, Vec u) {
+  Vec row(clic::width(clic::TELEMETRY, c.n, c.p));
+  c.telemetry(row.data());
+  return {std::move(u), std::move(row)};
+}
 
 // map a C++ exception type onto the clic.errors class of the same name
 template <class E>
@@ -471,9 +477,7 @@ NB_MODULE(_kernel, m) {
                                     {"dq_d", &dqd}, {"ddq_d", &ddqd}});
              Vec u;
              c.step(t, q, dq, tau_e, qd, dqd, ddqd, u);
-             Vec row(clic::width(clic::TELEMETRY, c.n, c.p));
-             c.telemetry(row.data());
-             return std::make_pair(u, row);
+             return tick_result(c, std::move(u));
            },
            "t"_a, "q"_a, "dq"_a, "tau_e"_a, "q_d"_a, "dq_d"_a, "ddq_d"_a,
            "(u, telemetry row) for the period starting at t, then the parameter update")
@@ -488,9 +492,7 @@ NB_MODULE(_kernel, m) {
              motion.at(t, c.qd_m, c.dqd_m, c.ddqd_m);
              Vec u;
              c.step(t, q, dq, tau_e, c.qd_m, c.dqd_m, c.ddqd_m, u);
-             Vec row(clic::width(clic::TELEMETRY, c.n, c.p));
-             c.telemetry(row.data());
-             return std::make_pair(u, row);
+             return tick_result(c, std::move(u));
            },
            "motion"_a, "t"_a, "q"_a, "dq"_a, "tau_e"_a,
            "step with the desired motion at t from `motion` (a compiled one): no call back "
